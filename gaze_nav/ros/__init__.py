@@ -1,0 +1,1 @@
+"""rclpy helpers shared by the nodes: QoS profiles, parameters, diagnostics, transform listening, main()."""

@@ -1,0 +1,40 @@
+"""The QoS profiles of the topic contract (see the README's topic table)."""
+
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+    qos_profile_sensor_data,
+)
+
+#: Camera streams and the clouds derived from them: best effort, volatile, shallow.
+SENSOR_QOS = qos_profile_sensor_data
+
+#: Latest-state topics (map views, path, goal): reliable, transient local, depth 1; late joiners get
+#: the latest message.
+LATCHED_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+
+#: Events that must not be lost (gaze targets, explored cells): reliable, volatile.
+RELIABLE_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
+#: Transform streams: reliable and deep enough for a burst of per-frame transforms.
+TRANSFORM_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=100,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
+#: rclpy's default (reliable, volatile, depth 10).
+DEFAULT_QOS = 10

@@ -1,0 +1,43 @@
+"""``main()`` for every node: init, spin, clean shutdown on Ctrl-C or an external shutdown."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable, Sequence
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+
+
+def run_node(
+    node_factory: Callable[[], Node],
+    args: Sequence[str] | None = None,
+    executor_cls: type = SingleThreadedExecutor,
+) -> int:
+    """Run one node until Ctrl-C (SIGINT) or shutdown; returns the process exit status.
+
+    ``rclpy.init`` → build the node → spin → destroy the node → ``try_shutdown`` in ``finally``.
+    A node that fails to start (an invalid parameter, say) exits with status 1 and its reason.
+    """
+    rclpy.init(args=args if args is not None else sys.argv)
+    node = None
+    status = 0
+    try:
+        node = node_factory()
+        executor = executor_cls()
+        executor.add_node(node)
+        try:
+            executor.spin()
+        finally:
+            executor.shutdown()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as error:  # configuration errors: say why and exit non-zero
+        print(f"error: {error}", file=sys.stderr)
+        status = 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return status
