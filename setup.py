@@ -54,7 +54,7 @@ setup(
     install_requires=["setuptools", "numpy", "scipy", "opencv-python-headless", "PyYAML"],
     extras_require={
         "tools": ["rosbags", "matplotlib", "tqdm"],
-        "test": ["pytest", "ruff", "hypothesis"],
+        "test": ["pytest", "ruff", "hypothesis", "wheel"],
     },
     zip_safe=False,
     maintainer="gaze_nav maintainers",
