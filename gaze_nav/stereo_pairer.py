@@ -37,7 +37,8 @@ class StereoPairer:
             raise ValueError("queue_size must be >= 1")
         self.queue_size = queue_size
         self._pending: OrderedDict[int, dict[str, Any]] = OrderedDict()
-        self.dropped = 0
+        self.dropped = 0  # messages dropped unpaired
+        self.dropped_sets = 0  # stamps that never completed
         self.paired = 0
 
     def __len__(self) -> int:
@@ -58,15 +59,18 @@ class StereoPairer:
             # Anything older than a completed stamp can no longer complete in order: drop it.
             for old in [s for s in self._pending if s < stamp_ns]:
                 self.dropped += len(self._pending.pop(old))
+                self.dropped_sets += 1
             self.paired += 1
             return StereoSet(stamp_ns, entry["left_image"], entry["right_image"], entry["left_info"],
                              entry["right_info"])
         while len(self._pending) > self.queue_size:
             _, evicted = self._pending.popitem(last=False)
             self.dropped += len(evicted)
+            self.dropped_sets += 1
         return None
 
     def reset(self) -> None:
         """Forget all incomplete stamps (for a clock jump backwards)."""
         self.dropped += sum(len(entry) for entry in self._pending.values())
+        self.dropped_sets += len(self._pending)
         self._pending.clear()

@@ -113,10 +113,10 @@ def test_unpaired_messages_are_dropped_and_counted():
     pairer = StereoPairer(queue_size=2)
     for stamp in range(5):
         pairer.add("left_image", stamp, stamp)
-    assert len(pairer) == 2 and pairer.dropped == 3
+    assert len(pairer) == 2 and pairer.dropped == 3 and pairer.dropped_sets == 3
     # Completing a newer stamp drops the older incomplete ones.
     for slot in StereoPairer.SLOTS:
         result = pairer.add(slot, 10, slot)
-    assert result is not None and pairer.dropped == 5 and len(pairer) == 0
+    assert result is not None and pairer.dropped == 5 and pairer.dropped_sets == 5 and len(pairer) == 0
     with pytest.raises(ValueError, match="unknown slot"):
         pairer.add("depth", 1, None)

@@ -6,6 +6,7 @@ import sys
 from collections.abc import Callable, Sequence
 
 import rclpy
+from rclpy.exceptions import InvalidParameterValueException, ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
@@ -33,7 +34,8 @@ def run_node(
             executor.shutdown()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ValueError as error:  # configuration errors: say why and exit non-zero
+    except (ValueError, InvalidParameterValueException, ParameterException) as error:
+        # configuration errors: say why and exit non-zero
         print(f"error: {error}", file=sys.stderr)
         status = 1
     finally:
