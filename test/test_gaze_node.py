@@ -1,0 +1,266 @@
+"""Node tests of gaze_node: real voxels, paths, goals and transforms in, gaze targets out.
+
+The grid is 21 x 9 x 5 cells of 0.15 x 0.15 x 0.30 m (the paper's cell size) in ``gaze_grid``, which
+sits at (1.0, 0.5) in ``odom`` turned by 90 deg, so a grid point (gx, gy) is (1.0 - gy, 0.5 + gx) in
+odom and any frame mix-up shows. The path runs along the grid's x axis from the centre column (ix 10)
+to ix 20 at 1 cell/s, so column ix is reached at t = ix - 10 s.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path as FilePath
+from typing import Any
+
+import numpy as np
+import pytest
+import yaml
+from geometry_msgs.msg import PointStamped, PoseStamped, TransformStamped
+from nav_msgs.msg import Path
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import Float32, Header
+from visualization_msgs.msg import Marker, MarkerArray
+
+from gaze_nav.conversions.pointcloud import make_cloud
+from gaze_nav.conversions.time import ns_to_stamp, stamp_to_ns
+from gaze_nav.conversions.transforms import matrix_to_transform
+from gaze_nav.core.gaze import GazeConfig
+from gaze_nav.geometry import make_transform, planar_transform, rot_y, transform_points
+from gaze_nav.nodes.gaze_node import PARAMETERS, GazeNode, config_from_params
+from gaze_nav.ros.qos import LATCHED_QOS, RELIABLE_QOS, TRANSFORM_QOS
+
+NX, NY, NZ, RES, RES_Z, Z_MIN = 21, 9, 5, 0.15, 0.30, 0.05
+ODOM_FROM_GRID = planar_transform(1.0, 0.5, math.pi / 2)
+BACKGROUND = 0.1
+FIG5 = [1.0, 1.0, 0.1, 0.1, 0.9]  # gaze height: centre of layers 0-1 = 0.35 m
+START_NS = 10_000_000_000
+UPDATE_NS = 500_000_000
+
+
+def entropy(high: dict[int, list[float]]) -> np.ndarray:
+    """h[iy, ix, iz]: background everywhere, ``high[ix]`` in column (ix, iy = 4)."""
+    h = np.full((NY, NX, NZ), BACKGROUND)
+    for ix, column in high.items():
+        h[4, ix] = column
+    return h
+
+
+def voxels(h: np.ndarray, stamp_ns: int, frame: str = "gaze_grid") -> PointCloud2:
+    """The occupancy node's voxel cloud: cell centres in contract order, index = (iy*nx + ix)*nz + iz."""
+    iy, ix, iz = np.meshgrid(np.arange(NY), np.arange(NX), np.arange(NZ), indexing="ij")
+    columns = {
+        "x": ((ix - (NX - 1) / 2) * RES).ravel(),
+        "y": ((iy - (NY - 1) / 2) * RES).ravel(),
+        "z": (Z_MIN + (iz + 0.5) * RES_Z).ravel(),
+        "probability": np.full(h.size, 0.5),  # not read by the node
+        "entropy": h.ravel(),
+    }
+    header = Header(stamp=ns_to_stamp(stamp_ns), frame_id=frame)
+    return make_cloud(header, {k: v.astype(np.float32) for k, v in columns.items()})
+
+
+def grid_to_odom(gx: float, gy: float, gz: float) -> np.ndarray:
+    return transform_points(ODOM_FROM_GRID, np.array([[gx, gy, gz]]))[0]
+
+
+def path_msg(plan_ns: int, times_s: list[float] | None = None, frame: str = "odom") -> Path:
+    """Along grid x from ix 10 to ix 20, one pose per cell, stamped plan time + t_i."""
+    times_s = list(range(11)) if times_s is None else times_s
+    msg = Path(header=Header(stamp=ns_to_stamp(plan_ns), frame_id=frame))
+    for i, t in enumerate(times_s):
+        x, y, _ = grid_to_odom(i * RES, 0.0, 0.0)
+        pose = PoseStamped(header=Header(stamp=ns_to_stamp(plan_ns + int(t * 1e9)), frame_id=frame))
+        pose.pose.position.x, pose.pose.position.y = float(x), float(y)
+        pose.pose.orientation.w = 1.0
+        msg.poses.append(pose)
+    return msg
+
+
+class Harness:
+    """The node, publishers of its inputs and collectors of its outputs."""
+
+    def __init__(self, ros: Any, **overrides: Any) -> None:
+        self.ros = ros
+        self.node: GazeNode = ros.node(GazeNode, parameter_overrides=overrides or None,
+                                       diagnostics_period_s=0.2)
+        self.voxels_pub = ros.publisher("/occupancy/voxels", PointCloud2, LATCHED_QOS)
+        self.path_pub = ros.publisher("/planner/path", Path, LATCHED_QOS)
+        self.goal_pub = ros.publisher("/goal_pose", PoseStamped, LATCHED_QOS)
+        self.grid_tf_pub = ros.publisher("/occupancy_node/transforms", TransformStamped, TRANSFORM_QOS)
+        self.bridge_tf_pub = ros.publisher("/kobian_bridge/transforms", TransformStamped, TRANSFORM_QOS)
+        self.targets: list[PointStamped] = ros.collect("/gaze/target", PointStamped, RELIABLE_QOS)
+        self.candidates: list[MarkerArray] = ros.collect("/gaze/candidates", MarkerArray, RELIABLE_QOS)
+        self.entropies: list[Float32] = ros.collect("/gaze/path_entropy", Float32, RELIABLE_QOS)
+        pubs = (self.voxels_pub, self.path_pub, self.goal_pub, self.grid_tf_pub, self.bridge_tf_pub)
+        outs = (self.node.target_pub, self.node.candidates_pub, self.node.entropy_pub)
+        assert ros.spin_until(lambda: all(p.get_subscription_count() >= 1 for p in pubs)
+                              and all(p.get_subscription_count() >= 1 for p in outs))
+
+    def counter(self, key: str) -> int:
+        return int(self.node.health.snapshot().get(key, 0))
+
+    def transform(self, pub: Any, matrix: np.ndarray, parent: str, child: str, stamp_ns: int) -> None:
+        before = self.node.transforms.received
+        pub.publish(matrix_to_transform(matrix, parent, child, ns_to_stamp(stamp_ns)))
+        assert self.ros.spin_until(lambda: self.node.transforms.received > before)
+
+    def goal(self, x: float, y: float) -> None:
+        msg = PoseStamped(header=Header(frame_id="odom"))
+        msg.pose.position.x, msg.pose.position.y = x, y
+        msg.pose.orientation.w = 1.0
+        before = self.counter("goals")
+        self.goal_pub.publish(msg)
+        assert self.ros.spin_until(lambda: self.counter("goals") > before)
+
+    def map_update(self, h: np.ndarray, stamp_ns: int, frame: str = "gaze_grid") -> None:
+        """The occupancy node's output for one update: its transform, then its voxels."""
+        self.transform(self.grid_tf_pub, ODOM_FROM_GRID, "odom", "gaze_grid", stamp_ns)
+        before = self.node.map_updates
+        self.voxels_pub.publish(voxels(h, stamp_ns, frame))
+        assert self.ros.spin_until(lambda: self.node.map_updates > before)
+
+    def plan(self, msg: Path, expect: str = "paths") -> None:
+        before = self.counter(expect)
+        self.path_pub.publish(msg)
+        assert self.ros.spin_until(lambda: self.counter(expect) > before)
+
+
+def test_targets_on_the_schedule_at_the_expected_column_and_height(ros: Any) -> None:
+    harness = Harness(ros)
+    harness.goal(3.0, 2.0)
+    # col 12 (t = 2 s, inside the first 3 s) is the most uncertain and ignored; col 15 (t = 5 s, first
+    # window) is above 2 bit and chosen before the later, higher col 18 (t = 8 s)
+    first = entropy({12: [1.0] * 5, 15: FIG5, 18: [1.0] * 5})
+    later = entropy({12: [1.0] * 5, 18: [1.0] * 5})  # col 15 became known: the gaze moves on
+    stamps = [START_NS + k * UPDATE_NS for k in range(1, 9)]
+    for k, stamp in enumerate(stamps, start=1):
+        harness.map_update(first if k < 7 else later, stamp)
+        if k == 3:  # the decision waits for the path planned on this map update
+            ros.spin_for(0.1)
+            assert harness.targets == []
+        harness.plan(path_msg(stamp))
+        assert ros.spin_until(lambda k=k: len(harness.entropies) == k)
+    ros.spin_until(lambda: len(harness.targets) >= 2 and len(harness.candidates) >= 2, timeout_s=2.0)
+    ros.spin_for(0.1)
+    assert [stamp_to_ns(t.header.stamp) for t in harness.targets] == [stamps[2], stamps[6]]  # updates 3, 7
+    assert all(t.header.frame_id == "odom" for t in harness.targets)
+    p3, p7 = ([t.point.x, t.point.y, t.point.z] for t in harness.targets)
+    np.testing.assert_allclose(p3, grid_to_odom(5 * RES, 0.0, 0.35), atol=1e-5)  # col 15, Fig. 5 height
+    np.testing.assert_allclose(p7, grid_to_odom(8 * RES, 0.0, 0.8), atol=1e-5)  # col 18, constant: middle
+    # Fig. 9 metric by hand: 11 columns crossed, 8 background (0.1), col 12 and 18 (1.0), col 15 (3.1/5)
+    assert harness.entropies[0].data == pytest.approx((8 * 0.1 + 1.0 + 0.62 + 1.0) / 11, abs=1e-5)
+    assert harness.entropies[6].data == pytest.approx((9 * 0.1 + 2.0) / 11, abs=1e-5)
+    # candidates: window maxima in odom, the chosen one distinguished
+    markers = [m for m in harness.candidates[0].markers if m.ns == "gaze_candidates"]
+    assert harness.candidates[0].markers[0].action == Marker.DELETEALL
+    assert len(markers) == 3  # windows [3, 6), [6, 9), [9, 12) s
+    chosen = [m for m in markers if m.scale.x > 0.2]
+    assert len(chosen) == 1 and chosen[0].pose.position.y == pytest.approx(p3[1], abs=1e-5)
+    assert harness.counter("decisions") == 2 and harness.counter("targets.candidate") == 2
+
+
+def test_target_strategy_empty_path_and_bad_input(ros: Any) -> None:
+    harness = Harness(ros, strategy="target", first_gaze_update=1, gaze_period=1, wait_for_plan=False)
+    h = entropy({15: FIG5})
+    harness.plan(path_msg(START_NS))
+    harness.map_update(h, START_NS + UPDATE_NS)  # no goal yet: the path's end
+    assert ros.spin_until(lambda: len(harness.targets) == 1)
+    np.testing.assert_allclose([harness.targets[0].point.x, harness.targets[0].point.y],
+                               grid_to_odom(10 * RES, 0.0, 0.0)[:2], atol=1e-6)
+    harness.goal(3.0, 2.0)
+    harness.map_update(h, START_NS + 2 * UPDATE_NS)
+    assert ros.spin_until(lambda: len(harness.targets) == 2)
+    goal_target = harness.targets[1].point
+    assert (goal_target.x, goal_target.y, goal_target.z) == pytest.approx((3.0, 2.0, 0.5))
+
+    # bad inputs: rejected, counted, nothing changes
+    harness.plan(path_msg(START_NS, times_s=[0, 1, 1, 2, 3, 4, 5, 6, 7, 8, 9]), expect="rejected.path")
+    bad = voxels(h, START_NS + 3 * UPDATE_NS)
+    bad.data = bytes(bad.data[:-4])
+    updates = harness.node.map_updates
+    harness.voxels_pub.publish(bad)
+    assert ros.spin_until(lambda: harness.counter("rejected.voxels") == 1)
+    assert harness.node.map_updates == updates and len(harness.targets) == 2
+    # voxels in a frame that cannot be related to odom: hold, warn
+    harness.voxels_pub.publish(voxels(h, START_NS + 3 * UPDATE_NS, frame="elsewhere"))
+    assert ros.spin_until(lambda: harness.counter("held.frames") == 1)
+    assert harness.counter("rejected.transform") >= 1 and len(harness.targets) == 2
+
+    # a path in a frame that cannot be related to the grid: hold, warn; a goal there: rejected
+    harness.plan(path_msg(START_NS + 4 * UPDATE_NS, frame="map"))
+    harness.map_update(h, START_NS + 4 * UPDATE_NS)
+    assert ros.spin_until(lambda: harness.counter("held.frames") == 2)
+    bad_goal = PoseStamped(header=Header(frame_id="map"))
+    bad_goal.pose.orientation.w = 1.0
+    harness.goal_pub.publish(bad_goal)
+    assert ros.spin_until(lambda: harness.counter("rejected.goal") == 1)
+    assert len(harness.targets) == 2
+
+    # parameters: an invalid value is refused, a valid one applies to the next decision
+    refused = harness.node.set_parameters([Parameter("neck_yaw_limits_deg", value=[30.0, -30.0])])[0]
+    assert not refused.successful and "lower" in refused.reason
+    assert harness.node.set_parameters([Parameter("strategy", value="active")])[0].successful
+    assert harness.node.selector.config.strategy == "active"
+    # an empty path: gaze at the goal
+    harness.plan(Path(header=Header(stamp=ns_to_stamp(START_NS + 5 * UPDATE_NS), frame_id="odom")))
+    harness.map_update(h, START_NS + 5 * UPDATE_NS)
+    assert ros.spin_until(lambda: len(harness.targets) == 3)
+    assert (harness.targets[2].point.x, harness.targets[2].point.y) == pytest.approx((3.0, 2.0))
+    assert harness.counter("targets.goal") == 2
+
+
+def test_a_map_update_ahead_of_its_transform_waits_for_it(ros: Any) -> None:
+    harness = Harness(ros, first_gaze_update=2)
+    h = entropy({15: FIG5})
+    harness.map_update(h, START_NS)
+    harness.plan(path_msg(START_NS))
+    late = START_NS + UPDATE_NS  # voxels before the occupancy node's transform at that stamp
+    harness.voxels_pub.publish(voxels(h, late))
+    assert ros.spin_until(lambda: harness.node.map_updates == 2)
+    harness.plan(path_msg(late))
+    assert harness.counter("waiting_for_transform") == 1 and harness.targets == []
+    harness.transform(harness.grid_tf_pub, ODOM_FROM_GRID, "odom", "gaze_grid", late)
+    harness.plan(path_msg(late))  # the next trigger evaluates it
+    assert ros.spin_until(lambda: len(harness.targets) == 1)
+    assert stamp_to_ns(harness.targets[0].header.stamp) == late
+    point = harness.targets[0].point
+    np.testing.assert_allclose([point.x, point.y, point.z], grid_to_odom(5 * RES, 0.0, 0.35), atol=1e-5)
+
+
+def test_random_strategy_within_the_neck_limits(ros: Any) -> None:
+    harness = Harness(ros, strategy="random", first_gaze_update=1, gaze_period=1, random_seed=5,
+                      neck_yaw_limits_deg=[-30.0, 30.0], neck_pitch_limits_deg=[0.0, 40.0])
+    base_yaw = 0.4
+    odom_from_base = planar_transform(0.3, 0.1, base_yaw)
+    base_from_head = make_transform(rot_y(0.2), (0.05, 0.0, 1.25))
+    head_odom = (odom_from_base @ base_from_head)[:3, 3]
+    h = entropy({})
+    for k in range(1, 6):
+        stamp = START_NS + k * UPDATE_NS
+        harness.transform(harness.bridge_tf_pub, odom_from_base, "odom", "base_footprint", stamp)
+        harness.transform(harness.bridge_tf_pub, base_from_head, "base_footprint",
+                          "camera_left_optical_frame", stamp)
+        harness.map_update(h, stamp)
+        harness.plan(path_msg(stamp))
+        assert ros.spin_until(lambda k=k: len(harness.targets) == k)
+    points = np.array([[t.point.x, t.point.y, t.point.z] for t in harness.targets])
+    v = points - head_odom
+    np.testing.assert_allclose(np.linalg.norm(v, axis=1), 2.0, atol=1e-5)
+    pan = np.degrees(np.arctan2(v[:, 1], v[:, 0]) - base_yaw)
+    tilt = np.degrees(-np.arcsin(v[:, 2] / 2.0))
+    assert np.all((pan >= -30.0 - 1e-6) & (pan <= 30.0 + 1e-6))
+    assert np.all((tilt >= -1e-6) & (tilt <= 40.0 + 1e-6))
+    assert len({tuple(np.round(p, 6)) for p in points}) == 5
+
+
+def test_parameters_match_the_yaml_defaults_and_the_core() -> None:
+    specs = {spec.name: spec.default for spec in PARAMETERS}
+    yaml_path = FilePath(__file__).resolve().parents[1] / "config" / "gaze_nav.yaml"
+    config = yaml.safe_load(yaml_path.read_text())
+    shared, block = config["/**"]["ros__parameters"], config["gaze_node"]["ros__parameters"]
+    for name, default in specs.items():
+        assert (block[name] if name in block else shared[name]) == default, name
+    assert set(block) <= set(specs)
+    assert config_from_params(specs) == GazeConfig()
+    assert all(spec.description for spec in PARAMETERS)
