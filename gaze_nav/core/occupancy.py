@@ -1,0 +1,481 @@
+"""The paper's egocentric probabilistic 3D occupancy grid ("Map Generation", eq. 1, 2, 4, 5).
+
+Pure numpy, no ROS. One :class:`EgocentricOccupancyGrid` holds the map; the node feeds it point clouds
+with their sensor pose and publishes its :class:`GridViews`.
+
+The grid (paper defaults): ``N_x x N_y x N_z = 61 x 61 x 5`` cells of ``0.15 x 0.15 x 0.30`` m in the
+*gaze_grid* frame: origin = the head frame projected on the floor, z up, yaw = yaw of the head's
+optical (viewing, z) axis projected on the floor. Cell ``(ix, iy)`` has its centre at
+``x = (ix - (N_x - 1) / 2) res``, ``y = (iy - (N_y - 1) / 2) res``; layer ``iz`` spans
+``[z_min + iz res_z, z_min + (iz + 1) res_z]`` above the floor, so floor points are not obstacles.
+
+Per scan, the paper's five steps:
+
+1. points from the sensor frame to the grid (here: to the storage lattice below, via odom);
+2. every cell on the ray from the sensor to a point gets ``p(O | z) = P_free`` (0.4), the cell the point
+   falls in ``P_occupied`` (0.7) -- the inverse sensor model of the paper's [8];
+3. per cell the **max** over the scan's points: occupied wins, and each cell is updated once per scan;
+4. the previous grid follows the sensor motion;
+5. eq. 2 in log-odds (eq. 1), ``L_t = L_{t-1} + logit(p(O | z_t)) - logit(p(O))`` with the prior
+   ``p(O) = 0.5`` (so the last term vanishes), clamped to ``[-L_max, L_max]`` (paper: 10).
+
+Rays longer than ``max_range_m`` are cut there and only clear; points below ``z_min`` (the floor) or
+above the grid only clear the cells their ray crosses inside the grid; NaN/inf points are ignored.
+
+**How the memory is kept under motion (step 4).** Resampling the stored grid into the new egocentric
+frame at every head motion blurs it (each interpolation pulls probabilities toward their neighbours and
+0.5): a back-and-forth pan erodes the map. Instead the log-odds live in a *storage* grid that is
+world-anchored: odom-aligned axes, cells fixed on the odom lattice (cell centres at integer multiples of
+``res`` in x and y; same z layers as the grid), ``S x S x N_z`` with ``S`` odd and large enough to hold the
+egocentric grid at any yaw (``S = 2 ceil(hypot(N_x, N_y) / 2 + 2) + 1``, 93 for 61 x 61). When the head
+moves, the storage is only recentred by whole-cell shifts (a copy, cells shifted in start at the prior,
+never observed): its values are never interpolated, so any motion and its reverse leave every cell that
+stayed in the grid bit-for-bit unchanged. Points are integrated into the storage through odom
+coordinates, and only cells inside the current egocentric grid's footprint are updated (the paper's map
+is the egocentric grid). The egocentric ``N_x x N_y x N_z`` arrays published as the map (top view,
+entropy, voxels) are *views*: each egocentric cell takes the value of the storage cell nearest to its
+centre, recomputed at each update (cheap: one gather). A per-cell *observed* flag (any update ever)
+gives the OccupancyGrid's -1.
+
+Ray casting (after OctoMap's discretized insertion): endpoints are discretized first; the occupied set
+is the cells of in-grid, in-range endpoints; one ray per *unique* end cell (to its centre) is traversed
+with an exact vectorised 3D DDA (:mod:`gaze_nav.core.raycast`); the free set is the union of the
+traversed cells minus the occupied set; then one vectorised log-odds update. Dense boolean masks over
+the small storage replace sorting (``np.unique``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from gaze_nav.core.raycast import traverse_flat
+from gaze_nav.geometry import is_rigid, optical_yaw_of, planar_transform
+
+#: Config fields that fix the storage layout; they cannot change on a live grid.
+STRUCTURAL_FIELDS = ("size_cells", "resolution_xy_m", "resolution_z_m", "z_min_m", "p_prior")
+
+
+def logodds(probability: np.ndarray | float) -> np.ndarray | float:
+    """Eq. 1: ``L = log(p / (1 - p))`` (natural log)."""
+    p = np.asarray(probability, dtype=float)
+    return np.log(p / (1.0 - p)) if p.ndim else float(np.log(p / (1.0 - p)))
+
+
+def probability_of(logodds_value: np.ndarray | float) -> np.ndarray:
+    """Inverse of eq. 1: ``p = 1 / (1 + exp(-L))``."""
+    return 1.0 / (1.0 + np.exp(-np.asarray(logodds_value, dtype=float)))
+
+
+def binary_entropy_bits(probability: np.ndarray | float) -> np.ndarray:
+    """Eq. 4: ``h = -P log2 P - Q log2 Q`` with ``Q = 1 - P`` [bits]; ``0 log 0 = 0``."""
+    p = np.asarray(probability, dtype=float)
+    q = 1.0 - p
+    with np.errstate(divide="ignore", invalid="ignore"):
+        h = -(np.where(p > 0.0, p * np.log2(p), 0.0) + np.where(q > 0.0, q * np.log2(q), 0.0))
+    return h
+
+
+@dataclass(frozen=True)
+class OccupancyConfig:
+    """Grid geometry and the inverse sensor model (paper defaults).
+
+    Attributes:
+        size_cells: ``(N_x, N_y, N_z)`` cells of the egocentric grid.
+        resolution_xy_m: cell size in x and y [m].
+        resolution_z_m: cell height [m].
+        z_min_m: height of the grid bottom above the floor [m].
+        p_occupied: ``p(O | z)`` of the cell a point falls in (> 0.5).
+        p_free: ``p(O | z)`` of the cells between the sensor and a point (< 0.5).
+        p_prior: prior ``p(O)`` of eq. 2 (paper: 0.5) and value of never-observed cells.
+        logodds_limit: log-odds clamp ``L_max`` (paper: 10).
+        max_range_m: rays longer than this are cut here and only clear [m].
+    """
+
+    size_cells: tuple[int, int, int] = (61, 61, 5)
+    resolution_xy_m: float = 0.15
+    resolution_z_m: float = 0.30
+    z_min_m: float = 0.05
+    p_occupied: float = 0.7
+    p_free: float = 0.4
+    p_prior: float = 0.5
+    logodds_limit: float = 10.0
+    max_range_m: float = 4.5
+
+    def __post_init__(self) -> None:
+        size = tuple(int(n) for n in self.size_cells)
+        if len(size) != 3 or min(size) < 1:
+            raise ValueError(f"size_cells must be 3 positive cell counts, got {self.size_cells!r}")
+        object.__setattr__(self, "size_cells", size)
+        for name in ("resolution_xy_m", "resolution_z_m", "logodds_limit", "max_range_m"):
+            value = float(getattr(self, name))
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"{name} must be finite and > 0, got {value}")
+        if not math.isfinite(self.z_min_m):
+            raise ValueError(f"z_min_m must be finite, got {self.z_min_m}")
+        if not 0.0 < self.p_prior < 1.0:
+            raise ValueError(f"p_prior must be in (0, 1), got {self.p_prior}")
+        if not self.p_prior < self.p_occupied < 1.0:
+            raise ValueError(f"p_occupied must be in (p_prior, 1), got {self.p_occupied}")
+        if not 0.0 < self.p_free < self.p_prior:
+            raise ValueError(f"p_free must be in (0, p_prior), got {self.p_free}")
+
+    @property
+    def storage_cells(self) -> int:
+        """Side ``S`` (odd) of the world-anchored storage: holds the grid at any yaw and offset."""
+        nx, ny, _ = self.size_cells
+        return 2 * math.ceil(math.hypot(nx, ny) / 2.0 + 2.0) + 1
+
+    @property
+    def z_max_m(self) -> float:
+        """Height of the grid top above the floor [m]."""
+        return self.z_min_m + self.size_cells[2] * self.resolution_z_m
+
+
+@dataclass(frozen=True)
+class GridPose:
+    """Pose of the gaze_grid frame in odom: origin ``(x_m, y_m, 0)`` on the floor, heading ``yaw_rad``."""
+
+    x_m: float
+    y_m: float
+    yaw_rad: float
+
+    def matrix(self) -> np.ndarray:
+        """``T_odom_gaze_grid`` (4x4)."""
+        return planar_transform(self.x_m, self.y_m, self.yaw_rad)
+
+
+def grid_pose_from_head(t_odom_head: np.ndarray) -> GridPose:
+    """The gaze_grid pose of a head (optical) frame pose ``T_odom_head`` (4x4): the head origin projected
+    on the floor, yaw of its optical z axis projected on the floor (``atan2(R[1,2], R[0,2])``)."""
+    t_odom_head = np.asarray(t_odom_head, dtype=float)
+    return GridPose(float(t_odom_head[0, 3]), float(t_odom_head[1, 3]), optical_yaw_of(t_odom_head[:3, :3]))
+
+
+@dataclass(frozen=True)
+class ScanResult:
+    """What one :meth:`EgocentricOccupancyGrid.integrate` did.
+
+    Attributes:
+        points_in: points given.
+        points_used: finite points (the others are ignored).
+        points_cut: finite points beyond ``max_range_m`` (clear only).
+        rays: rays cast (unique end cells).
+        occupied_cells: cells updated with ``P_occupied``.
+        free_cells: cells updated with ``P_free``.
+    """
+
+    points_in: int
+    points_used: int
+    points_cut: int
+    rays: int
+    occupied_cells: int
+    free_cells: int
+
+
+@dataclass(frozen=True, eq=False)
+class GridViews:
+    """The egocentric grid, arrays indexed ``[iy, ix, iz]`` (3D) or ``[iy, ix]`` (columns).
+
+    Attributes:
+        pose: the gaze_grid pose the views are expressed in.
+        logodds: (N_y, N_x, N_z) log-odds ``L`` (eq. 1).
+        probability: (N_y, N_x, N_z) occupancy probability ``P``.
+        entropy_bits: (N_y, N_x, N_z) cell entropy ``h`` (eq. 4) [bits].
+        observed: (N_y, N_x, N_z) True where the cell was ever updated.
+        top_probability: (N_y, N_x) top view, ``max_z P``.
+        column_entropy_bits: (N_y, N_x) ``H(x, y) = sum_z h`` (eq. 5) [bits], at most ``N_z``.
+        column_observed: (N_y, N_x) True where any cell of the column was ever updated.
+    """
+
+    pose: GridPose
+    logodds: np.ndarray
+    probability: np.ndarray
+    entropy_bits: np.ndarray
+    observed: np.ndarray
+    top_probability: np.ndarray
+    column_entropy_bits: np.ndarray
+    column_observed: np.ndarray
+
+
+class EgocentricOccupancyGrid:
+    """The egocentric 3D log-odds grid, stored world-anchored (see the module docstring).
+
+    Starts at the gaze_grid pose ``(0, 0, yaw 0)``, all cells at the prior and never observed.
+    """
+
+    def __init__(self, config: OccupancyConfig | None = None) -> None:
+        self._config = config or OccupancyConfig()
+        cfg = self._config
+        nx, ny, nz = cfg.size_cells
+        side = cfg.storage_cells
+        self._side = side
+        self._dims = np.array([side, side, nz], dtype=np.int64)  # lattice order (x, y, z)
+        self._lattice_scale = np.array([1.0 / cfg.resolution_xy_m, 1.0 / cfg.resolution_xy_m,
+                                        1.0 / cfg.resolution_z_m])
+        self._prior_logodds = float(logodds(cfg.p_prior))
+        # Storage indexed [jy, jx, iz]; flat index (jy * S + jx) * N_z + iz.
+        self._logodds = np.full((side, side, nz), self._prior_logodds)
+        self._observed = np.zeros((side, side, nz), dtype=bool)
+        # Odom lattice index of the storage cell [0, 0] (x, y); storage centre at the head's cell.
+        self._origin_cell = np.array([-(side // 2), -(side // 2)], dtype=np.int64)
+        # Egocentric cell centres in gaze_grid [m], each (N_y, N_x).
+        ix, iy = np.meshgrid(np.arange(nx), np.arange(ny))
+        self._ego_x = (ix - (nx - 1) / 2.0) * cfg.resolution_xy_m
+        self._ego_y = (iy - (ny - 1) / 2.0) * cfg.resolution_xy_m
+        self._pose = GridPose(0.0, 0.0, 0.0)
+        self._update_sampling()
+
+    # ------------------------------------------------------------------ state
+    @property
+    def config(self) -> OccupancyConfig:
+        """The current configuration."""
+        return self._config
+
+    @property
+    def pose(self) -> GridPose:
+        """The current gaze_grid pose in odom."""
+        return self._pose
+
+    @property
+    def storage_logodds(self) -> np.ndarray:
+        """Read-only view of the world-anchored storage log-odds, (S, S, N_z) indexed [jy, jx, iz]."""
+        view = self._logodds.view()
+        view.flags.writeable = False
+        return view
+
+    @property
+    def storage_origin_cell(self) -> tuple[int, int]:
+        """Odom lattice index ``(gx, gy)`` of storage cell [0, 0]; lattice cell g is centred at g res."""
+        return int(self._origin_cell[0]), int(self._origin_cell[1])
+
+    def set_sensor_model(self, config: OccupancyConfig) -> None:
+        """Replace the inverse sensor model / clamp / range, keeping the map.
+
+        Raises ``ValueError`` if a structural field (:data:`STRUCTURAL_FIELDS`) differs.
+        """
+        for name in STRUCTURAL_FIELDS:
+            if getattr(config, name) != getattr(self._config, name):
+                raise ValueError(f"{name} cannot change on a live grid")
+        self._config = config
+        limit = config.logodds_limit
+        np.clip(self._logodds, -limit, limit, out=self._logodds)
+
+    def reset(self) -> None:
+        """Forget the map (all cells back to the prior, never observed); keep the pose."""
+        self._logodds.fill(self._prior_logodds)
+        self._observed.fill(False)
+
+    # ------------------------------------------------------------------ step 4
+    def move_to(self, pose: GridPose) -> None:
+        """Step 4: follow the head to ``pose``. The storage shifts by whole cells only (no resampling)."""
+        values = (pose.x_m, pose.y_m, pose.yaw_rad)
+        if not all(math.isfinite(v) for v in values):
+            raise ValueError(f"grid pose must be finite, got {pose}")
+        res = self._config.resolution_xy_m
+        centre = np.rint(np.array([pose.x_m, pose.y_m]) / res).astype(np.int64)
+        origin = centre - self._side // 2
+        shift = origin - self._origin_cell
+        if shift.any():
+            self._logodds = _shifted(self._logodds, int(shift[0]), int(shift[1]), self._prior_logodds)
+            self._observed = _shifted(self._observed, int(shift[0]), int(shift[1]), False)
+            self._origin_cell = origin
+        self._pose = GridPose(float(pose.x_m), float(pose.y_m), float(pose.yaw_rad))
+        self._update_sampling()
+
+    def _update_sampling(self) -> None:
+        """Nearest storage cell of each egocentric cell, and the grid footprint in the storage."""
+        res = self._config.resolution_xy_m
+        side = self._side
+        c, s = math.cos(self._pose.yaw_rad), math.sin(self._pose.yaw_rad)
+        odom_x = self._pose.x_m + c * self._ego_x - s * self._ego_y
+        odom_y = self._pose.y_m + s * self._ego_x + c * self._ego_y
+        jx = np.rint(odom_x / res).astype(np.int64) - self._origin_cell[0]
+        jy = np.rint(odom_y / res).astype(np.int64) - self._origin_cell[1]
+        if jx.min() < 0 or jy.min() < 0 or jx.max() >= side or jy.max() >= side:  # pragma: no cover
+            raise AssertionError("storage too small for the egocentric grid")
+        self._sample_xy = jy * side + jx  # (N_y, N_x) flat storage column index
+        # Footprint: storage columns whose centre lies in the egocentric grid, plus every sampled one.
+        nx, ny, _ = self._config.size_cells
+        gx = (np.arange(side) + self._origin_cell[0]) * res - self._pose.x_m
+        gy = (np.arange(side) + self._origin_cell[1]) * res - self._pose.y_m
+        dx, dy = np.meshgrid(gx, gy)  # (S, S) indexed [jy, jx]
+        local_x = c * dx + s * dy
+        local_y = -s * dx + c * dy
+        eps = 1e-9
+        footprint = (np.abs(local_x) <= nx * res / 2.0 + eps) & (np.abs(local_y) <= ny * res / 2.0 + eps)
+        footprint.reshape(-1)[self._sample_xy.reshape(-1)] = True
+        self._footprint = footprint
+
+    # ------------------------------------------------------------------ steps 1-3, 5
+    def integrate(
+        self, points_sensor: np.ndarray, t_odom_sensor: np.ndarray, head_pose: GridPose | None = None
+    ) -> ScanResult:
+        """Integrate one scan (the paper's five steps).
+
+        Args:
+            points_sensor: (N, 3) points [m] in the sensor frame (the ray origin); NaN/inf rows ignored.
+            t_odom_sensor: (4, 4) pose of the sensor in odom at the scan's time.
+            head_pose: the gaze_grid pose at the scan's time; default: from the sensor pose
+                (:func:`grid_pose_from_head`).
+
+        Raises:
+            ValueError: malformed points or a non-rigid pose; the map is then unchanged.
+        """
+        points = np.asarray(points_sensor)
+        if points.ndim != 2 or points.shape[1] != 3:
+            raise ValueError(f"points must be (N, 3), got shape {points.shape}")
+        if not np.issubdtype(points.dtype, np.floating):
+            points = points.astype(np.float64)
+        t_odom_sensor = np.asarray(t_odom_sensor, dtype=float)
+        if not is_rigid(t_odom_sensor, tolerance=1e-4):
+            raise ValueError("sensor pose is not a finite rigid 4x4 transform")
+        pose = head_pose if head_pose is not None else grid_pose_from_head(t_odom_sensor)
+        self.move_to(pose)  # step 4 (validates the pose before anything changes)
+        occupied, free, stats = self._measure(points, t_odom_sensor)  # steps 1-3
+        self._apply(occupied, free)  # step 5
+        return stats
+
+    def _measure(self, points: np.ndarray, t_odom_sensor: np.ndarray) -> tuple[np.ndarray, np.ndarray,
+                                                                                 ScanResult]:
+        """Steps 1-3: occupied and free masks over the storage (flat), max rule applied.
+
+        Works on coordinate-major (3, N) arrays: one contiguous row per axis is several times faster in
+        numpy than (N, 3) rows.
+        """
+        cfg = self._config
+        side, nz = self._side, cfg.size_cells[2]
+        n_cells = side * side * nz
+        n_in = len(points)
+        dtype = points.dtype if points.dtype in (np.float32, np.float64) else np.float64
+        sensor_points = np.ascontiguousarray(points.T, dtype=dtype)  # (3, N)
+        range_sq = sensor_points[0] ** 2 + sensor_points[1] ** 2 + sensor_points[2] ** 2
+        finite = np.isfinite(range_sq)  # a NaN/inf coordinate makes the range NaN/inf
+        if not finite.all():
+            sensor_points, range_sq = sensor_points[:, finite], range_sq[finite]
+        n_used = len(range_sq)
+        if n_used == 0:
+            empty = np.zeros(n_cells, dtype=bool)
+            return empty, empty.copy(), ScanResult(n_in, 0, 0, 0, 0, 0)
+        # Rays beyond max range are cut there (in the sensor frame, the ray origin) and only clear.
+        cut = range_sq > cfg.max_range_m ** 2
+        n_cut = int(np.count_nonzero(cut))
+        if n_cut:
+            with np.errstate(divide="ignore"):
+                factor = np.where(cut, cfg.max_range_m / np.sqrt(range_sq), 1.0).astype(dtype)
+            sensor_points = sensor_points * factor
+        # Step 1: sensor frame -> storage lattice coordinates (x, y, z), one affine map.
+        offset = np.array([-self._origin_cell[0] + 0.5, -self._origin_cell[1] + 0.5,
+                           -cfg.z_min_m / cfg.resolution_z_m])
+        affine = (self._lattice_scale[:, None] * t_odom_sensor[:3, :3]).astype(dtype)
+        sensor = self._lattice_scale * t_odom_sensor[:3, 3] + offset
+        lattice = affine @ sensor_points
+        lattice += sensor.astype(dtype)[:, None]
+        # Endpoints discretized on a local lattice around the sensor that holds every endpoint (all are
+        # within max range of it): key -> cell. Its dense masks replace sorting (np.unique).
+        reach = np.ceil(cfg.max_range_m * self._lattice_scale).astype(np.int64) + 1
+        width = 2 * reach + 1
+        low = np.floor(sensor).astype(np.int64) - reach  # lattice cell of key 0
+        key = np.floor(lattice[1]).astype(np.int32) * int(width[0] * width[2])
+        key += np.floor(lattice[0]).astype(np.int32) * int(width[2])
+        key += np.floor(lattice[2]).astype(np.int32)
+        key -= int((low[1] * width[0] + low[0]) * width[2] + low[2])
+        n_keys = int(np.prod(width))
+        ends = np.zeros(n_keys, dtype=bool)
+        ends[key] = True
+        if n_cut:
+            hits = np.zeros(n_keys, dtype=bool)
+            hits[key[~cut]] = True
+        else:
+            hits = ends
+
+        def decode(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            return ((keys // width[2]) % width[0] + low[0], keys // (width[2] * width[0]) + low[1],
+                    keys % width[2] + low[2])
+
+        # Occupied set (step 2, P_occupied): cells of in-range endpoints inside the grid. Floor points and
+        # points above the grid fall outside it: their rays only clear.
+        hx, hy, hz = decode(np.flatnonzero(hits))
+        inside = (hx.view(np.uint64) < side) & (hy.view(np.uint64) < side) & (hz.view(np.uint64) < nz)
+        occupied = np.zeros(n_cells, dtype=bool)
+        occupied[((hy * side + hx) * nz + hz)[inside]] = True
+        # One ray per unique end cell, to its centre.
+        end_key = np.flatnonzero(ends)
+        end_centres = np.stack(decode(end_key)) + 0.5
+        # Step 2 (free): exact DDA of every ray, into a scratch volume that holds the storage and every
+        # ray (so no per-cell bounds test), then cropped to the storage.
+        scratch_low = np.minimum(low, 0)
+        scratch_dims = np.maximum(low + width, self._dims) - scratch_low
+        strides = np.array([scratch_dims[2], scratch_dims[0] * scratch_dims[2], 1])
+        scratch = np.zeros(int(np.prod(scratch_dims)), dtype=bool)
+        scratch[traverse_flat(sensor, end_centres, scratch_low, strides)] = True
+        o = -scratch_low
+        free = np.ascontiguousarray(
+            scratch.reshape(scratch_dims[1], scratch_dims[0], scratch_dims[2])[
+                o[1]:o[1] + side, o[0]:o[0] + side, o[2]:o[2] + nz]
+        ).reshape(-1)
+        # Only the egocentric grid is the map.
+        footprint = np.repeat(self._footprint.reshape(-1), nz)
+        occupied &= footprint
+        # Step 3: the max rule -- occupied wins over free, each cell updated once.
+        free &= footprint & ~occupied
+        stats = ScanResult(n_in, n_used, n_cut, len(end_key), int(np.count_nonzero(occupied)),
+                           int(np.count_nonzero(free)))
+        return occupied, free, stats
+
+    def _apply(self, occupied: np.ndarray, free: np.ndarray) -> None:
+        """Step 5: eq. 2 on the flagged cells, clamped."""
+        cfg = self._config
+        flat = self._logodds.reshape(-1)
+        flat[occupied] += logodds(cfg.p_occupied) - self._prior_logodds
+        flat[free] += logodds(cfg.p_free) - self._prior_logodds
+        touched = occupied | free
+        np.clip(flat, -cfg.logodds_limit, cfg.logodds_limit, out=flat)
+        self._observed.reshape(-1)[touched] = True
+
+    # ------------------------------------------------------------------ views
+    def views(self) -> GridViews:
+        """The egocentric grid at the current pose (nearest storage cell per egocentric cell)."""
+        nx, ny, nz = self._config.size_cells
+        columns = self._sample_xy.reshape(-1)
+        logodds_ego = self._logodds.reshape(-1, nz)[columns].reshape(ny, nx, nz)
+        observed = self._observed.reshape(-1, nz)[columns].reshape(ny, nx, nz)
+        probability = probability_of(logodds_ego)
+        entropy = binary_entropy_bits(probability)
+        return GridViews(
+            pose=self._pose,
+            logodds=logodds_ego,
+            probability=probability,
+            entropy_bits=entropy,
+            observed=observed,
+            top_probability=probability.max(axis=2),
+            column_entropy_bits=entropy.sum(axis=2),
+            column_observed=observed.any(axis=2),
+        )
+
+    def cell_centres(self) -> np.ndarray:
+        """(N_y, N_x, N_z, 3) cell centres [m] in gaze_grid (C-order = the voxel cloud's point order)."""
+        cfg = self._config
+        nx, ny, nz = cfg.size_cells
+        z = cfg.z_min_m + (np.arange(nz) + 0.5) * cfg.resolution_z_m
+        centres = np.empty((ny, nx, nz, 3))
+        centres[..., 0] = self._ego_x[:, :, None]
+        centres[..., 1] = self._ego_y[:, :, None]
+        centres[..., 2] = z[None, None, :]
+        return centres
+
+
+def _shifted(array: np.ndarray, shift_x: int, shift_y: int, fill) -> np.ndarray:
+    """``out[jy, jx] = array[jy + shift_y, jx + shift_x]``; cells shifted in take ``fill``."""
+    side_y, side_x = array.shape[:2]
+    out = np.full_like(array, fill)
+    if abs(shift_x) >= side_x or abs(shift_y) >= side_y:
+        return out
+    src_y = slice(max(shift_y, 0), side_y + min(shift_y, 0))
+    dst_y = slice(max(-shift_y, 0), side_y + min(-shift_y, 0))
+    src_x = slice(max(shift_x, 0), side_x + min(shift_x, 0))
+    dst_x = slice(max(-shift_x, 0), side_x + min(-shift_x, 0))
+    out[dst_y, dst_x] = array[src_y, src_x]
+    return out

@@ -1,0 +1,222 @@
+"""Node tests of occupancy_node: real TransformStamped and PointCloud2 in, grids, voxels and transforms out.
+
+The issue's scene: robot at the odom origin, head yaw 0, left camera 1.25 m high looking along +x, one
+cloud of a dense wall at x = 2 m (y in [-1, 1], z in [0.06, 1.54]) in the camera's optical frame.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import yaml
+from geometry_msgs.msg import TransformStamped
+from nav_msgs.msg import OccupancyGrid
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import Header
+from test_occupancy_core import camera_pose, to_sensor, wall_points_odom
+
+from gaze_nav.conversions.occupancy_grid import grid_to_array
+from gaze_nav.conversions.pointcloud import make_xyz_cloud, read_fields
+from gaze_nav.conversions.time import ns_to_stamp
+from gaze_nav.conversions.transforms import matrix_to_transform, transform_to_matrix
+from gaze_nav.core.occupancy import OccupancyConfig
+from gaze_nav.geometry import invert, make_transform
+from gaze_nav.nodes.occupancy_node import CONFIG_PARAMETERS, PARAMETERS, OccupancyNode
+from gaze_nav.ros.qos import LATCHED_QOS, SENSOR_QOS, TRANSFORM_QOS
+
+CAMERA = "camera_left_optical_frame"
+STAMP_NS = 2_000_000_000
+PERIOD_NS = 100_000_000
+RES = 0.15
+
+
+def column(x_m: float, y_m: float = 0.0) -> tuple[int, int]:
+    """(iy, ix) of the 61 x 61 grid's column containing gaze_grid point (x, y)."""
+    return int(round(y_m / RES + 30)), int(round(x_m / RES + 30))
+
+
+class Harness:
+    """The node, publishers of its inputs and collectors of its outputs."""
+
+    def __init__(self, ros: Any, **overrides: Any) -> None:
+        self.ros = ros
+        self.node: OccupancyNode = ros.node(OccupancyNode, parameter_overrides=overrides or None,
+                                            diagnostics_period_s=0.2)
+        self.transforms = ros.publisher("/kobian_bridge/transforms", TransformStamped, TRANSFORM_QOS)
+        self.clouds = ros.publisher("/stereo/points", PointCloud2, SENSOR_QOS)
+        self.grids: list[OccupancyGrid] = ros.collect("/occupancy/grid", OccupancyGrid, LATCHED_QOS)
+        self.entropies: list[OccupancyGrid] = ros.collect("/occupancy/entropy", OccupancyGrid, LATCHED_QOS)
+        self.voxels: list[PointCloud2] = ros.collect("/occupancy/voxels", PointCloud2, LATCHED_QOS)
+        self.grid_frames: list[TransformStamped] = ros.collect("/occupancy_node/transforms",
+                                                               TransformStamped, LATCHED_QOS)
+        assert ros.spin_until(lambda: self.transforms.get_subscription_count() >= 1
+                              and self.clouds.get_subscription_count() >= 1
+                              and self.node.grid_pub.get_subscription_count() >= 1
+                              and self.node.transform_pub.get_subscription_count() >= 1)
+
+    def send_pose(self, stamp_ns: int, t_odom_camera: np.ndarray) -> None:
+        """odom → base_footprint (identity) and base_footprint → the camera at ``stamp_ns``; waits for both."""
+        before = self.node.listener.received
+        stamp = ns_to_stamp(stamp_ns)
+        self.transforms.publish(matrix_to_transform(np.eye(4), "odom", "base_footprint", stamp))
+        self.transforms.publish(matrix_to_transform(t_odom_camera, "base_footprint", CAMERA, stamp))
+        assert self.ros.spin_until(lambda: self.node.listener.received >= before + 2)
+
+    def send_cloud(self, stamp_ns: int, cloud: PointCloud2) -> None:
+        """Publish ``cloud`` and wait until the node has handled it (integrated or dropped)."""
+        def handled() -> int:
+            snapshot = self.node.health.snapshot()
+            return snapshot["clouds_integrated"] + snapshot["clouds_dropped"]
+
+        before = handled()
+        cloud.header.stamp = ns_to_stamp(stamp_ns)
+        self.clouds.publish(cloud)
+        assert self.ros.spin_until(lambda: handled() > before)
+
+    def scan(self, stamp_ns: int, points_odom: np.ndarray, t_odom_camera: np.ndarray) -> OccupancyGrid:
+        """Pose + cloud at ``stamp_ns``; returns the grid published for it."""
+        count = len(self.grids)
+        self.send_pose(stamp_ns, t_odom_camera)
+        cloud = make_xyz_cloud(Header(frame_id=CAMERA), to_sensor(t_odom_camera, points_odom))
+        self.send_cloud(stamp_ns, cloud)
+        assert self.ros.spin_until(lambda: len(self.grids) > count and len(self.voxels) > count
+                                   and len(self.grid_frames) > count and len(self.entropies) > count)
+        return self.grids[-1]
+
+
+@pytest.fixture
+def harness(ros: Any) -> Harness:
+    return Harness(ros)
+
+
+def test_one_and_two_scans_of_the_wall(harness: Harness) -> None:
+    pose = camera_pose()
+    grid_msg = harness.scan(STAMP_NS, wall_points_odom(), pose)
+    values, info = grid_to_array(grid_msg)
+    assert grid_msg.header.frame_id == "gaze_grid"
+    assert grid_msg.header.stamp == ns_to_stamp(STAMP_NS)
+    assert (info.width, info.height, info.resolution_m) == (61, 61, pytest.approx(RES))
+    np.testing.assert_allclose(info.origin[:3, 3], [-30.5 * RES, -30.5 * RES, 0.0])
+    assert values[column(2.0)] == 70
+    assert values[column(1.7)] == 40
+    assert values[column(3.0)] == -1
+    entropy, _ = grid_to_array(harness.entropies[-1])
+    assert entropy[column(3.0)] == 100  # never observed: 5 bits of 5
+    h_free = -(0.4 * math.log2(0.4) + 0.6 * math.log2(0.6))
+    assert entropy[column(1.7)] == round(100 * h_free)  # 5 free cells: H / n_z = h(0.4)
+
+    grid_msg = harness.scan(STAMP_NS + PERIOD_NS, wall_points_odom(), pose)
+    values, _ = grid_to_array(grid_msg)
+    assert values[column(2.0)] in (84, 85)
+    assert values[column(1.7)] == 31
+    snapshot = harness.node.health.snapshot()
+    assert snapshot["clouds_integrated"] == 2 and snapshot["clouds_dropped"] == 0
+    assert snapshot["points_last"] == len(wall_points_odom())
+    assert "update_ms_median" in snapshot
+
+
+def test_voxels_and_the_grid_frame(harness: Harness) -> None:
+    pose = camera_pose(x=0.3, y=-0.2, yaw=math.radians(30.0))
+    harness.scan(STAMP_NS, wall_points_odom(), pose)
+    voxels = harness.voxels[-1]
+    assert voxels.header.frame_id == "gaze_grid" and voxels.header.stamp == ns_to_stamp(STAMP_NS)
+    assert (voxels.height, voxels.width) == (1, 61 * 61 * 5)
+    assert [f.name for f in voxels.fields] == ["x", "y", "z", "probability", "entropy"]
+    columns = read_fields(voxels, ["x", "y", "z", "probability", "entropy"])
+    index = (30 * 61 + 31) * 5 + 2  # iy = 30, ix = 31, iz = 2
+    assert (columns["x"][index], columns["y"][index]) == (pytest.approx(RES), pytest.approx(0.0))
+    assert columns["z"][index] == pytest.approx(0.05 + 2.5 * 0.30)
+    views = harness.node.grid.views()
+    np.testing.assert_allclose(columns["probability"], views.probability.reshape(-1), rtol=1e-6)
+    np.testing.assert_allclose(columns["entropy"], views.entropy_bits.reshape(-1), rtol=1e-5, atol=1e-6)
+    assert columns["probability"].max() == pytest.approx(0.7)
+    frame = harness.grid_frames[-1]
+    assert (frame.header.frame_id, frame.child_frame_id) == ("odom", "gaze_grid")
+    assert frame.header.stamp == ns_to_stamp(STAMP_NS)
+    expected = make_transform(np.array([[math.cos(math.radians(30)), -math.sin(math.radians(30)), 0.0],
+                                        [math.sin(math.radians(30)), math.cos(math.radians(30)), 0.0],
+                                        [0.0, 0.0, 1.0]]), (0.3, -0.2, 0.0))
+    np.testing.assert_allclose(transform_to_matrix(frame), expected, atol=1e-9)
+
+
+def test_bad_clouds_change_nothing_and_are_reported(harness: Harness) -> None:
+    pose = camera_pose()
+    harness.scan(STAMP_NS, wall_points_odom(), pose)
+    before = harness.node.grid.views().logodds.copy()
+    published = len(harness.grids)
+    good = make_xyz_cloud(Header(frame_id=CAMERA), to_sensor(pose, wall_points_odom()))
+
+    truncated = make_xyz_cloud(Header(frame_id=CAMERA), to_sensor(pose, wall_points_odom()))
+    truncated.data = bytes(truncated.data)[:-5]
+    harness.send_cloud(STAMP_NS, truncated)
+    no_frame = make_xyz_cloud(Header(frame_id=""), to_sensor(pose, wall_points_odom()))
+    harness.send_cloud(STAMP_NS, no_frame)
+    harness.send_cloud(STAMP_NS + 5_000_000_000, good)  # 5 s after the last pose: none
+    unknown = make_xyz_cloud(Header(frame_id="camera_unknown_frame"), to_sensor(pose, wall_points_odom()))
+    harness.send_cloud(STAMP_NS, unknown)
+
+    snapshot = harness.node.health.snapshot()
+    assert snapshot["clouds_dropped"] == 4 and snapshot["clouds_integrated"] == 1
+    assert snapshot["rejected.malformed_cloud"] == 1
+    assert snapshot["rejected.frame_id"] == 1
+    assert snapshot["rejected.no_pose"] == 2
+    harness.ros.spin_for(0.2)
+    assert len(harness.grids) == published  # nothing published for them
+    np.testing.assert_array_equal(harness.node.grid.views().logodds, before)
+    # Still working afterwards.
+    values, _ = grid_to_array(harness.scan(STAMP_NS + PERIOD_NS, wall_points_odom(), pose))
+    assert values[column(2.0)] in (84, 85)
+
+
+def test_pose_is_interpolated_at_the_cloud_stamp(harness: Harness) -> None:
+    """The camera turns from yaw -20 deg to +20 deg between two poses; the cloud lies between them."""
+    harness.send_pose(STAMP_NS, camera_pose(yaw=math.radians(-20.0)))
+    harness.send_pose(STAMP_NS + 2 * PERIOD_NS, camera_pose(yaw=math.radians(20.0)))
+    mid = camera_pose()  # what the camera saw at the middle stamp
+    cloud = make_xyz_cloud(Header(frame_id=CAMERA), to_sensor(mid, wall_points_odom()))
+    harness.send_cloud(STAMP_NS + PERIOD_NS, cloud)
+    assert harness.ros.spin_until(lambda: len(harness.grids) >= 1 and len(harness.grid_frames) >= 1)
+    values, _ = grid_to_array(harness.grids[-1])
+    assert harness.grid_frames[-1].transform.rotation.z == pytest.approx(0.0, abs=1e-9)  # yaw 0
+    assert values[column(2.0)] == 70 and values[column(1.7)] == 40
+
+
+def test_sensor_model_changes_at_run_time_and_geometry_is_read_only(harness: Harness) -> None:
+    from rclpy.parameter import Parameter
+
+    node = harness.node
+    assert node.set_parameters([Parameter("p_occupied", value=0.9)])[0].successful
+    assert not node.set_parameters([Parameter("p_free", value=0.6)])[0].successful
+    assert not node.set_parameters([Parameter("size_cells", value=[31, 31, 5])])[0].successful
+    grid_msg = harness.scan(STAMP_NS, wall_points_odom(), camera_pose())
+    values, _ = grid_to_array(grid_msg)
+    assert values[column(2.0)] == 90 and values[column(1.7)] == 40
+
+
+def test_parameters_match_the_config_and_the_yaml_defaults() -> None:
+    specs = {spec.name: spec.default for spec in PARAMETERS}
+    core = {f.name: f.default for f in fields(OccupancyConfig)}
+    for name in CONFIG_PARAMETERS:
+        expected = list(core[name]) if name == "size_cells" else core[name]
+        assert specs[name] == expected, name
+    root = yaml.safe_load((Path(__file__).resolve().parents[1] / "config" / "gaze_nav.yaml").read_text())
+    block = root["occupancy_node"]["ros__parameters"]
+    shared = root["/**"]["ros__parameters"]
+    for name, default in specs.items():
+        assert (block[name] if name in block else shared[name]) == default, name
+    assert set(block) <= set(specs)
+
+
+def test_grid_geometry_of_the_message_matches_the_contract(harness: Harness) -> None:
+    harness.scan(STAMP_NS, wall_points_odom(), camera_pose())
+    _, info = grid_to_array(harness.grids[-1])
+    xs, ys = info.cell_centres()
+    centres = harness.node.grid.cell_centres()
+    np.testing.assert_allclose(xs, centres[:, :, 0, 0], atol=1e-5)  # resolution is float32
+    np.testing.assert_allclose(ys, centres[:, :, 0, 1], atol=1e-5)
+    assert invert(info.origin)[0, 3] == pytest.approx(30.5 * RES)
