@@ -62,8 +62,9 @@ class TransformHistory:
     def add(self, parent: str, child: str, stamp_ns: int, transform: np.ndarray, static: bool = False) -> None:
         """Add the pose of ``child`` in ``parent`` at ``stamp_ns``.
 
-        Raises ``ValueError`` for empty or equal frame names, a non-finite transform, or a child that
-        already has another parent (a frame tree has one parent per frame).
+        Raises ``ValueError`` for empty or equal frame names, a non-finite transform, a child that
+        already has another parent (a frame tree has one parent per frame), or an edge that would close
+        a loop (``child`` is an ancestor of ``parent``), which would make every lookup through it fail.
         """
         if not parent or not child or parent == child:
             raise ValueError(f"invalid frame pair {parent!r} -> {child!r}")
@@ -73,6 +74,14 @@ class TransformHistory:
         known_parent = self._parent_of.get(child)
         if known_parent is not None and known_parent != parent:
             raise ValueError(f"frame {child!r} already has parent {known_parent!r}, not {parent!r}")
+        if known_parent is None:
+            try:
+                ancestors = self._chain_to_root(parent)
+            except UnknownFrameError as error:  # a tree deeper than a lookup follows
+                raise ValueError(str(error)) from None
+            if child in ancestors:
+                raise ValueError(f"{parent!r} -> {child!r} would close a loop in the frame tree: "
+                                 f"{child!r} is an ancestor of {parent!r}")
         edge = self._edges.setdefault((parent, child), _Edge())
         self._parent_of[child] = parent
         edge.static = static
