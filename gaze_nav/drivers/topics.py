@@ -1,0 +1,195 @@
+"""The real-robot driver of ``kobian_bridge``: KOBIAN over ROS topics.
+
+- Neck: sends ``trajectory_msgs/JointTrajectory`` (one point: the neck target, reached at the neck's
+  maximum speed) on ``TopicsDriverTopics.neck_command_topic``.
+- State: reads ``sensor_msgs/JointState`` (the neck joints, picked by name) and ``nav_msgs/Odometry``
+  (the base pose in odom, kept planar: x, y, yaw) from the robot.
+- Walking: hands the timed path to the robot's walking controller as ``nav_msgs/Path`` in odom (pose i
+  stamped with its planned time) on ``TopicsDriverTopics.walk_path_topic``.
+- Time is the robot's: the newest stamp of its joint-state/odometry messages. The cameras come from
+  the robot's own camera driver, so :meth:`TopicsDriver.render` returns None.
+
+Robot messages are read best effort (so both reliable and best-effort robot publishers match); bad
+ones (NaN, missing neck joints) are rejected through the node's ``reject`` callback, the state kept.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from builtin_interfaces.msg import Duration
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry, Path
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from gaze_nav.conversions.time import ns_to_stamp, stamp_to_ns
+from gaze_nav.core.kobian import camera_poses
+from gaze_nav.drivers.base import DriverSettings, RejectFn
+from gaze_nav.geometry import matrix_to_quat, planar_transform, quat_to_matrix, rot_z, yaw_of
+from gaze_nav.ros.qos import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS
+
+__all__ = ["TopicsDriver", "create", "neck_trajectory"]
+
+
+def neck_trajectory(
+    joint_names: Sequence[str],
+    current_rad: Sequence[float],
+    target_rad: Sequence[float],
+    max_speed_rad_s: float,
+    stamp_ns: int = 0,
+) -> JointTrajectory:
+    """A one-point neck trajectory to ``target_rad``, timed so no joint exceeds ``max_speed_rad_s``.
+
+    ``time_from_start`` = the largest joint distance / the speed limit. ``stamp_ns`` = 0 means
+    "start now" (the trajectory-controller convention).
+    """
+    distance = max(abs(float(t) - float(c)) for t, c in zip(target_rad, current_rad, strict=True))
+    duration_ns = int(math.ceil(1e9 * distance / max_speed_rad_s)) if max_speed_rad_s > 0 else 0
+    msg = JointTrajectory()
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.joint_names = list(joint_names)
+    point = JointTrajectoryPoint()
+    point.positions = [float(value) for value in target_rad]
+    point.velocities = [0.0] * len(point.positions)
+    point.time_from_start = Duration(sec=duration_ns // 1_000_000_000, nanosec=duration_ns % 1_000_000_000)
+    msg.points = [point]
+    return msg
+
+
+class TopicsDriver:
+    """:class:`~gaze_nav.drivers.base.KobianDriver` for a real KOBIAN reached over ROS topics."""
+
+    simulated = False
+
+    def __init__(self, node: Node, settings: DriverSettings, reject: RejectFn | None = None) -> None:
+        """Create the publishers and subscriptions on ``node`` (the bridge)."""
+        self._node = node
+        self._settings = settings
+        self._reject = reject or (lambda key, message: node.get_logger().warn(message))
+        topics = settings.topics
+        self._neck_pub = node.create_publisher(JointTrajectory, topics.neck_command_topic, RELIABLE_QOS)
+        self._path_pub = node.create_publisher(Path, topics.walk_path_topic, LATCHED_QOS)
+        self._subs = [
+            node.create_subscription(JointState, topics.joint_states_topic, self._on_joint_state, SENSOR_QOS),
+            node.create_subscription(Odometry, topics.odom_topic, self._on_odometry, SENSOR_QOS),
+        ]
+        self._neck: tuple[float, float] | None = None
+        self._base: np.ndarray | None = None
+        self._stamp_ns = 0
+
+    # -- robot → driver ------------------------------------------------------------------------------
+    def _on_joint_state(self, msg: JointState) -> None:
+        names = list(msg.name)
+        missing = [name for name in self._settings.joint_names if name not in names]
+        if missing:
+            self._reject("joint_state_missing_joint", f"robot JointState lacks the neck joints {missing}")
+            return
+        try:
+            angles = tuple(float(msg.position[names.index(name)]) for name in self._settings.joint_names)
+        except IndexError:
+            self._reject("joint_state_malformed", "robot JointState has fewer positions than names")
+            return
+        if not all(math.isfinite(a) for a in angles):
+            self._reject("joint_state_nan", f"robot JointState neck positions are not finite: {angles}")
+            return
+        self._neck = (angles[0], angles[1])
+        self._stamp_ns = max(self._stamp_ns, stamp_to_ns(msg.header.stamp))
+
+    def _on_odometry(self, msg: Odometry) -> None:
+        p = msg.pose.pose.position
+        q = msg.pose.pose.orientation
+        values = (p.x, p.y, q.x, q.y, q.z, q.w)
+        if (
+            not all(math.isfinite(v) for v in values)
+            or (q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w) < 1e-12
+        ):
+            self._reject("odometry_invalid", "robot Odometry pose is not finite or has a zero quaternion")
+            return
+        yaw = yaw_of(quat_to_matrix(q.x, q.y, q.z, q.w))
+        self._base = planar_transform(p.x, p.y, yaw)
+        self._stamp_ns = max(self._stamp_ns, stamp_to_ns(msg.header.stamp))
+
+    # -- KobianDriver --------------------------------------------------------------------------------
+    def ready(self) -> bool:
+        """True once both a neck JointState and an Odometry have been received."""
+        return self._neck is not None and self._base is not None
+
+    def time_ns(self) -> int:
+        """The newest robot message stamp [ns] (the node clock before any stamped message)."""
+        return self._stamp_ns or self._node.get_clock().now().nanoseconds
+
+    def set_neck_target(self, yaw_rad: float, pitch_rad: float) -> None:
+        """Send the neck trajectory to the robot (reached at the neck speed limit)."""
+        current = self._neck if self._neck is not None else (yaw_rad, pitch_rad)
+        self._neck_pub.publish(
+            neck_trajectory(
+                self._settings.joint_names,
+                current,
+                (yaw_rad, pitch_rad),
+                self._settings.geometry.max_speed_rad_s,
+            )
+        )
+
+    def neck_angles(self) -> tuple[float, float]:
+        """The last neck angles the robot reported [rad] ((0, 0) before the first JointState)."""
+        return self._neck if self._neck is not None else (0.0, 0.0)
+
+    def T_odom_base(self) -> np.ndarray:  # noqa: N802 - transform naming convention
+        """The last base pose the robot reported (identity before the first Odometry)."""
+        return self._base.copy() if self._base is not None else np.eye(4)
+
+    def camera_poses_base(self) -> tuple[np.ndarray, np.ndarray]:
+        """The optical frames in ``base_footprint`` from the reported neck angles and the head geometry."""
+        yaw, pitch = self.neck_angles()
+        return camera_poses(self._settings.geometry, yaw, pitch)
+
+    def follow_path(self, times_s: np.ndarray, poses: np.ndarray, start_time_ns: int) -> None:
+        """Publish the timed path to the robot's walking controller (``nav_msgs/Path`` in odom)."""
+        msg = Path()
+        msg.header.frame_id = "odom"
+        msg.header.stamp = ns_to_stamp(int(start_time_ns))
+        for t_s, (x, y, yaw) in zip(np.asarray(times_s, float), np.asarray(poses, float), strict=True):
+            pose = PoseStamped()
+            pose.header.frame_id = "odom"
+            pose.header.stamp = ns_to_stamp(int(start_time_ns) + int(round(t_s * 1e9)))
+            pose.pose.position.x, pose.pose.position.y = float(x), float(y)
+            qx, qy, qz, qw = matrix_to_quat(rot_z(float(yaw)))
+            pose.pose.orientation.x, pose.pose.orientation.y = float(qx), float(qy)
+            pose.pose.orientation.z, pose.pose.orientation.w = float(qz), float(qw)
+            msg.poses.append(pose)
+        self._path_pub.publish(msg)
+
+    def step(self, dt_s: float) -> None:
+        """No-op: a real robot's time runs by itself."""
+
+    def camera_models(self) -> None:
+        """None: the robot's own camera driver publishes images and camera infos."""
+        return None
+
+    def render(self) -> None:
+        """None: the robot's own camera driver publishes images."""
+        return None
+
+    def diagnostics(self) -> dict[str, Any]:
+        """Whether the robot's state has been received, and its newest stamp [s]."""
+        return {"robot_state_received": self.ready(), "robot_stamp_s": self._stamp_ns * 1e-9}
+
+    def close(self) -> None:
+        """Destroy the driver's publishers and subscriptions."""
+        for sub in self._subs:
+            self._node.destroy_subscription(sub)
+        self._node.destroy_publisher(self._neck_pub)
+        self._node.destroy_publisher(self._path_pub)
+        self._subs = []
+
+
+def create(node: Node, settings: DriverSettings, reject: RejectFn | None = None) -> TopicsDriver:
+    """Factory registered as ``topics`` in :data:`gaze_nav.drivers.base.DRIVERS`."""
+    if node is None:
+        raise ValueError("the topics driver needs the bridge node to create its topics")
+    return TopicsDriver(node, settings, reject)

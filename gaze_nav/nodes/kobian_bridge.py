@@ -1,0 +1,733 @@
+"""``kobian_bridge``: the robot side of the loop (neck gaze IK, joint states, odometry, transforms).
+
+The node talks to a driver (:class:`~gaze_nav.drivers.base.KobianDriver`) chosen by the parameter
+``driver`` (``mock``: the simulated KOBIAN in a scenario room, rendering the stereo cameras;
+``topics``: a real robot over ROS topics), or passed in through the constructor.
+
+Publishes (all stamped with the driver's time: the simulated camera time, or the robot's stamps):
+
+- ``/joint_states`` (``sensor_msgs/JointState``: the neck joints ``joint_names``),
+- ``/odom`` (``nav_msgs/Odometry``: odom → base_footprint, twist in the base frame),
+- ``/kobian_bridge/transforms`` (``geometry_msgs/TransformStamped``: odom → base_footprint,
+  base_footprint → left/right optical frames) whenever the pose changed, and before every image set,
+- ``/kobian_bridge/neck_command`` (``trajectory_msgs/JointTrajectory``: what was sent to the neck),
+- with the mock: ``/stereo/{left,right}/image_rect`` (mono8) and ``/stereo/{left,right}/camera_info``
+  at ``camera_rate_hz``, the four with one stamp, after the transforms of that stamp,
+- in lockstep mode: ``/clock`` (``rosgraph_msgs/Clock``) at every :meth:`KobianBridge.step`,
+- ``/diagnostics``.
+
+Subscribes ``/gaze/target`` (``geometry_msgs/PointStamped`` in odom, base_footprint or a camera
+frame): the neck yaw/pitch that put the point on the left camera's optical axis
+(:func:`gaze_nav.core.kobian.gaze_angles`), clamped to the joint limits (throttled warning), reached at
+the neck speed limit; the target is kept in odom and re-tracked as the base walks (neck only, as in
+the paper). With ``walk: true`` it also subscribes ``/planner/path`` and hands the timed poses to the
+driver.
+
+Time: in normal mode a wall timer at ``camera_rate_hz`` advances a simulated driver by
+``1 / camera_rate_hz`` per tick and publishes; a late tick is not made up for (rcl timers skip missed
+periods), so when rendering cannot keep up, simulated time runs slower than wall time and the skipped
+periods are counted (``ticks_skipped``). In ``lockstep`` mode nothing is timer driven: the caller
+(the experiment runner) calls :meth:`KobianBridge.step` and time advances only then. With a real
+robot the timer publishes whenever the robot's state is newer.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import threading
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from geometry_msgs.msg import PointStamped, TransformStamped
+from nav_msgs.msg import Odometry, Path
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import CameraInfo, Image, JointState
+from std_msgs.msg import Header
+from trajectory_msgs.msg import JointTrajectory
+
+from gaze_nav.conversions.camera_info import model_to_camera_info
+from gaze_nav.conversions.image import array_to_image
+from gaze_nav.conversions.time import ns_to_stamp, stamp_to_ns
+from gaze_nav.conversions.transforms import matrix_to_pose, matrix_to_transform
+from gaze_nav.core.kobian import HeadGeometry, clamp_angles, gaze_angles
+from gaze_nav.drivers.base import DRIVERS, DriverSettings, KobianDriver, TopicsDriverTopics, make_driver
+from gaze_nav.drivers.topics import neck_trajectory
+from gaze_nav.geometry import invert, quat_to_matrix, transform_points, yaw_of
+from gaze_nav.ros.diagnostics import Health
+from gaze_nav.ros.params import ParamSpec, declare_parameters
+from gaze_nav.ros.qos import DEFAULT_QOS, LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, TRANSFORM_QOS
+from gaze_nav.ros.runner import run_node
+from gaze_nav.transform_history import TransformHistory, TransformLookupError
+
+__all__ = ["BridgeConfig", "KobianBridge", "PARAMETERS", "main"]
+
+#: A new neck command is sent only when it differs from the last one by more than this [rad]
+#: (0.05°, about a fifth of a pixel at the mock's 277 px focal length).
+COMMAND_EPSILON_RAD = math.radians(0.05)
+#: A camera frame counts as due this fraction of a frame period early (steps that do not add up exactly
+#: to the period still render on time; the lockstep experiment runner relies on it).
+FRAME_EARLY_FRACTION = 0.1
+#: The bridge's own output topics; the topics driver's robot topics must differ from them.
+OUTPUT_TOPICS = ("/joint_states", "/odom", "/kobian_bridge/neck_command", "/kobian_bridge/transforms")
+
+
+def _limits_validator(value: Any) -> str | None:
+    """``[low, high]`` with low < high."""
+    if len(value) != 2:
+        return f"expected [low, high], got {len(value)} numbers"
+    if not value[0] < value[1]:
+        return f"low limit {value[0]} must be below the high limit {value[1]}"
+    return None
+
+
+def _joint_names_validator(value: Any) -> str | None:
+    """Two distinct, non-empty joint names (yaw, pitch)."""
+    names = list(value)
+    if len(names) != 2 or not all(isinstance(n, str) and n.strip() for n in names) or names[0] == names[1]:
+        return f"joint_names: expected two distinct non-empty names [yaw, pitch], got {names}"
+    return None
+
+
+def _name_validator(what: str):
+    """A validator for a non-empty name without spaces (topic or frame)."""
+
+    def validate(value: Any) -> str | None:
+        if not isinstance(value, str) or not value or any(c.isspace() for c in value):
+            return f"{what}: expected a non-empty name without spaces, got {value!r}"
+        return None
+
+    return validate
+
+
+def _scenario_validator(value: Any) -> str | None:
+    """Empty (the installed paper.yaml) or the path of an existing file."""
+    if value and not os.path.isfile(value):
+        return f"scenario: no such file {value!r}"
+    return None
+
+
+_DEFAULT_GEOMETRY = HeadGeometry()
+_DEFAULT_TOPICS = TopicsDriverTopics()
+
+#: The node's parameters (name, default, description, range); the YAML block mirrors the defaults.
+PARAMETERS: tuple[ParamSpec, ...] = (
+    ParamSpec(
+        "driver",
+        "mock",
+        "Robot driver: mock (simulated KOBIAN, cameras, room) or topics (real robot).",
+        choices=tuple(DRIVERS),
+        read_only=True,
+    ),
+    ParamSpec(
+        "scenario",
+        "",
+        "Scenario room file of the mock driver; empty: the installed paper.yaml.",
+        read_only=True,
+        validate=_scenario_validator,
+    ),
+    ParamSpec(
+        "walk", False, "Subscribe /planner/path and walk along it at the path's timing.", read_only=True
+    ),
+    ParamSpec(
+        "camera_rate_hz",
+        30.0,
+        "Mock: stereo frame rate (and the timer rate that advances simulated "
+        "time); topics: state publishing rate [Hz]. Paper cameras: 30 Hz.",
+        minimum=0.1,
+        maximum=120.0,
+        read_only=True,
+    ),
+    ParamSpec(
+        "lockstep",
+        False,
+        "Time advances only when the experiment runner calls step(dt) (publishes "
+        "/clock); no timer-driven stepping. Mock driver only.",
+        read_only=True,
+    ),
+    ParamSpec(
+        "noise_seed", 0, "Seed of the mock's image noise.", minimum=0, maximum=2**31 - 1, read_only=True
+    ),
+    ParamSpec(
+        "neck_yaw_limits_deg",
+        [round(math.degrees(v), 6) for v in _DEFAULT_GEOMETRY.yaw_limits_rad],
+        "Neck yaw joint limits [low, high] [deg] (positive = left).",
+        minimum=-180.0,
+        maximum=180.0,
+        read_only=True,
+        validate=_limits_validator,
+    ),
+    ParamSpec(
+        "neck_pitch_limits_deg",
+        [round(math.degrees(v), 6) for v in _DEFAULT_GEOMETRY.pitch_limits_rad],
+        "Neck pitch joint limits [low, high] [deg] (positive = looking down).",
+        minimum=-90.0,
+        maximum=90.0,
+        read_only=True,
+        validate=_limits_validator,
+    ),
+    ParamSpec(
+        "neck_max_speed_dps",
+        round(math.degrees(_DEFAULT_GEOMETRY.max_speed_rad_s), 6),
+        "Maximum speed of each neck joint [deg/s].",
+        minimum=1.0,
+        maximum=720.0,
+        read_only=True,
+    ),
+    ParamSpec(
+        "neck_x_m",
+        _DEFAULT_GEOMETRY.neck_x_m,
+        "Neck axes' intersection ahead of the base origin [m].",
+        minimum=-0.5,
+        maximum=0.5,
+        read_only=True,
+    ),
+    ParamSpec(
+        "neck_height_m",
+        _DEFAULT_GEOMETRY.neck_height_m,
+        "Neck axes' intersection above the floor [m].",
+        minimum=0.2,
+        maximum=3.0,
+        read_only=True,
+    ),
+    ParamSpec(
+        "camera_forward_m",
+        _DEFAULT_GEOMETRY.camera_forward_m,
+        "Cameras ahead of the neck centre along the head's x axis [m].",
+        minimum=0.0,
+        maximum=0.5,
+        read_only=True,
+    ),
+    ParamSpec(
+        "camera_up_m",
+        _DEFAULT_GEOMETRY.camera_up_m,
+        "Cameras above the neck centre [m].",
+        minimum=-0.5,
+        maximum=0.5,
+        read_only=True,
+    ),
+    ParamSpec(
+        "baseline_m",
+        _DEFAULT_GEOMETRY.baseline_m,
+        "Stereo baseline [m] (human-like: 0.065).",
+        minimum=0.01,
+        maximum=0.5,
+        read_only=True,
+    ),
+    ParamSpec(
+        "joint_names",
+        ["neck_yaw", "neck_pitch"],
+        "Names of the neck [yaw, pitch] joints.",
+        read_only=True,
+        validate=_joint_names_validator,
+    ),
+    ParamSpec(
+        "odom_frame",
+        "odom",
+        "World-fixed odometry frame.",
+        read_only=True,
+        validate=_name_validator("odom_frame"),
+    ),
+    ParamSpec(
+        "base_frame",
+        "base_footprint",
+        "Robot base frame on the floor.",
+        read_only=True,
+        validate=_name_validator("base_frame"),
+    ),
+    ParamSpec(
+        "head_frame",
+        "camera_left_optical_frame",
+        "Left camera optical frame (the gaze camera).",
+        read_only=True,
+        validate=_name_validator("head_frame"),
+    ),
+    ParamSpec(
+        "right_camera_frame",
+        "camera_right_optical_frame",
+        "Right camera optical frame.",
+        read_only=True,
+        validate=_name_validator("right_camera_frame"),
+    ),
+    ParamSpec(
+        "neck_command_topic",
+        _DEFAULT_TOPICS.neck_command_topic,
+        "Topics driver: where the neck JointTrajectory goes.",
+        read_only=True,
+        validate=_name_validator("neck_command_topic"),
+    ),
+    ParamSpec(
+        "robot_joint_states_topic",
+        _DEFAULT_TOPICS.joint_states_topic,
+        "Topics driver: the robot's JointState topic.",
+        read_only=True,
+        validate=_name_validator("robot_joint_states_topic"),
+    ),
+    ParamSpec(
+        "robot_odom_topic",
+        _DEFAULT_TOPICS.odom_topic,
+        "Topics driver: the robot's Odometry topic.",
+        read_only=True,
+        validate=_name_validator("robot_odom_topic"),
+    ),
+    ParamSpec(
+        "walk_path_topic",
+        _DEFAULT_TOPICS.walk_path_topic,
+        "Topics driver: where the timed path to walk goes (nav_msgs/Path).",
+        read_only=True,
+        validate=_name_validator("walk_path_topic"),
+    ),
+)
+
+_ROBOT_TOPIC_PARAMS = (
+    "neck_command_topic",
+    "robot_joint_states_topic",
+    "robot_odom_topic",
+    "walk_path_topic",
+)
+
+
+def _check_all(values: dict[str, Any]) -> str | None:
+    """Combination rules: robot topics differ from each other and from the bridge's own outputs."""
+    topics = [values[name] for name in _ROBOT_TOPIC_PARAMS]
+    if len(set(topics)) != len(topics):
+        return f"the topics driver's topics must be distinct, got {topics}"
+    for name in _ROBOT_TOPIC_PARAMS:
+        if values[name] in OUTPUT_TOPICS:
+            return f"{name}: {values[name]!r} is one of the bridge's own output topics"
+    if values["lockstep"] and values["driver"] != "mock":
+        return "lockstep: only a simulated driver (mock) can be stepped"
+    return None
+
+
+@dataclass(frozen=True)
+class BridgeConfig:
+    """The node's configuration, built once from its parameters."""
+
+    driver: str
+    scenario: str
+    walk: bool
+    camera_rate_hz: float
+    lockstep: bool
+    noise_seed: int
+    geometry: HeadGeometry
+    joint_names: tuple[str, str]
+    odom_frame: str
+    base_frame: str
+    left_frame: str
+    right_frame: str
+    topics: TopicsDriverTopics
+
+    @classmethod
+    def from_parameters(cls, values: Any) -> BridgeConfig:
+        """Build from the parameter store (degrees → radians)."""
+        geometry = HeadGeometry(
+            neck_x_m=float(values["neck_x_m"]),
+            neck_height_m=float(values["neck_height_m"]),
+            camera_forward_m=float(values["camera_forward_m"]),
+            camera_up_m=float(values["camera_up_m"]),
+            baseline_m=float(values["baseline_m"]),
+            yaw_limits_rad=tuple(math.radians(v) for v in values["neck_yaw_limits_deg"]),
+            pitch_limits_rad=tuple(math.radians(v) for v in values["neck_pitch_limits_deg"]),
+            max_speed_rad_s=math.radians(values["neck_max_speed_dps"]),
+        )
+        names = tuple(values["joint_names"])
+        return cls(
+            driver=values["driver"],
+            scenario=values["scenario"],
+            walk=bool(values["walk"]),
+            camera_rate_hz=float(values["camera_rate_hz"]),
+            lockstep=bool(values["lockstep"]),
+            noise_seed=int(values["noise_seed"]),
+            geometry=geometry,
+            joint_names=(names[0], names[1]),
+            odom_frame=values["odom_frame"],
+            base_frame=values["base_frame"],
+            left_frame=values["head_frame"],
+            right_frame=values["right_camera_frame"],
+            topics=TopicsDriverTopics(
+                neck_command_topic=values["neck_command_topic"],
+                joint_states_topic=values["robot_joint_states_topic"],
+                odom_topic=values["robot_odom_topic"],
+                walk_path_topic=values["walk_path_topic"],
+            ),
+        )
+
+    @property
+    def frame_period_ns(self) -> int:
+        """Camera frame period [ns]."""
+        return int(round(1e9 / self.camera_rate_hz))
+
+    def driver_settings(self) -> DriverSettings:
+        """What the driver factory needs."""
+        return DriverSettings(
+            geometry=self.geometry,
+            joint_names=self.joint_names,
+            scenario_path=self.scenario,
+            seed=self.noise_seed,
+            camera_frames=(self.left_frame, self.right_frame),
+            topics=self.topics,
+        )
+
+
+class KobianBridge(Node):
+    """The robot bridge node (see the module docstring).
+
+    Args:
+        driver: the robot driver; None builds the one named by the ``driver`` parameter.
+        **kwargs: forwarded to ``rclpy.node.Node`` (``context=``, ``parameter_overrides=``, ...).
+    """
+
+    def __init__(self, driver: KobianDriver | None = None, **kwargs: Any) -> None:
+        kwargs.setdefault("node_name", "kobian_bridge")
+        super().__init__(**kwargs)
+        self.params = declare_parameters(self, PARAMETERS, _check_all)
+        self.config = BridgeConfig.from_parameters(self.params)
+        self.health = Health(self, "bridge")
+        self._lock = threading.RLock()
+        self.driver: KobianDriver = (
+            driver
+            if driver is not None
+            else make_driver(self.config.driver, self, self.config.driver_settings(), self.health.reject)
+        )
+        if self.config.lockstep and not self.driver.simulated:
+            raise ValueError("lockstep: the driver is not simulated, it cannot be stepped")
+        #: Poses this node published, for resolving gaze targets given in base or camera frames.
+        self.history = TransformHistory()
+        self._gaze_target_odom: np.ndarray | None = None
+        self._command: tuple[float, float] | None = None
+        self._last_published: dict[str, Any] = {}
+        self._next_frame_ns: int | None = None
+        self._expected_tick_s: float | None = None
+
+        self._joint_pub = self.create_publisher(JointState, "/joint_states", DEFAULT_QOS)
+        self._odom_pub = self.create_publisher(Odometry, "/odom", DEFAULT_QOS)
+        self._transform_pub = self.create_publisher(
+            TransformStamped, "/kobian_bridge/transforms", TRANSFORM_QOS
+        )
+        self._command_pub = self.create_publisher(JointTrajectory, "/kobian_bridge/neck_command", DEFAULT_QOS)
+        self._clock_pub = (
+            self.create_publisher(Clock, "/clock", DEFAULT_QOS) if self.config.lockstep else None
+        )
+        self._image_pubs: tuple[Any, ...] = ()
+        if self.driver.camera_models() is not None:
+            self._image_pubs = (
+                self.create_publisher(Image, "/stereo/left/image_rect", SENSOR_QOS),
+                self.create_publisher(Image, "/stereo/right/image_rect", SENSOR_QOS),
+                self.create_publisher(CameraInfo, "/stereo/left/camera_info", SENSOR_QOS),
+                self.create_publisher(CameraInfo, "/stereo/right/camera_info", SENSOR_QOS),
+            )
+        self.create_subscription(PointStamped, "/gaze/target", self._on_gaze_target, RELIABLE_QOS)
+        if self.config.walk:
+            self.create_subscription(Path, "/planner/path", self._on_path, LATCHED_QOS)
+        self._timer = None
+        if not self.config.lockstep:
+            self._timer = self.create_timer(
+                1.0 / self.config.camera_rate_hz,
+                self._on_timer,
+                callback_group=MutuallyExclusiveCallbackGroup(),
+            )
+        self.get_logger().info(
+            f"driver {self.config.driver!r}{' (given)' if driver is not None else ''}, "
+            f"{'lockstep' if self.config.lockstep else f'{self.config.camera_rate_hz:g} Hz'}, "
+            f"walk {'on' if self.config.walk else 'off'}"
+        )
+
+    # ------------------------------------------------------------------------------------ time
+    def step(self, dt_s: float) -> int:
+        """Advance the simulated driver by ``dt_s`` [s] and publish what is due; returns the new stamp [ns].
+
+        Publishes ``/clock`` (lockstep), ``/joint_states``, ``/odom``, the transforms if the pose
+        changed (and always before images), and the stereo set when a camera frame is due (one every
+        ``1 / camera_rate_hz`` of simulated time, due up to ``FRAME_EARLY_FRACTION`` of a period early;
+        the first at the first step).
+
+        Raises:
+            RuntimeError: the driver is not simulated.
+            ValueError: ``dt_s`` is negative or not finite.
+        """
+        if not self.driver.simulated:
+            raise RuntimeError("step(): the driver is not simulated; a real robot's time runs by itself")
+        if not (math.isfinite(dt_s) and dt_s >= 0.0):
+            raise ValueError(f"step(): dt_s must be finite and >= 0, got {dt_s}")
+        with self._lock:
+            start = time.perf_counter()
+            self.driver.step(dt_s)
+            self._track()
+            stamp_ns = self.driver.time_ns()
+            if self._clock_pub is not None:
+                self._clock_pub.publish(Clock(clock=ns_to_stamp(stamp_ns)))
+            frame_due = self._frame_due(stamp_ns)
+            self._publish_state(stamp_ns, force_transforms=frame_due)
+            if frame_due:
+                self._publish_images(stamp_ns)
+            self.health.count("steps")
+            self.health.set("time_s", stamp_ns * 1e-9)
+            self._report_driver()
+            self.health.timing("step", time.perf_counter() - start)
+            return stamp_ns
+
+    def _frame_due(self, stamp_ns: int) -> bool:
+        """True if a camera frame is due at ``stamp_ns``; schedules the next one."""
+        if not self._image_pubs:
+            return False
+        period = self.config.frame_period_ns
+        early_ns = int(period * FRAME_EARLY_FRACTION)
+        if self._next_frame_ns is not None and stamp_ns < self._next_frame_ns - early_ns:
+            return False
+        nxt = (self._next_frame_ns if self._next_frame_ns is not None else stamp_ns) + period
+        self._next_frame_ns = nxt if nxt > stamp_ns else stamp_ns + period
+        return True
+
+    def _on_timer(self) -> None:
+        """Normal mode: one tick = one simulated period (mock), or publish the robot's newer state."""
+        now = time.monotonic()
+        period = 1.0 / self.config.camera_rate_hz
+        if self._expected_tick_s is not None and now - self._expected_tick_s > period:
+            skipped = int((now - self._expected_tick_s) / period)
+            self.health.count("ticks_skipped", skipped)
+        self._expected_tick_s = now + period
+        if self.driver.simulated:
+            self.step(period)
+            return
+        with self._lock:
+            if not self.driver.ready():
+                self.health.set("state", "waiting for the robot's joint states and odometry")
+                return
+            self.health.set("state", "ok")
+            self._track()
+            stamp_ns = self.driver.time_ns()
+            if stamp_ns != self._last_published.get("stamp_ns"):
+                # every new robot state: the robot's cameras need the pose at their own stamps
+                self._publish_state(stamp_ns, force_transforms=True)
+            self._report_driver()
+
+    # ------------------------------------------------------------------------------------ gaze
+    def _on_gaze_target(self, msg: PointStamped) -> None:
+        """Aim the neck at a new gaze target (kept in odom and re-tracked as the base moves)."""
+        point = np.array([msg.point.x, msg.point.y, msg.point.z], dtype=float)
+        if not np.all(np.isfinite(point)):
+            self.health.reject("gaze_not_finite", f"gaze target {tuple(point)} is not finite")
+            return
+        with self._lock:
+            try:
+                point_odom = self._to_odom(msg.header.frame_id, stamp_to_ns(msg.header.stamp), point)
+            except TransformLookupError as error:
+                self.health.reject("gaze_frame", f"gaze target in frame {msg.header.frame_id!r}: {error}")
+                return
+            try:
+                angles = self._neck_angles_for(point_odom)
+            except ValueError as error:
+                self.health.reject("gaze_unreachable", str(error))
+                return
+            self._gaze_target_odom = point_odom
+            self.health.count("gaze_targets")
+            self._send(*angles, new_target=True)
+
+    def _to_odom(self, frame: str, stamp_ns: int, point: np.ndarray) -> np.ndarray:
+        """A point in ``frame`` at ``stamp_ns`` (0: now) expressed in odom.
+
+        Raises TransformLookupError for an unknown frame or a stamp outside the kept history.
+        """
+        cfg = self.config
+        if frame == cfg.odom_frame:
+            return point
+        if frame not in (cfg.base_frame, cfg.left_frame, cfg.right_frame):
+            known = ", ".join((cfg.odom_frame, cfg.base_frame, cfg.left_frame, cfg.right_frame))
+            raise TransformLookupError(f"unknown frame (the bridge resolves {known})")
+        if stamp_ns == 0:
+            t_odom_frame = self._current_pose(frame)
+        else:
+            t_odom_frame = self.history.lookup(cfg.odom_frame, frame, stamp_ns)
+        return transform_points(t_odom_frame, point.reshape(1, 3))[0]
+
+    def _current_pose(self, frame: str) -> np.ndarray:
+        """The driver's current pose of ``frame`` (base or a camera) in odom."""
+        t_odom_base = self.driver.T_odom_base()
+        if frame == self.config.base_frame:
+            return t_odom_base
+        left, right = self.driver.camera_poses_base()
+        return t_odom_base @ (left if frame == self.config.left_frame else right)
+
+    def _neck_angles_for(self, point_odom: np.ndarray) -> tuple[float, float, bool]:
+        """``(yaw, pitch, was_clamped)`` [rad] aiming the left camera at ``point_odom`` from the current base.
+
+        Raises ValueError for a point the head cannot look at.
+        """
+        point_base = transform_points(invert(self.driver.T_odom_base()), point_odom.reshape(1, 3))[0]
+        yaw, pitch = gaze_angles(self.config.geometry, point_base)
+        return clamp_angles(self.config.geometry, yaw, pitch)
+
+    def _track(self) -> None:
+        """Re-aim at the current gaze target from the current base pose (neck only)."""
+        if self._gaze_target_odom is None:
+            return
+        try:
+            angles = self._neck_angles_for(self._gaze_target_odom)
+        except ValueError:
+            self.health.count("track_unreachable")
+            return
+        self._send(*angles, new_target=False)
+
+    def _send(self, yaw: float, pitch: float, clamped: bool, new_target: bool) -> None:
+        """Send the neck command (if it changed) and publish it on /kobian_bridge/neck_command."""
+        if clamped:
+            self.get_logger().warning(
+                f"gaze target out of the neck's reach: clamped to yaw {math.degrees(yaw):.1f} deg, "
+                f"pitch {math.degrees(pitch):.1f} deg",
+                throttle_duration_sec=2.0,
+            )
+            if new_target:
+                self.health.count("gaze_clamped")
+        if self._command is not None and max(abs(yaw - self._command[0]), abs(pitch - self._command[1])) <= (
+            COMMAND_EPSILON_RAD
+        ):
+            return
+        current = self.driver.neck_angles() if self.driver.ready() else (yaw, pitch)
+        self.driver.set_neck_target(yaw, pitch)
+        self._command = (yaw, pitch)
+        self._command_pub.publish(
+            neck_trajectory(
+                self.config.joint_names,
+                current,
+                (yaw, pitch),
+                self.config.geometry.max_speed_rad_s,
+                stamp_ns=self.driver.time_ns(),
+            )
+        )
+        self.health.count("neck_commands")
+
+    @property
+    def neck_command(self) -> tuple[float, float] | None:
+        """The last neck command sent (yaw, pitch) [rad], or None."""
+        return self._command
+
+    # ------------------------------------------------------------------------------------ walking
+    def _on_path(self, msg: Path) -> None:
+        """Hand a timed ``/planner/path`` (odom, pose i stamped plan time + t_i) to the driver."""
+        odom = self.config.odom_frame
+        if msg.header.frame_id != odom:
+            self.health.reject("path_frame", f"path in frame {msg.header.frame_id!r}, expected {odom!r}")
+            return
+        if any(pose.header.frame_id not in ("", odom) for pose in msg.poses):
+            self.health.reject("path_frame", f"path poses must be in {odom!r}")
+            return
+        start_ns = stamp_to_ns(msg.header.stamp)
+        stamps = np.array([stamp_to_ns(pose.header.stamp) for pose in msg.poses], dtype=np.int64)
+        if msg.poses and (start_ns == 0 or np.any(stamps < start_ns)):
+            self.health.reject(
+                "path_untimed", "path poses must be stamped plan time (header.stamp, non-zero) + their time"
+            )
+            return
+        try:
+            poses = np.array([_planar_pose(pose.pose) for pose in msg.poses], dtype=float).reshape(-1, 3)
+            with self._lock:
+                self.driver.follow_path((stamps - start_ns) * 1e-9, poses, start_ns)
+        except ValueError as error:
+            self.health.reject("path_invalid", str(error))
+            return
+        self.health.count("paths")
+
+    # ------------------------------------------------------------------------------------ publishing
+    def _publish_state(self, stamp_ns: int, force_transforms: bool) -> None:
+        """Publish /joint_states, /odom and (if changed or forced) the transforms at ``stamp_ns``."""
+        stamp = ns_to_stamp(stamp_ns)
+        neck = np.array(self.driver.neck_angles(), dtype=float)
+        t_odom_base = self.driver.T_odom_base()
+        last = self._last_published
+        dt_s = (stamp_ns - last["stamp_ns"]) * 1e-9 if "stamp_ns" in last else 0.0
+
+        joints = JointState()
+        joints.header.stamp = stamp
+        joints.name = list(self.config.joint_names)
+        joints.position = [float(v) for v in neck]
+        joints.velocity = [float(v) for v in ((neck - last["neck"]) / dt_s if dt_s > 0 else np.zeros(2))]
+        self._joint_pub.publish(joints)
+
+        odom = Odometry()
+        odom.header.stamp = stamp
+        odom.header.frame_id = self.config.odom_frame
+        odom.child_frame_id = self.config.base_frame
+        odom.pose.pose = matrix_to_pose(t_odom_base)
+        if dt_s > 0:
+            delta = invert(last["base"]) @ t_odom_base  # motion in the previous base frame
+            odom.twist.twist.linear.x = float(delta[0, 3] / dt_s)
+            odom.twist.twist.linear.y = float(delta[1, 3] / dt_s)
+            odom.twist.twist.angular.z = float(yaw_of(delta[:3, :3]) / dt_s)
+        self._odom_pub.publish(odom)
+
+        base_changed = "base" not in last or not np.allclose(last["base"], t_odom_base, atol=1e-9)
+        neck_changed = "neck" not in last or not np.allclose(last["neck"], neck, atol=1e-12)
+        if force_transforms or base_changed or neck_changed:
+            self._publish_transforms(stamp_ns, t_odom_base)
+        self._last_published = {"stamp_ns": stamp_ns, "neck": neck, "base": t_odom_base}
+
+    def _publish_transforms(self, stamp_ns: int, t_odom_base: np.ndarray) -> None:
+        """Publish (and remember) odom → base and base → both optical frames at ``stamp_ns``."""
+        cfg = self.config
+        left, right = self.driver.camera_poses_base()
+        stamp = ns_to_stamp(stamp_ns)
+        for parent, child, matrix in (
+            (cfg.odom_frame, cfg.base_frame, t_odom_base),
+            (cfg.base_frame, cfg.left_frame, left),
+            (cfg.base_frame, cfg.right_frame, right),
+        ):
+            self.history.add(parent, child, stamp_ns, matrix)
+            self._transform_pub.publish(matrix_to_transform(matrix, parent, child, stamp))
+        self.health.count("transform_sets")
+
+    def _publish_images(self, stamp_ns: int) -> None:
+        """Render and publish the stereo set (images + camera infos, one stamp)."""
+        start = time.perf_counter()
+        rendered = self.driver.render()
+        models = self.driver.camera_models()
+        if rendered is None or models is None:
+            return
+        self.health.timing("render", time.perf_counter() - start)
+        stamp = ns_to_stamp(stamp_ns)
+        left_pub, right_pub, left_info_pub, right_info_pub = self._image_pubs
+        for image, model, image_pub, info_pub, frame in (
+            (rendered[0], models[0], left_pub, left_info_pub, self.config.left_frame),
+            (rendered[1], models[1], right_pub, right_info_pub, self.config.right_frame),
+        ):
+            header = Header(stamp=stamp, frame_id=frame)
+            image_pub.publish(array_to_image(image, "mono8", header))
+            info_pub.publish(model_to_camera_info(model, Header(stamp=stamp, frame_id=frame)))
+        self.health.count("frames")
+
+    def _report_driver(self) -> None:
+        """Copy the driver's own diagnostics values into the node's Health."""
+        for key, value in self.driver.diagnostics().items():
+            self.health.set(key, value)
+
+    def destroy_node(self) -> None:
+        """Close the driver, then destroy the node."""
+        try:
+            self.driver.close()
+        finally:
+            super().destroy_node()
+
+
+def _planar_pose(pose: Any) -> tuple[float, float, float]:
+    """``(x, y, yaw)`` of a ``geometry_msgs/Pose``; ValueError for non-finite values or a zero quaternion."""
+    p, q = pose.position, pose.orientation
+    values = (p.x, p.y, q.x, q.y, q.z, q.w)
+    if not all(math.isfinite(v) for v in values):
+        raise ValueError(f"path pose {values} is not finite")
+    if q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w < 1e-12:
+        raise ValueError("path pose has a zero quaternion")
+    return float(p.x), float(p.y), yaw_of(quat_to_matrix(q.x, q.y, q.z, q.w))
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """``ros2 run gaze_nav kobian_bridge``: the simulated KOBIAN in the paper's room by default."""
+    return run_node(KobianBridge, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
