@@ -1,0 +1,890 @@
+"""A* over the robot's motions, directly on the probabilistic map, giving a timed path.
+
+Paper, "Trajectory planning" (and Fig. 2): an A* search over a set of predefined robot motions in
+(angle, length) space, exploring only nodes whose occupancy probability is below ``P_walkable``,
+with a motion cost that grows exponentially with the occupancy probability of the cells it crosses,
+and the Euclidean distance to the goal as heuristic. The map is the footprint-dilated top view
+(:mod:`gaze_nav.core.costmap`), so the robot is one cell.
+
+State and motions
+    A state is a continuous position (x, y) in the grid's corner frame (origin at the corner of cell
+    (0, 0), cell ``(ix, iy)`` covers ``[ix, ix+1) x [iy, iy+1)`` times ``resolution_m``) and a
+    discrete heading ``k`` (:mod:`gaze_nav.core.motions`: ``k * turn_step``). A motion turns by at most
+    ``max_turn_deg`` and walks ``step_m`` along the new heading. States are merged per bin of half a
+    cell and one heading (hybrid A*: the state that reaches a bin with the lowest cost keeps its exact
+    position, so consecutive path poses are exactly ``step_m`` apart). The start state keeps the
+    robot's exact yaw; its first motion goes to any discrete heading within ``max_turn_deg`` of it.
+
+Walkability
+    A motion from a state in cell c is allowed only if every cell it can cross has dilated
+    probability ``p < p_walkable`` and lies in the grid. "Can cross" is exact and conservative: the
+    cells overlapping the region swept by the step started anywhere in c (the Minkowski sum of the
+    cell and the step, precomputed once per heading as cell offsets). So no expanded state and no
+    path segment touches a cell with ``p >= p_walkable``.
+
+Cost (documented formula)
+    ``cost(motion) = sum over the cells i crossed by the step of  l_i * exp(cost_gain * p_i)
+    + turn_cost_per_rad * |turn|``
+    where ``l_i`` [m] is the length of the step inside cell i (computed once per heading for the step
+    started at the cell's centre, so ``sum l_i = step_m``) and ``p_i`` the dilated probability. Turning
+    in place takes no time; its small cost (default 0.05 per radian, about 1 % of a step on free
+    space per 15 deg) only breaks ties between paths of equal length in favour of fewer and smaller
+    turns instead of an arbitrary zigzag. With the defaults (cost_gain 5, p_walkable 0.65) a
+    never-observed cell (0.5) costs e^2.5 ~ 12.2 per metre and is walkable, a free cell (0.05) ~ 1.3,
+    and one seen occupied once (0.7) is blocked.
+
+Heuristic (admissible for that cost)
+    Since ``exp(cost_gain * p) >= 1``, a motion costs at least its length, so the plain Euclidean
+    distance to the goal is admissible; the search uses two tighter lower bounds (neither ever
+    overestimates the cost still to pay) and takes the larger:
+
+    - :func:`radial_heuristic`: the Euclidean distance (minus the tolerance) weighted by the cheapest
+      cost per metre of the cells at each radius from the goal, plus the whole steps that are needed
+      to get within the tolerance. On an all-unknown map it is ``e^2.5 * distance``: the search
+      walks straight to the goal.
+    - :meth:`Planner.cell_lower_bound`: Dijkstra over cells with the motion table as edge costs,
+      so it knows the obstacles (a wall makes the search go round it, not flood the space before it).
+
+Timing
+    The trajectory has the constant speed ``velocity_mps`` (paper: 1 cell/s): pose i (after i
+    motions) is reached at ``t_i = i * step_m / velocity_mps``.
+
+Goals that cannot be reached as given
+    - Outside the grid: the target becomes the cell connected to the start (8-connected walkable
+      cells) closest to the goal; status ``APPROACHED``. If the motions cannot reach it, the path
+      ends at the expanded state closest to the goal.
+    - In a blocked cell: the search stops at the first walkable state within ``goal_tolerance_m`` of
+      the goal (``goal_adjusted``); if no connected walkable cell centre lies within that distance the
+      plan fails at once.
+    - Not connected to the start (8-connected walkable cells, or no sequence of motions), budget
+      exhausted or cancelled: no path, with the reason.
+
+The search inner loop is list lookups and heap operations only: per map, a numpy table
+``cost[cell, heading]`` (``inf`` where the step is not walkable) is built with one shifted-array
+operation per precomputed cell offset, and both heuristics are tabulated (per radial bin, per cell).
+
+Pure numpy/scipy/stdlib, no ROS.
+"""
+
+from __future__ import annotations
+
+import enum
+import heapq
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+import numpy as np
+from scipy import ndimage, sparse
+from scipy.sparse import csgraph
+
+from gaze_nav.core.costmap import Costmap
+from gaze_nav.core.motions import MotionSet
+
+__all__ = [
+    "PlanResult",
+    "PlanStatus",
+    "Planner",
+    "PlannerConfig",
+    "RadialHeuristic",
+    "radial_heuristic",
+    "turn_lower_bound",
+]
+
+_EPS = 1e-9
+#: Sub-cells per cell side of the search's state bins (hybrid A* merges states per sub-cell and heading).
+_BIN_SUBDIVISION = 2
+#: Radial bin width of the heuristic's lower-bound integral [cells].
+_HEURISTIC_BIN_CELLS = 0.5
+#: Expansions between two checks of the time budget and the cancel callable.
+_CHECK_EVERY = 64
+
+
+class PlanStatus(str, enum.Enum):
+    """Outcome of one planning request."""
+
+    REACHED = "reached"  # the path ends within goal_tolerance_m of the goal
+    APPROACHED = "approached"  # goal outside the grid: the path ends at the reachable cell closest to it
+    NO_PATH = "no_path"  # start blocked / outside, goal not connected, or search exhausted
+    BUDGET_EXCEEDED = "budget_exceeded"  # max_planning_time_s or max_expansions reached
+    CANCELLED = "cancelled"  # the cancel callable returned True
+    INVALID = "invalid"  # NaN / inf in the request
+
+    @property
+    def ok(self) -> bool:
+        """True when a path was found."""
+        return self in (PlanStatus.REACHED, PlanStatus.APPROACHED)
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Search settings (one plain struct, as Nav2's smac planner has).
+
+    Attributes:
+        motions: the motion primitives (:func:`gaze_nav.core.motions.generate_motions`).
+        p_walkable: cells with dilated probability ``>= p_walkable`` are never crossed (paper P_walkable).
+        cost_gain: exponent gain of the cost per metre ``exp(cost_gain * p)`` [1].
+        goal_tolerance_m: the path ends within this distance of the goal [m].
+        velocity_mps: constant trajectory speed [m/s] (paper: 1 cell/s).
+        max_planning_time_s: wall-clock budget of one search [s].
+        max_expansions: expansion budget of one search.
+        turn_cost_per_rad: cost of turning in place, per radian [cost units = metres at p = 0]; small,
+            it only makes the search prefer, among paths of (nearly) equal cost, the one with the
+            fewest and smallest turns instead of an arbitrary zigzag.
+    """
+
+    motions: MotionSet
+    p_walkable: float = 0.65
+    cost_gain: float = 5.0
+    goal_tolerance_m: float = 0.3
+    velocity_mps: float = 0.15
+    max_planning_time_s: float = 0.5
+    max_expansions: int = 200_000
+    turn_cost_per_rad: float = 0.05
+
+    def __post_init__(self) -> None:
+        checks = (
+            ("p_walkable", 0.0 < self.p_walkable <= 1.0),
+            ("cost_gain", math.isfinite(self.cost_gain) and self.cost_gain >= 0.0),
+            ("goal_tolerance_m", math.isfinite(self.goal_tolerance_m) and self.goal_tolerance_m >= 0.0),
+            ("velocity_mps", math.isfinite(self.velocity_mps) and self.velocity_mps > 0.0),
+            ("max_planning_time_s", self.max_planning_time_s > 0.0),
+            ("max_expansions", self.max_expansions > 0),
+            ("turn_cost_per_rad", math.isfinite(self.turn_cost_per_rad) and self.turn_cost_per_rad >= 0.0),
+        )
+        for name, ok in checks:
+            if not ok:
+                raise ValueError(f"PlannerConfig.{name} out of range: {getattr(self, name)!r}")
+
+    @property
+    def step_time_s(self) -> float:
+        """Time [s] to walk one motion: ``step_m / velocity_mps``."""
+        return self.motions.step_m / self.velocity_mps
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """A timed path in the grid's corner frame, and what the search did.
+
+    Attributes:
+        status: the outcome (``status.ok`` when ``poses`` is a path).
+        reason: human-readable explanation (why it failed, or how the goal was adjusted).
+        poses: (N, 3) float64 ``x_m, y_m, yaw_rad`` in the corner frame; pose 0 is the start. Empty
+            (0, 3) when no path.
+        times_s: (N,) time of each pose from the start [s].
+        cost: total path cost (sum of the motion costs, formula in the module docstring).
+        closed_cells: (M, 2) int ``(ix, iy)`` of the cells of expanded states (paper Fig. 2, cyan).
+        expansions: number of expanded states.
+        target_m: (x, y) the search aimed at [m, corner frame] (the goal, or the substitute cell).
+        goal_adjusted: True when the goal was outside the grid or in a blocked cell.
+        planning_time_s: wall-clock time of the request [s].
+    """
+
+    status: PlanStatus
+    reason: str
+    poses: np.ndarray
+    times_s: np.ndarray
+    cost: float
+    closed_cells: np.ndarray
+    expansions: int
+    target_m: tuple[float, float]
+    goal_adjusted: bool
+    planning_time_s: float
+
+    @property
+    def length_m(self) -> float:
+        """Sum of the distances between consecutive poses [m]."""
+        if len(self.poses) < 2:
+            return 0.0
+        return float(np.sum(np.hypot(*np.diff(self.poses[:, :2], axis=0).T)))
+
+
+@dataclass(frozen=True)
+class _HeadingGeometry:
+    """Precomputed geometry of one step along one discrete heading, in cell units."""
+
+    dx_cells: float
+    dy_cells: float
+    swept: tuple[tuple[int, int], ...]  # offsets of every cell the step can cross from its start cell
+    centre: tuple[tuple[int, int, float], ...]  # (ox, oy, length_cells) of the step from the cell centre
+    end: tuple[tuple[int, int], ...]  # offsets (not (0, 0)) of the cells the step can end in
+
+
+def _segment_cells(x0: float, y0: float, x1: float, y1: float) -> list[tuple[int, int, float]]:
+    """Cells crossed by the segment (x0,y0)-(x1,y1) [cell units] with the length inside each."""
+    dx, dy = x1 - x0, y1 - y0
+    length = math.hypot(dx, dy)
+    ts = {0.0, 1.0}
+    for start, delta in ((x0, dx), (y0, dy)):
+        if abs(delta) > _EPS:
+            lo, hi = sorted((start, start + delta))
+            for boundary in range(math.floor(lo) + 1, math.ceil(hi)):
+                ts.add((boundary - start) / delta)
+    ordered = sorted(t for t in ts if 0.0 <= t <= 1.0)
+    cells: list[tuple[int, int, float]] = []
+    for ta, tb in zip(ordered[:-1], ordered[1:], strict=True):
+        if tb - ta <= _EPS:
+            continue
+        mid = 0.5 * (ta + tb)
+        cell = (math.floor(x0 + mid * dx), math.floor(y0 + mid * dy))
+        seg = (tb - ta) * length
+        if cells and cells[-1][:2] == cell:
+            cells[-1] = (cell[0], cell[1], cells[-1][2] + seg)
+        else:
+            cells.append((cell[0], cell[1], seg))
+    return cells
+
+
+def _swept_cells(dx: float, dy: float) -> tuple[tuple[int, int], ...]:
+    """Offsets of the cells overlapping the step (dx, dy) [cells] started anywhere in cell (0, 0).
+
+    The swept region is the Minkowski sum of the open unit square and the segment; a convex polygon
+    whose edge normals are x, y and the segment normal, so the separating-axis test on those three
+    axes decides the overlap with each candidate cell exactly (touching edges do not count).
+    """
+    length = math.hypot(dx, dy)
+    nx, ny = (-dy / length, dx / length) if length > _EPS else (0.0, 1.0)
+    square = ((0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0))
+    n_proj = [nx * cx + ny * cy for cx, cy in square]
+    region = (
+        (min(0.0, dx), 1.0 + max(0.0, dx)),
+        (min(0.0, dy), 1.0 + max(0.0, dy)),
+        (min(n_proj), max(n_proj)),
+    )
+    cells = []
+    for ox in range(math.floor(region[0][0]), math.ceil(region[0][1])):
+        for oy in range(math.floor(region[1][0]), math.ceil(region[1][1])):
+            cell_n = [nx * (ox + cx) + ny * (oy + cy) for cx, cy in square]
+            cell = ((ox, ox + 1.0), (oy, oy + 1.0), (min(cell_n), max(cell_n)))
+            if all(min(a[1], b[1]) - max(a[0], b[0]) > 1e-7 for a, b in zip(region, cell, strict=True)):
+                cells.append((ox, oy))
+    return tuple(cells)
+
+
+def _end_cells(dx: float, dy: float) -> tuple[tuple[int, int], ...]:
+    """Offsets, other than (0, 0), of the cells the step (dx, dy) [cells] can end in from cell (0, 0)."""
+    cells = []
+    for ox in range(math.floor(dx), math.ceil(dx + 1.0)):
+        for oy in range(math.floor(dy), math.ceil(dy + 1.0)):
+            overlap_x = min(ox + 1.0, dx + 1.0) - max(float(ox), dx)
+            overlap_y = min(oy + 1.0, dy + 1.0) - max(float(oy), dy)
+            if overlap_x > 1e-7 and overlap_y > 1e-7 and (ox, oy) != (0, 0):
+                cells.append((ox, oy))
+    return tuple(cells)
+
+
+class Planner:
+    """A* planner over :class:`~gaze_nav.core.motions.MotionSet` motions on a :class:`Costmap`.
+
+    Knows nothing of ROS. Geometry per heading is computed once per resolution and cached.
+    """
+
+    def __init__(self, config: PlannerConfig) -> None:
+        self.config = config
+        self._geometry_cache: dict[float, tuple[_HeadingGeometry, ...]] = {}
+
+    # ------------------------------------------------------------------ precomputation
+    def heading_geometry(self, resolution_m: float) -> tuple[_HeadingGeometry, ...]:
+        """Per discrete heading: the step in cells, its swept cells and its centre-cell lengths."""
+        cached = self._geometry_cache.get(resolution_m)
+        if cached is not None:
+            return cached
+        motions = self.config.motions
+        result = []
+        for k in range(motions.num_headings):
+            dx_m, dy_m = motions.displacement_m(k)
+            dx, dy = dx_m / resolution_m, dy_m / resolution_m
+            centre = tuple(_segment_cells(0.5, 0.5, 0.5 + dx, 0.5 + dy))
+            result.append(_HeadingGeometry(dx, dy, _swept_cells(dx, dy), centre, _end_cells(dx, dy)))
+        geometry = tuple(result)
+        self._geometry_cache[resolution_m] = geometry
+        return geometry
+
+    def motion_table(self, costmap: Costmap) -> np.ndarray:
+        """(height*width, num_headings) cost [m-equivalent] of one step from each cell along each heading.
+
+        ``inf`` where a cell the step can cross is blocked (``p >= p_walkable``) or outside the grid.
+        """
+        cfg = self.config
+        geometry = self.heading_geometry(costmap.resolution_m)
+        p = costmap.probability
+        height, width = p.shape
+        pad = 1 + max(max(abs(ox), abs(oy)) for g in geometry for ox, oy in g.swept)
+        walk = np.zeros((height + 2 * pad, width + 2 * pad), dtype=bool)
+        walk[pad : pad + height, pad : pad + width] = p < cfg.p_walkable
+        cost_per_m = np.zeros_like(walk, dtype=np.float64)
+        cost_per_m[pad : pad + height, pad : pad + width] = np.exp(cfg.cost_gain * p)
+        table = np.empty((height, width, len(geometry)), dtype=np.float64)
+        for k, geo in enumerate(geometry):
+            ok = np.ones((height, width), dtype=bool)
+            for ox, oy in geo.swept:
+                ok &= walk[pad + oy : pad + oy + height, pad + ox : pad + ox + width]
+            cost = np.zeros((height, width), dtype=np.float64)
+            for ox, oy, length_cells in geo.centre:
+                cost += (length_cells * costmap.resolution_m) * cost_per_m[
+                    pad + oy : pad + oy + height, pad + ox : pad + ox + width
+                ]
+            table[:, :, k] = np.where(ok, cost, np.inf)
+        return table.reshape(height * width, len(geometry))
+
+    def cell_graph(self, costmap: Costmap, table: np.ndarray) -> sparse.csr_matrix:
+        """Cells as a graph: an edge ``A -> A + o`` for each cell ``A + o`` a step from ``A`` can end in.
+
+        Its weight is ``min_k {table[A, k] : o in end_k}``, the cheapest step from ``A`` that can land
+        there. Returned **reversed** (row = end cell, column = start cell), as Dijkstra towards the
+        target needs it; ``.T`` is the forward graph.
+        """
+        geometry = self.heading_geometry(costmap.resolution_m)
+        width, height = costmap.width, costmap.height
+        by_offset: dict[tuple[int, int], list[int]] = {}
+        for k, geo in enumerate(geometry):
+            for offset in geo.end:
+                by_offset.setdefault(offset, []).append(k)
+        # Row B of the reversed graph holds, per offset o, the edge from A = B - o; built as CSR directly
+        # (entries already in row order), one column of ``weights`` per offset.
+        size = width * height
+        pad = 1 + max(max(abs(ox), abs(oy)) for ox, oy in by_offset)
+        padded = np.full((height + 2 * pad, width + 2 * pad), np.inf)
+        weights = np.empty((height, width, len(by_offset)))
+        shifts = np.empty(len(by_offset), dtype=np.int64)
+        for j, ((ox, oy), ks) in enumerate(by_offset.items()):
+            padded[pad : pad + height, pad : pad + width] = table[:, ks].min(axis=1).reshape(height, width)
+            weights[:, :, j] = padded[pad - oy : pad - oy + height, pad - ox : pad - ox + width]
+            shifts[j] = oy * width + ox
+        weights = weights.reshape(size, len(by_offset))
+        starts = np.arange(size)[:, None] - shifts[None, :]
+        edge = np.isfinite(weights)
+        indptr = np.concatenate([[0], np.cumsum(edge.sum(axis=1))])
+        return sparse.csr_matrix((weights[edge], starts[edge], indptr), shape=(size, size))
+
+    def cell_lower_bound(
+        self,
+        costmap: Costmap,
+        table: np.ndarray,
+        target: tuple[float, float, float],
+        graph: sparse.csr_matrix | None = None,
+    ) -> np.ndarray:
+        """(height*width,) least cost from any state in a cell to the target disc; ``inf``: unreachable.
+
+        ``target`` is (x, y, tolerance) [cells, corner frame]; ``graph`` the :meth:`cell_graph`.
+
+        A step from cell A along heading k costs ``table[A, k]`` and ends in one of the cells
+        ``A + end_k``, so the shortest path in :meth:`cell_graph` to a cell that touches the target
+        disc (Dijkstra) never exceeds the cost of any sequence of motions: an admissible and consistent
+        heuristic that knows the obstacles (steps that stay in their cell only add cost). It ignores
+        the turn limit and is loose by up to sqrt(2) along diagonals, where :func:`radial_heuristic`
+        takes over (the search uses the larger of the two).
+        """
+        if graph is None:
+            graph = self.cell_graph(costmap, table)
+        tx, ty, tol = target
+        near_x = np.maximum(
+            np.maximum(np.arange(costmap.width) - tx, tx - (np.arange(costmap.width) + 1.0)), 0.0
+        )
+        near_y = np.maximum(
+            np.maximum(np.arange(costmap.height) - ty, ty - (np.arange(costmap.height) + 1.0)), 0.0
+        )
+        sources = np.flatnonzero(np.hypot(near_x[None, :], near_y[:, None]) <= tol + _EPS)
+        if sources.size == 0:
+            return np.full(costmap.width * costmap.height, np.inf)
+        return csgraph.dijkstra(graph, directed=True, indices=sources, min_only=True)
+
+    # ------------------------------------------------------------------ planning
+    def plan(
+        self,
+        costmap: Costmap,
+        start: tuple[float, float, float],
+        goal: tuple[float, float],
+        cancel: Callable[[], bool] | None = None,
+    ) -> PlanResult:
+        """Plan from ``start`` = (x_m, y_m, yaw_rad) to ``goal`` = (x_m, y_m), both in the corner frame.
+
+        Args:
+            costmap: the dilated map.
+            start: robot pose [m, m, rad] in the grid's corner frame.
+            goal: goal position [m, m] in the same frame (its heading is not planned).
+            cancel: optional callable polled every few expansions; True aborts (status CANCELLED).
+
+        Returns:
+            A :class:`PlanResult`; never raises for a bad request (status INVALID / NO_PATH instead).
+        """
+        t0 = time.perf_counter()
+        values = [float(v) for v in (*start, *goal)]
+        if len(values) != 5 or not all(math.isfinite(v) for v in values):
+            return _no_path(
+                t0, PlanStatus.INVALID, f"start {tuple(start)} or goal {tuple(goal)} is not finite"
+            )
+        request = self._prepare(costmap, (values[0], values[1], values[2]), (values[3], values[4]), t0)
+        if isinstance(request, PlanResult):
+            return request
+        return self._search(costmap, request, cancel, t0)
+
+    def _prepare(
+        self, costmap: Costmap, start: tuple[float, float, float], goal: tuple[float, float], t0: float
+    ) -> _Request | PlanResult:
+        """Check the start, classify the goal (inside / blocked / outside / unconnected), pick the target."""
+        cfg = self.config
+        res = costmap.resolution_m
+        height, width = costmap.height, costmap.width
+        p = costmap.probability
+        walkable = p < cfg.p_walkable
+        sx, sy = start[0] / res, start[1] / res
+        gx, gy = goal[0] / res, goal[1] / res
+        tol = cfg.goal_tolerance_m / res
+        six, siy = math.floor(sx), math.floor(sy)
+        if not (0 <= six < width and 0 <= siy < height):
+            return _no_path(
+                t0, PlanStatus.NO_PATH, f"start ({start[0]:.2f}, {start[1]:.2f}) m is outside the grid"
+            )
+        if not walkable[siy, six]:
+            return _no_path(
+                t0,
+                PlanStatus.NO_PATH,
+                f"start cell ({six}, {siy}) is blocked (p = {p[siy, six]:.2f} >= {cfg.p_walkable})",
+            )
+        labels, _ = ndimage.label(walkable, structure=np.ones((3, 3), dtype=bool))
+        connected = labels == labels[siy, six]
+        dist = np.hypot((np.arange(width) + 0.5)[None, :] - gx, (np.arange(height) + 0.5)[:, None] - gy)
+        gix, giy = math.floor(gx), math.floor(gy)
+        where = f"goal ({goal[0]:.2f}, {goal[1]:.2f}) m"
+        common = dict(start=(sx, sy, start[2]), goal=(gx, gy), connected=connected)
+        if not (0 <= gix < width and 0 <= giy < height):
+            iy, ix = np.unravel_index(int(np.argmin(np.where(connected, dist, np.inf))), dist.shape)
+            return _Request(
+                target=(ix + 0.5, iy + 0.5, tol),
+                partial=True,
+                adjusted=True,
+                note=_outside_note(goal, int(ix), int(iy), float(dist[iy, ix] * res)),
+                **common,
+            )
+        if walkable[giy, gix]:
+            if not connected[giy, gix]:
+                return _no_path(
+                    t0,
+                    PlanStatus.NO_PATH,
+                    f"{where}: cell ({gix}, {giy}) is not connected to the start through walkable cells",
+                    target=goal,
+                )
+            return _Request(
+                target=(gx, gy, tol), partial=False, adjusted=False, note="goal reached", **common
+            )
+        near = walkable & (dist <= tol + _EPS)
+        if not np.any(near):
+            return _no_path(
+                t0,
+                PlanStatus.NO_PATH,
+                f"{where} is in an obstacle (p = {p[giy, gix]:.2f}) with no walkable cell within "
+                f"goal_tolerance_m = {cfg.goal_tolerance_m} m",
+                target=goal,
+                adjusted=True,
+            )
+        near &= connected
+        if not np.any(near):
+            return _no_path(
+                t0,
+                PlanStatus.NO_PATH,
+                f"{where} is in an obstacle and the walkable cells near it are not connected to the start",
+                target=goal,
+                adjusted=True,
+            )
+        iy, ix = np.unravel_index(int(np.argmin(np.where(near, dist, np.inf))), dist.shape)
+        return _Request(
+            target=(gx, gy, tol),
+            partial=False,
+            adjusted=True,
+            note=f"{where} is in an obstacle (p = {p[giy, gix]:.2f}): ending on a walkable cell within "
+            f"{cfg.goal_tolerance_m} m of it (nearest: ({ix}, {iy}), {dist[iy, ix] * res:.2f} m)",
+            **common,
+        )
+
+    def _search(
+        self, costmap: Costmap, req: _Request, cancel: Callable[[], bool] | None, t0: float
+    ) -> PlanResult:
+        """The A* loop, in cell units; only list/dict lookups and heap operations per successor."""
+        cfg = self.config
+        motions = cfg.motions
+        n = motions.num_headings
+        res = costmap.resolution_m
+        width, height = costmap.width, costmap.height
+        geometry = self.heading_geometry(res)
+        table = self.motion_table(costmap)
+        graph = self.cell_graph(costmap, table)
+        if req.partial:
+            req = self._reachable_target(costmap, graph, req)
+        walk_flat = (costmap.probability < cfg.p_walkable).ravel().tolist()
+        heuristic = radial_heuristic(
+            costmap.probability,
+            req.connected,
+            req.target,
+            cfg.cost_gain,
+            res,
+            step_cells=motions.step_m / res,
+        )
+        h_base = heuristic.base.tolist()
+        h_slope = heuristic.slope.tolist()
+        inv_bin = 1.0 / heuristic.bin_cells
+        inv_step = 1.0 / heuristic.step_cells
+        step_cost = heuristic.step_cost
+        h_tol = heuristic.tol_cells
+        ceil, remainder, atan2, asin, two_pi = math.ceil, math.remainder, math.atan2, math.asin, 2.0 * math.pi
+        turn_rate = cfg.turn_cost_per_rad
+        headings = [motions.heading_rad(k) for k in range(n)]
+        step_dx = [g.dx_cells for g in geometry]
+        step_dy = [g.dy_cells for g in geometry]
+        turns = [(m.turn_steps, cfg.turn_cost_per_rad * abs(m.turn_rad)) for m in motions.motions]
+        sx, sy, syaw = req.start
+        tx, ty, ttol = req.target
+        ttol += _EPS  # a pose exactly at goal_tolerance_m counts as reached despite rounding
+        gx, gy = req.goal
+        inf = math.inf
+        hypot = math.hypot
+        heappush, heappop = heapq.heappush, heapq.heappop
+        deadline = t0 + cfg.max_planning_time_s
+        max_expansions = cfg.max_expansions
+
+        sub = _BIN_SUBDIVISION
+        sub_width = width * sub
+        closed = bytearray(width * height * sub * sub * n)
+        # bin -> (g, x, y, parent bin or -1 for the start, cell)
+        nodes: dict[int, tuple[float, float, float, int, int]] = {}
+        start_cell = math.floor(sy) * width + math.floor(sx)
+        expanded = [start_cell]  # cells of the expanded states
+        heap: list[tuple[float, float, int]] = []
+        closest = (hypot(sx - gx, sy - gy), -1)
+
+        def finish(status: PlanStatus, reason: str, last: int | None) -> PlanResult:
+            return self._result(costmap, req, status, reason, last, nodes, expanded, t0)
+
+        if hypot(sx - tx, sy - ty) <= ttol:
+            return finish(PlanStatus.REACHED, "", -1)
+        lower = self.cell_lower_bound(costmap, table, req.target, graph)
+        if lower[start_cell] == inf:
+            return finish(
+                PlanStatus.NO_PATH,
+                "no sequence of motions reaches the goal from the start (every way needs a step "
+                "that touches a blocked cell or leaves the grid)",
+                None,
+            )
+        hcell = lower.tolist()
+        row = table[start_cell]
+        for k in motions.headings_within_turn(syaw):
+            turn = abs(math.remainder(motions.heading_rad(k) - syaw, 2.0 * math.pi))
+            c = float(row[k]) + cfg.turn_cost_per_rad * turn
+            x2, y2 = sx + step_dx[k], sy + step_dy[k]
+            ix2, iy2 = math.floor(x2), math.floor(y2)
+            if c == inf or not (0 <= ix2 < width and 0 <= iy2 < height) or not walk_flat[iy2 * width + ix2]:
+                continue
+            cell2 = iy2 * width + ix2
+            if hcell[cell2] == inf:
+                continue
+            b2 = (int(y2 * sub) * sub_width + int(x2 * sub)) * n + k
+            old = nodes.get(b2)
+            if old is None or c < old[0]:
+                nodes[b2] = (c, x2, y2, -1, cell2)
+                h2 = max(heuristic(hypot(x2 - tx, y2 - ty)), hcell[cell2])
+                h2 += turn_lower_bound(headings[k], tx - x2, ty - y2, h_tol, turn_rate)
+                heappush(heap, (c + h2, h2, b2))
+
+        count = 0
+        while heap:
+            _, _, b = heappop(heap)
+            if closed[b]:
+                continue
+            closed[b] = 1
+            g, x, y, _, cell = nodes[b]
+            expanded.append(cell)
+            if hypot(x - tx, y - ty) <= ttol:
+                return finish(PlanStatus.REACHED, "", b)
+            if req.partial:
+                d_goal = hypot(x - gx, y - gy)
+                if d_goal < closest[0]:
+                    closest = (d_goal, b)
+            count += 1
+            if count >= max_expansions:
+                return finish(PlanStatus.BUDGET_EXCEEDED, f"max_expansions = {max_expansions} reached", None)
+            if count % _CHECK_EVERY == 0:
+                if time.perf_counter() > deadline:
+                    return finish(
+                        PlanStatus.BUDGET_EXCEEDED,
+                        f"max_planning_time_s = {cfg.max_planning_time_s} s over after {count} expansions",
+                        None,
+                    )
+                if cancel is not None and cancel():
+                    return finish(PlanStatus.CANCELLED, f"cancelled after {count} expansions", None)
+            k = b % n
+            row = table[cell].tolist()
+            for dk, turn_cost in turns:
+                k2 = (k + dk) % n
+                c = row[k2]
+                if c == inf:
+                    continue
+                c += turn_cost
+                x2 = x + step_dx[k2]
+                y2 = y + step_dy[k2]
+                ix2 = int(x2)
+                iy2 = int(y2)
+                if ix2 >= width or iy2 >= height:
+                    continue
+                cell2 = iy2 * width + ix2
+                if not walk_flat[cell2]:
+                    continue
+                hc = hcell[cell2]
+                if hc == inf:
+                    continue
+                b2 = (int(y2 * sub) * sub_width + int(x2 * sub)) * n + k2
+                if closed[b2]:
+                    continue
+                g2 = g + c
+                old = nodes.get(b2)
+                if old is None or g2 < old[0]:
+                    nodes[b2] = (g2, x2, y2, b, cell2)
+                    d = hypot(x2 - tx, y2 - ty)  # inline RadialHeuristic.__call__
+                    q = d * inv_bin
+                    i = int(q)
+                    h2 = h_base[i] + h_slope[i] * (q - i)
+                    q = (d - h_tol) * inv_step - 1e-6
+                    if q > 0.0:
+                        h2 += step_cost * (ceil(q) - q)
+                    if hc > h2:
+                        h2 = hc
+                    if turn_rate and d > h_tol:  # inline turn_lower_bound
+                        q = abs(remainder(atan2(ty - y2, tx - x2) - headings[k2], two_pi)) - asin(h_tol / d)
+                        if q > 0.0:
+                            h2 += turn_rate * q
+                    heappush(heap, (g2 + h2, h2, b2))
+        if req.partial:
+            return finish(
+                PlanStatus.REACHED,
+                "the motions cannot reach that cell: ending at the explored state closest to the goal",
+                closest[1],
+            )
+        return finish(
+            PlanStatus.NO_PATH, f"search exhausted after {count} expansions: no path to the goal", None
+        )
+
+    def _reachable_target(self, costmap: Costmap, graph: sparse.csr_matrix, req: _Request) -> _Request:
+        """Goal outside the grid: aim at the cell closest to it that a sequence of motions can reach."""
+        width = costmap.width
+        start_cell = math.floor(req.start[1]) * width + math.floor(req.start[0])
+        reach = csgraph.dijkstra(graph.T, directed=True, indices=start_cell)
+        reach[start_cell] = 0.0
+        iy, ix = np.divmod(np.arange(reach.size), width)
+        dist = np.hypot(ix + 0.5 - req.goal[0], iy + 0.5 - req.goal[1])
+        best = int(np.argmin(np.where(np.isfinite(reach), dist, np.inf)))
+        by, bx = divmod(best, width)
+        res = costmap.resolution_m
+        goal_m = (req.goal[0] * res, req.goal[1] * res)
+        return replace(
+            req,
+            target=(bx + 0.5, by + 0.5, req.target[2]),
+            note=_outside_note(goal_m, bx, by, dist[best] * res),
+        )
+
+    def _result(
+        self,
+        costmap: Costmap,
+        req: _Request,
+        status: PlanStatus,
+        reason: str,
+        last: int | None,
+        nodes: dict[int, tuple[float, float, float, int, int]],
+        expanded: list[int],
+        t0: float,
+    ) -> PlanResult:
+        """Assemble the :class:`PlanResult` (path by following parents back from ``last``; -1 = start)."""
+        cfg = self.config
+        res = costmap.resolution_m
+        width = costmap.width
+        n = cfg.motions.num_headings
+        cells = np.unique(np.asarray(expanded, dtype=np.int64))
+        closed_cells = np.stack([cells % width, cells // width], axis=1)
+        target_m = (req.target[0] * res, req.target[1] * res)
+        if last is None:
+            return _no_path(
+                t0,
+                status,
+                reason,
+                target=target_m,
+                adjusted=req.adjusted,
+                closed=closed_cells,
+                n=len(expanded),
+            )
+        chain = []
+        b = last
+        while b != -1:
+            _, x, y, parent, _ = nodes[b]
+            chain.append((x * res, y * res, cfg.motions.heading_rad(b % n)))
+            b = parent
+        chain.append((req.start[0] * res, req.start[1] * res, req.start[2]))
+        poses = np.array(chain[::-1], dtype=np.float64)
+        if req.partial:
+            status = PlanStatus.APPROACHED
+        return PlanResult(
+            status=status,
+            reason=req.note if not reason else f"{req.note}; {reason}",
+            poses=poses,
+            times_s=np.arange(len(poses), dtype=np.float64) * cfg.step_time_s,
+            cost=0.0 if last == -1 else float(nodes[last][0]),
+            closed_cells=closed_cells,
+            expansions=len(expanded),
+            target_m=target_m,
+            goal_adjusted=req.adjusted,
+            planning_time_s=time.perf_counter() - t0,
+        )
+
+
+@dataclass(frozen=True)
+class _Request:
+    """A checked planning request, in cell units of the corner frame."""
+
+    start: tuple[float, float, float]  # x, y [cells], yaw [rad]
+    goal: tuple[float, float]  # the goal as given [cells]
+    target: tuple[float, float, float]  # what the search aims at: x, y, tolerance [cells]
+    partial: bool  # goal outside the grid: end at the closest explored state if the target is missed
+    adjusted: bool
+    note: str
+    connected: np.ndarray  # (height, width) bool: walkable cells 8-connected to the start cell
+
+
+def turn_lower_bound(heading_rad: float, dx: float, dy: float, tol: float, turn_cost_per_rad: float) -> float:
+    """Least turning cost still to pay from ``heading_rad`` towards a disc at (dx, dy), radius ``tol``.
+
+    The steps' directions must span the cone under which the disc is seen (half-angle
+    ``asin(tol / d)``), or their sum could not point into it, and headings change continuously, so
+    the robot turns at least from its heading to the nearest edge of that cone.
+    """
+    d = math.hypot(dx, dy)
+    if turn_cost_per_rad == 0.0 or d <= tol:
+        return 0.0
+    off = abs(math.remainder(math.atan2(dy, dx) - heading_rad, 2.0 * math.pi)) - math.asin(tol / d)
+    return turn_cost_per_rad * off if off > 0.0 else 0.0
+
+
+def _outside_note(goal_m: tuple[float, float], ix: int, iy: int, distance_m: float) -> str:
+    """The diagnostics text of a goal outside the grid."""
+    return (
+        f"goal ({goal_m[0]:.2f}, {goal_m[1]:.2f}) m is outside the grid: approaching through the reachable "
+        f"cell ({ix}, {iy}), {distance_m:.2f} m from it"
+    )
+
+
+def _no_path(
+    t0: float,
+    status: PlanStatus,
+    reason: str,
+    target: tuple[float, float] = (math.nan, math.nan),
+    adjusted: bool = False,
+    closed: np.ndarray | None = None,
+    n: int = 0,
+) -> PlanResult:
+    """A :class:`PlanResult` without a path."""
+    return PlanResult(
+        status=status,
+        reason=reason,
+        poses=np.zeros((0, 3)),
+        times_s=np.zeros(0),
+        cost=math.inf,
+        closed_cells=np.zeros((0, 2), dtype=np.int64) if closed is None else closed,
+        expansions=n,
+        target_m=(float(target[0]), float(target[1])),
+        goal_adjusted=adjusted,
+        planning_time_s=time.perf_counter() - t0,
+    )
+
+
+@dataclass(frozen=True)
+class RadialHeuristic:
+    """Piecewise-linear admissible cost-to-go ``h(D)`` of the distance ``D`` [cells] to the target.
+
+    ``h(D) = base[i] + slope[i] * (D / bin_cells - i)`` with ``i = floor(D / bin_cells)``, plus the
+    whole-step term ``step_cost * (ceil(s) - s)`` with ``s = (D - tol) / step``: at least
+    ``ceil(s)`` steps are needed to get within ``tol``, and the length walked beyond ``D - tol``
+    costs at least the cheapest cost per metre (``step_cost`` per step).
+
+    Attributes:
+        base: (B,) radial integral at the start of each radial bin.
+        slope: (B,) increase of the integral across each bin (huge beyond any allowed cell).
+        bin_cells: radial bin width [cells].
+        tol_cells: the target's tolerance radius [cells].
+        step_cells: step length [cells] (inf: no whole-step term).
+        step_cost: least cost of one step, ``step_m * exp(cost_gain * p_min)`` (0: no whole-step term).
+    """
+
+    base: np.ndarray
+    slope: np.ndarray
+    bin_cells: float
+    tol_cells: float = 0.0
+    step_cells: float = math.inf
+    step_cost: float = 0.0
+
+    def __call__(self, distance_cells: float) -> float:
+        """``h`` at ``distance_cells`` from the target (clamped to the last bin)."""
+        q = distance_cells / self.bin_cells
+        i = min(int(q), len(self.base) - 1)
+        h = float(self.base[i] + self.slope[i] * (q - i))
+        s = (distance_cells - self.tol_cells) / self.step_cells - 1e-6
+        if s > 0.0:
+            h += self.step_cost * (math.ceil(s) - s)
+        return h
+
+
+def radial_heuristic(
+    probability: np.ndarray,
+    allowed: np.ndarray,
+    target: tuple[float, float, float],
+    cost_gain: float,
+    resolution_m: float,
+    bin_cells: float = _HEURISTIC_BIN_CELLS,
+    step_cells: float | None = None,
+) -> RadialHeuristic:
+    """Admissible cost-to-go as a function of the distance to the target.
+
+    Any path from distance ``D`` of the target to its tolerance disc (radius ``tol``) crosses every
+    circle of radius ``r`` in ``[tol, D]``, each time moving at least ``|dr|``, inside an allowed cell.
+    With ``c_min(r)`` the least cost per metre ``exp(cost_gain p)`` of the allowed cells within reach
+    of radius ``r``, ``h(D) = integral_tol^D c_min(r) dr`` never overestimates. "Within reach" widens
+    each cell's distance range by half a cell diagonal, because a step is costed from its start cell's
+    centre. ``c_min`` is taken per radial bin (the minimum over the bin, so the piecewise-linear
+    integral is a lower bound again). On a uniform map this is exactly ``c * (D - tol)``: the Euclidean
+    distance times the cost per metre.
+
+    Args:
+        probability: (height, width) dilated probabilities.
+        allowed: (height, width) bool, the cells a path may cross (walkable and connected to the start).
+        target: (x, y, tolerance) [cells, corner frame].
+        cost_gain: exponent gain of the cost.
+        resolution_m: cell size [m] (the result is in the cost's metre-weighted units).
+        bin_cells: radial bin width [cells].
+        step_cells: the motions' step length [cells], for the whole-step term (None: without it).
+
+    Returns:
+        The :class:`RadialHeuristic`, with bins up to (a little beyond) the farthest allowed cell.
+    """
+    tx, ty, tol = target
+    iy, ix = np.nonzero(allowed)
+    cost = np.exp(cost_gain * probability[iy, ix])
+    # Distance range from the target to each allowed cell square, widened by the costing margin.
+    ddx = np.maximum(np.maximum(ix - tx, tx - (ix + 1.0)), 0.0)
+    ddy = np.maximum(np.maximum(iy - ty, ty - (iy + 1.0)), 0.0)
+    margin = math.sqrt(0.5)
+    d_lo = np.maximum(np.hypot(ddx, ddy) - margin, 0.0)
+    far_x = np.maximum(np.abs(ix - tx), np.abs(ix + 1.0 - tx))
+    far_y = np.maximum(np.abs(iy - ty), np.abs(iy + 1.0 - ty))
+    d_hi = np.hypot(far_x, far_y) + margin
+    b_lo = np.floor(d_lo / bin_cells).astype(np.int64)
+    b_hi = np.floor(d_hi / bin_cells).astype(np.int64)
+    num_bins = int(b_hi.max()) + 4 if b_hi.size else 4  # spare bins: lookups just past the last cell
+    c_min = np.full(num_bins, np.inf)
+    if b_hi.size:
+        bins = b_lo[:, None] + np.arange(int((b_hi - b_lo).max()) + 1)[None, :]
+        valid = bins <= b_hi[:, None]
+        np.minimum.at(c_min, bins[valid], np.broadcast_to(cost[:, None], bins.shape)[valid])
+    # Per bin: the least cost of crossing it radially, counted only from the first bin past tol.
+    slope = np.minimum(c_min, 1e30) * (bin_cells * resolution_m)
+    slope[: int(math.ceil(tol / bin_cells - 1e-9))] = 0.0
+    base = np.concatenate([[0.0], np.cumsum(slope)[:-1]])
+    if step_cells is None or not b_hi.size:
+        return RadialHeuristic(base=base, slope=slope, bin_cells=bin_cells, tol_cells=tol)
+    step_cost = float(cost.min()) * step_cells * resolution_m
+    return RadialHeuristic(base, slope, bin_cells, tol_cells=tol, step_cells=step_cells, step_cost=step_cost)

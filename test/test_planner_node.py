@@ -1,0 +1,285 @@
+"""Node tests of planner_node: real grids, transforms and goals in, timed paths out (in-process).
+
+Scene: the gaze_grid frame sits at (1.0, 0.5) in odom with yaw 0.4 rad; the robot's base is 5 cm
+behind the grid origin, turned 0.1 rad further; the grid is the default 61 x 61 at 0.15 m, never
+observed (-1) unless a test adds obstacles. The paper's goal: 3 m ahead and 2 m to the left.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import fields
+from pathlib import Path as FilePath
+from typing import Any
+
+import numpy as np
+import pytest
+import yaml
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PoseStamped, TransformStamped
+from nav_msgs.msg import GridCells, OccupancyGrid, Path
+from std_msgs.msg import Header
+
+from gaze_nav.conversions.occupancy_grid import GridInfo, array_to_grid, grid_to_array
+from gaze_nav.conversions.time import ns_to_stamp, stamp_to_ns
+from gaze_nav.conversions.transforms import matrix_to_pose, matrix_to_transform
+from gaze_nav.core.planner import PlannerConfig
+from gaze_nav.geometry import planar_transform
+from gaze_nav.nodes.planner_node import PARAMETERS, PlannerNode
+from gaze_nav.ros.qos import LATCHED_QOS, RELIABLE_QOS, TRANSFORM_QOS
+
+RES = 0.15
+N = 61
+STAMP_NS = 5_000_000_000
+ODOM_FROM_GRID = planar_transform(1.0, 0.5, 0.4)
+ODOM_FROM_BASE = ODOM_FROM_GRID @ planar_transform(-0.05, 0.0, 0.1)
+
+
+def grid_point(x_m: float, y_m: float) -> np.ndarray:
+    """A gaze_grid point (x, y) in odom, (3,)."""
+    return (ODOM_FROM_GRID @ np.array([x_m, y_m, 0.0, 1.0]))[:3]
+
+
+def cell(x_m: float, y_m: float) -> tuple[int, int]:
+    """(iy, ix) of the cell containing gaze_grid point (x, y)."""
+    return int(math.floor(y_m / RES + N / 2)), int(math.floor(x_m / RES + N / 2))
+
+
+def make_grid(values: np.ndarray, stamp_ns: int) -> OccupancyGrid:
+    """An OccupancyGrid in gaze_grid with the contract's geometry (origin at -N/2 res)."""
+    info = GridInfo(RES, N, N, planar_transform(-N / 2 * RES, -N / 2 * RES, 0.0), "gaze_grid")
+    return array_to_grid(values, info, Header(stamp=ns_to_stamp(stamp_ns), frame_id="gaze_grid"))
+
+
+def goal_msg(point: np.ndarray, frame: str = "odom") -> PoseStamped:
+    """A goal at ``point`` (3,) in ``frame``."""
+    msg = PoseStamped(header=Header(frame_id=frame))
+    msg.pose = matrix_to_pose(planar_transform(float(point[0]), float(point[1]), 0.0))
+    return msg
+
+
+def xy(msg: PoseStamped) -> np.ndarray:
+    """(x, y) of a pose."""
+    return np.array([msg.pose.position.x, msg.pose.position.y])
+
+
+class Harness:
+    """The node, publishers of its inputs and collectors of its outputs."""
+
+    def __init__(self, ros: Any, **overrides: Any) -> None:
+        self.ros = ros
+        self.node: PlannerNode = ros.node(
+            PlannerNode, parameter_overrides=overrides or None, diagnostics_period_s=0.2
+        )
+        self.grid_tf = ros.publisher("/occupancy_node/transforms", TransformStamped, TRANSFORM_QOS)
+        self.robot_tf = ros.publisher("/kobian_bridge/transforms", TransformStamped, TRANSFORM_QOS)
+        self.grids = ros.publisher("/occupancy/grid", OccupancyGrid, LATCHED_QOS)
+        self.goals = ros.publisher("/goal_pose", PoseStamped, LATCHED_QOS)
+        self.paths: list[Path] = ros.collect("/planner/path", Path, LATCHED_QOS)
+        self.explored: list[GridCells] = ros.collect("/planner/explored", GridCells, RELIABLE_QOS)
+        self.costmaps: list[OccupancyGrid] = ros.collect("/planner/costmap", OccupancyGrid, LATCHED_QOS)
+        self.diagnostics: list[DiagnosticArray] = ros.collect("/diagnostics", DiagnosticArray, 10)
+        assert ros.spin_until(
+            lambda: (
+                all(
+                    pub.get_subscription_count() >= 1
+                    for pub in (self.grid_tf, self.robot_tf, self.grids, self.goals)
+                )
+                and all(
+                    pub.get_subscription_count() >= 1
+                    for pub in (self.node.path_pub, self.node.explored_pub, self.node.costmap_pub)
+                )
+            )
+        )
+
+    def send_transforms(self, stamp_ns: int) -> None:
+        """odom → gaze_grid and odom → base_footprint at ``stamp_ns``; waits until both are in."""
+        before = self.node.listener.received
+        stamp = ns_to_stamp(stamp_ns)
+        self.grid_tf.publish(matrix_to_transform(ODOM_FROM_GRID, "odom", "gaze_grid", stamp))
+        self.robot_tf.publish(matrix_to_transform(ODOM_FROM_BASE, "odom", "base_footprint", stamp))
+        assert self.ros.spin_until(lambda: self.node.listener.received >= before + 2)
+
+    def send_grid(self, values: np.ndarray, stamp_ns: int, expect_path: bool = True) -> Path | None:
+        """Transforms + grid at ``stamp_ns``; returns the path planned on it (None if none expected)."""
+        self.send_transforms(stamp_ns)
+        grids_before = self.node.health.snapshot()["grids"]
+        paths_before = len(self.paths)
+        self.grids.publish(make_grid(values, stamp_ns))
+        assert self.ros.spin_until(lambda: self.node.health.snapshot()["grids"] > grids_before)
+        if not expect_path:
+            self.ros.spin_for(0.1)
+            return None
+        assert self.ros.spin_until(lambda: len(self.paths) > paths_before)
+        return self.paths[-1]
+
+    def send_goal(self, msg: PoseStamped, expect_path: bool = True) -> Path | None:
+        """Publish a goal; returns the new path if one is expected."""
+        paths_before = len(self.paths)
+        goals_before = self.node.health.snapshot().get("goals", 0)
+        rejected_before = self.node.health.snapshot().get("rejected", 0)
+        self.goals.publish(msg)
+        assert self.ros.spin_until(
+            lambda: (
+                self.node.health.snapshot().get("goals", 0) > goals_before
+                or self.node.health.snapshot().get("rejected", 0) > rejected_before
+            )
+        )
+        if not expect_path:
+            self.ros.spin_for(0.1)
+            return None
+        assert self.ros.spin_until(lambda: len(self.paths) > paths_before)
+        return self.paths[-1]
+
+    def planner_status(self, predicate) -> DiagnosticStatus | None:
+        """Wait for a /diagnostics status of this node's planner stage satisfying ``predicate``."""
+
+        def find() -> DiagnosticStatus | None:
+            for array in reversed(self.diagnostics):
+                for status in array.status:
+                    if status.name == "planner_node: planner" and predicate(status):
+                        return status
+            return None
+
+        self.ros.spin_until(lambda: find() is not None, timeout_s=3.0)
+        return find()
+
+
+@pytest.fixture
+def harness(ros: Any) -> Harness:
+    return Harness(ros)
+
+
+def test_paper_goal_gives_a_timed_path_in_odom_from_the_robot_to_the_goal(harness: Harness) -> None:
+    goal = (ODOM_FROM_BASE @ np.array([3.0, 2.0, 0.0, 1.0]))[:3]  # 3 m ahead, 2 m to the left
+    harness.send_goal(goal_msg(goal), expect_path=False)  # no grid yet: nothing planned
+    assert not harness.paths
+    path = harness.send_grid(-np.ones((N, N), dtype=np.int8), STAMP_NS)
+    assert path.header.frame_id == "odom"
+    assert stamp_to_ns(path.header.stamp) == STAMP_NS
+    assert len(path.poses) > 20
+    np.testing.assert_allclose(xy(path.poses[0]), ODOM_FROM_BASE[:2, 3], atol=1e-6)
+    assert np.linalg.norm(xy(path.poses[-1]) - goal[:2]) <= 0.3 + 1e-6
+    steps = np.linalg.norm(np.diff([xy(p) for p in path.poses], axis=0), axis=1)
+    np.testing.assert_allclose(steps, 0.15, atol=1e-6)
+    # Pose i is stamped plan_time + i * step_m / velocity_mps = plan_time + i s.
+    stamps = [stamp_to_ns(p.header.stamp) for p in path.poses]
+    assert stamps == [STAMP_NS + i * 1_000_000_000 for i in range(len(path.poses))]
+    assert all(p.header.frame_id == "odom" for p in path.poses)
+    length = float(np.sum(steps))
+    assert abs(length - math.hypot(3.0, 2.0)) <= 0.1 * math.hypot(3.0, 2.0)
+
+    assert harness.ros.spin_until(lambda: harness.explored and harness.costmaps)
+    explored = harness.explored[-1]
+    assert explored.header.frame_id == "gaze_grid" and len(explored.cells) > 0
+    assert explored.cell_width == pytest.approx(RES)
+    values, info = grid_to_array(harness.costmaps[-1])
+    assert info.frame_id == "gaze_grid" and np.all(values == 50)  # unknown = prior 0.5, still walkable
+    snapshot = harness.node.health.snapshot()
+    assert snapshot["plans"] == 1 and snapshot["last_status"] == "reached"
+    assert harness.planner_status(lambda s: s.level == DiagnosticStatus.OK and "reached" in s.message)
+
+
+def test_unreachable_goals_behave_as_specified(harness: Harness) -> None:
+    unknown = -np.ones((N, N), dtype=np.int8)
+    harness.send_grid(unknown, STAMP_NS, expect_path=False)
+    # 1. Outside the grid (8 m ahead along the grid's x): approached through the closest reachable cell.
+    path = harness.send_goal(goal_msg(grid_point(8.0, 0.0)))
+    assert len(path.poses) > 0
+    end_in_grid = np.linalg.solve(ODOM_FROM_GRID, np.array([*xy(path.poses[-1]), 0.0, 1.0]))
+    assert end_in_grid[0] >= 4.575 - 0.15 - 0.3 - 1e-6  # near the grid's +x border cell
+    snapshot = harness.node.health.snapshot()
+    assert snapshot["goal_adjusted"] is True and "outside the grid" in snapshot["last_reason"]
+    assert snapshot["last_status"] == "approached"
+    assert harness.planner_status(lambda s: "outside the grid" in s.message)
+
+    # 2. Inside an obstacle with no walkable cell within goal_tolerance_m: empty path, ERROR.
+    blocked = unknown.copy()
+    iy, ix = cell(2.0, 1.0)
+    blocked[iy - 3 : iy + 4, ix - 3 : ix + 4] = 100
+    harness.send_grid(blocked, STAMP_NS + 1_000_000_000, expect_path=False)
+    path = harness.send_goal(goal_msg(grid_point(2.0, 1.0)))
+    assert len(path.poses) == 0 and path.header.frame_id == "odom"
+    assert "goal_tolerance_m" in harness.node.health.snapshot()["last_reason"]
+    assert harness.planner_status(lambda s: s.level == DiagnosticStatus.ERROR and "no path" in s.message)
+
+    # 3. Inside an obstacle but with walkable cells within tolerance: ends within it of the goal.
+    edge = unknown.copy()
+    edge[iy - 3 : iy + 4, ix + 2 : ix + 9] = 100  # dilated by 2 cells: the goal cell is just inside
+    path = harness.send_grid(edge, STAMP_NS + 2_000_000_000)
+    assert len(path.poses) > 0
+    assert np.linalg.norm(xy(path.poses[-1]) - grid_point(2.0, 1.0)[:2]) <= 0.3 + 1e-6
+    assert harness.node.health.snapshot()["goal_adjusted"] is True
+
+    # 4. Enclosed goal: no path.
+    ring = unknown.copy()
+    ring[iy - 8 : iy + 9, ix - 8 : ix + 9] = 100
+    ring[iy - 5 : iy + 6, ix - 5 : ix + 6] = 0
+    path = harness.send_grid(ring, STAMP_NS + 3_000_000_000)
+    assert len(path.poses) == 0
+    assert harness.node.health.snapshot()["plans_failed"] == 2
+    assert harness.planner_status(
+        lambda s: s.level == DiagnosticStatus.ERROR and "not connected" in s.message
+    )
+
+
+def test_bad_inputs_are_rejected_and_change_nothing(harness: Harness) -> None:
+    unknown = -np.ones((N, N), dtype=np.int8)
+    harness.send_grid(unknown, STAMP_NS, expect_path=False)
+    good = grid_point(2.0, -1.0)
+    first = harness.send_goal(goal_msg(good))
+    assert np.linalg.norm(xy(first.poses[-1]) - good[:2]) <= 0.3 + 1e-6
+
+    nan_goal = goal_msg(np.array([math.nan, 1.0, 0.0]))
+    harness.send_goal(nan_goal, expect_path=False)
+    unknown_frame = goal_msg(np.array([1.0, 1.0, 0.0]), frame="nowhere")
+    harness.send_goal(unknown_frame, expect_path=False)
+    malformed = make_grid(unknown, STAMP_NS + 1_000_000_000)
+    malformed.data = malformed.data[:-5]
+    harness.grids.publish(malformed)
+    assert harness.ros.spin_until(
+        lambda: harness.node.health.snapshot().get("rejected.malformed_grid", 0) >= 1
+    )
+    out_of_range = unknown.copy()
+    out_of_range[3, 3] = 120
+    harness.grids.publish(make_grid(out_of_range, STAMP_NS + 1_000_000_000))
+    harness.ros.spin_until(lambda: harness.node.health.snapshot().get("rejected.malformed_grid", 0) >= 2)
+    snapshot = harness.node.health.snapshot()
+    assert snapshot["rejected.goal_not_finite"] == 1
+    assert snapshot["rejected.goal_frame"] == 1
+    assert snapshot["rejected.malformed_grid"] == 2
+    assert len(harness.paths) == 1  # nothing was planned on the rejected inputs
+
+    # The previous goal is still the goal: the next grid plans to it.
+    path = harness.send_grid(unknown, STAMP_NS + 2_000_000_000)
+    assert np.linalg.norm(xy(path.poses[-1]) - good[:2]) <= 0.3 + 1e-6
+    assert stamp_to_ns(path.header.stamp) == STAMP_NS + 2_000_000_000
+
+    # A grid that arrives before its transform waits for it (transform_wait_s).
+    later = STAMP_NS + 3_000_000_000
+    paths_before = len(harness.paths)
+    harness.grids.publish(make_grid(unknown, later))
+    harness.ros.spin_for(0.2)
+    assert len(harness.paths) == paths_before
+    harness.send_transforms(later)
+    assert harness.ros.spin_until(lambda: len(harness.paths) > paths_before)
+    assert stamp_to_ns(harness.paths[-1].header.stamp) == later
+
+    # A goal in another resolvable frame (base_footprint) is transformed into odom.
+    robot_goal = goal_msg(np.array([2.5, 1.0, 0.0]), frame="base_footprint")
+    path = harness.send_goal(robot_goal)
+    expected = (ODOM_FROM_BASE @ np.array([2.5, 1.0, 0.0, 1.0]))[:2]
+    assert np.linalg.norm(xy(path.poses[-1]) - expected) <= 0.3 + 1e-6
+
+
+def test_parameters_match_the_yaml_defaults_and_the_core() -> None:
+    specs = {spec.name: spec.default for spec in PARAMETERS}
+    core = {f.name: f.default for f in fields(PlannerConfig) if f.name != "motions"}
+    for name, default in core.items():
+        assert specs[name] == default, name
+    root = yaml.safe_load((FilePath(__file__).resolve().parents[1] / "config" / "gaze_nav.yaml").read_text())
+    block = root["planner_node"]["ros__parameters"]
+    shared = root["/**"]["ros__parameters"]
+    for name, default in specs.items():
+        assert (block[name] if name in block else shared[name]) == default, name
+    assert set(block) <= set(specs)
