@@ -42,7 +42,7 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(exclude=["test", "test.*"]),
-    package_data={PACKAGE: ["py.typed"]},
+    package_data={PACKAGE: ["tools/octomap_baseline.cpp"]},
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
         ("share/" + PACKAGE, ["package.xml"]),
@@ -53,7 +53,7 @@ setup(
     ],
     install_requires=["setuptools", "numpy", "scipy", "opencv-python-headless", "PyYAML"],
     extras_require={
-        "tools": ["rosbags", "matplotlib", "tqdm"],
+        "tools": ["rosbags", "matplotlib", "tqdm", "cmeel-octomap"],
         "test": ["pytest", "ruff", "hypothesis", "wheel"],
     },
     zip_safe=False,

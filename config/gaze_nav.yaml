@@ -25,8 +25,9 @@ stereo_node:
     speckle_range: 4
     prefilter_cap: 31
     min_depth_m: 0.3
-    max_depth_m: 6.0
-    rectify: false
+    max_depth_m: 6.0          # must exceed min_depth_m
+    max_disparity_jump_px: 1.5  # drop pixels beside occluding edges (block matching's foreground fattening)
+    rectify: false            # read-only; true: subscribe image_raw, rectify with CameraInfo K, D, R, P
 
 occupancy_node:
   ros__parameters:
@@ -37,38 +38,58 @@ occupancy_node:
     p_occupied: 0.7           # inverse sensor model, paper (after [8])
     p_free: 0.4
     logodds_limit: 10.0       # paper: L clamped to [-10, 10]
-    max_range_m: 4.5
+    max_range_m: 4.5          # longer rays are cut here and only clear
+    transform_tolerance_s: 0.05  # read-only; a cloud whose pose is further outside the history is dropped
 
 planner_node:
   ros__parameters:
     footprint_m: 0.60         # paper: robot approx. 60 x 60 cm
-    p_walkable: 0.65
-    cost_gain: 5.0
+    p_walkable: 0.65          # > 0.5: unknown (prior 0.5) stays walkable; < 0.7: seen once occupied blocks
+    cost_gain: 5.0            # motion cost = sum over crossed cells of length_m * exp(cost_gain * p)
     max_turn_deg: 30.0
-    turn_step_deg: 15.0
+    turn_step_deg: 15.0       # also the heading resolution; must divide 360
     step_m: 0.15              # one cell
     velocity_mps: 0.15        # paper: 1 cell/s
     goal_tolerance_m: 0.3
     max_planning_time_s: 0.5
+    max_expansions: 200000
+    turn_cost_per_rad: 0.05   # small: prefers fewer/smaller turns among equally long paths
     replan_rate_hz: 0.0       # 0: replan on every new grid
+    transform_wait_s: 1.0     # a grid waits this long for its odom -> gaze_grid transform
 
 gaze_node:
   ros__parameters:
     strategy: active          # active | target | random
     window_start_s: 3.0       # paper Fig. 4: windows start at 3 s
-    window_s: 3.0             # d in eq. 6
-    uncertainty_threshold: 2.0  # TH_uncertain on H(x, y), bits
+    window_s: 3.0             # d in eq. 6: 3 cells at 1 cell/s, shorter than the 0.60 m footprint
+    uncertainty_threshold: 2.0  # TH_uncertain on H(x, y), bits (max n_z = 5): 0.4 bit per cell
+    region_level: 0.5         # Fig. 5 height: regions of h >= 0.5 max h, gaze at the largest's centre
     gaze_period: 4            # paper: gaze every 4 iterations
     first_gaze_update: 3      # paper: first gaze at t = 3
-    random_seed: 0
-    target_height_m: 0.5
+    random_seed: 0            # random baseline (read-only)
+    target_height_m: 0.5      # gaze height over the goal (target strategy, active fallback)
+    random_distance_m: 2.0    # random baseline: point this far from the head along the drawn direction
+    wait_for_plan: true       # decide on the path planned on the same map update
 
 kobian_bridge:
   ros__parameters:
     driver: mock              # mock (simulated KOBIAN, cameras, room) | topics (real robot)
     scenario: ""              # empty: the installed config/scenarios/paper.yaml
     walk: false
-    camera_rate_hz: 30.0
-    lockstep: false
-    neck_max_speed_dps: 90.0
+    camera_rate_hz: 30.0      # paper: 30 Hz cameras; mock: also the rate simulated time advances at
+    lockstep: false           # true: time advances only in step(dt) (experiment runner), /clock published
+    noise_seed: 0             # mock image noise
+    neck_max_speed_dps: 90.0  # per neck joint
+    # head geometry (KOBIAN-like; cameras 1.25 m above the floor with the neck level)
+    neck_x_m: 0.0
+    neck_height_m: 1.15
+    camera_forward_m: 0.08
+    camera_up_m: 0.10
+    baseline_m: 0.065         # human-like stereo baseline
     joint_names: [neck_yaw, neck_pitch]
+    right_camera_frame: camera_right_optical_frame
+    # topics driver (real robot): where the neck command and the walk path go, where the state comes from
+    neck_command_topic: /kobian/neck_controller/joint_trajectory
+    robot_joint_states_topic: /kobian/joint_states
+    robot_odom_topic: /kobian/odom
+    walk_path_topic: /kobian/walk_path

@@ -268,3 +268,22 @@ def test_invalid_configs_are_rejected_with_a_reason() -> None:
         StereoConfig(min_depth_m=3.0, max_depth_m=2.0)
     with pytest.raises(ValueError, match="algorithm"):
         StereoConfig(algorithm="census")
+
+
+def test_discontinuity_filter_removes_points_smeared_between_an_edge_and_the_background() -> None:
+    # Block matching gives background pixels next to an occluding edge the foreground's disparity (up to
+    # half a block): reprojected, they float between the two planes. The filter drops them.
+    near_m, far_m = 1.0, 3.0  # a 10 cm wide post (a chair leg, say) 2 m in front of a wall
+    left, right, lm, rm = render_pair([Plane(near_m, x_min_m=-0.05, x_max_m=0.05), Plane(far_m)])
+
+    def between(jump_px: float) -> tuple[int, int]:
+        points = StereoProcessor(StereoConfig(max_disparity_jump_px=jump_px)).process(left, right, lm, rm).points_m
+        off = (np.abs(points[:, 2] - near_m) > 0.05 * near_m) & (np.abs(points[:, 2] - far_m) > 0.05 * far_m)
+        return int(off.sum()), len(points)
+
+    off_unfiltered, n_unfiltered = between(0.0)
+    off_filtered, n_filtered = between(1.5)
+    assert off_unfiltered > 100
+    assert off_filtered < off_unfiltered / 4
+    # Only the band along the edge is lost: about a block's width on each side of it.
+    assert n_filtered > 0.85 * n_unfiltered

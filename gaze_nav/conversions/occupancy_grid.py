@@ -35,15 +35,23 @@ class GridInfo:
         return xy[..., 0], xy[..., 1]
 
 
+#: No grid of a robot's surroundings reaches this far [m]; beyond it cell-index arithmetic overflows
+#: (an origin at 1e308 m made a consumer's floor(x / resolution) raise), so such grids are rejected.
+MAX_COORDINATE_M = 1e9
+
+
 def grid_to_array(msg: OccupancyGrid) -> tuple[np.ndarray, GridInfo]:
     """``(values int8 (height, width), GridInfo)`` of a grid.
 
     Raises ``ValueError`` for a non-positive or non-finite resolution, a size that does not match the
-    data, or a non-finite origin.
+    data, a non-finite origin, or a grid reaching beyond ``MAX_COORDINATE_M``.
     """
     info = msg.info
     if not math.isfinite(info.resolution) or info.resolution <= 0.0:
         raise ValueError(f"OccupancyGrid resolution {info.resolution} must be finite and > 0")
+    if max(info.width, info.height) * info.resolution > MAX_COORDINATE_M:
+        raise ValueError(f"OccupancyGrid of {info.width}x{info.height} cells of {info.resolution} m "
+                         f"spans more than {MAX_COORDINATE_M:g} m")
     if info.width == 0 or info.height == 0:
         raise ValueError(f"OccupancyGrid is empty ({info.width}x{info.height})")
     if len(msg.data) != info.width * info.height:
@@ -52,6 +60,8 @@ def grid_to_array(msg: OccupancyGrid) -> tuple[np.ndarray, GridInfo]:
             f"{info.width} x {info.height} = {info.width * info.height}"
         )
     origin = pose_to_matrix(info.origin)
+    if not np.all(np.abs(origin[:3, 3]) <= MAX_COORDINATE_M):
+        raise ValueError(f"OccupancyGrid origin {tuple(origin[:3, 3])} lies beyond {MAX_COORDINATE_M:g} m")
     data = msg.data
     if isinstance(data, array.array):
         values = np.frombuffer(data, dtype=np.int8).copy()

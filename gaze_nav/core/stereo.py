@@ -94,6 +94,11 @@ class StereoConfig:
         prefilter_cap: clip of the prefiltered image, in [1, 63].
         min_depth_m: nearest depth [m] kept.
         max_depth_m: farthest depth [m] kept.
+        max_disparity_jump_px: depth-discontinuity filter: a pixel is dropped when the disparities
+            within half a block of it (3 rows) differ by more than this [px]; 0 disables. Block
+            matching smears a foreground disparity up to half a block onto the background beside an
+            occluding edge ("foreground fattening"); on the floor behind an obstacle those pixels become
+            points between the two depths, above the floor, which the map would take for low obstacles.
         rectify: undistort and rectify the images with their CameraInfo before matching.
     """
 
@@ -108,6 +113,7 @@ class StereoConfig:
     prefilter_cap: int = 31
     min_depth_m: float = 0.3
     max_depth_m: float = 6.0
+    max_disparity_jump_px: float = 1.5
     rectify: bool = False
 
     def __post_init__(self) -> None:
@@ -137,6 +143,8 @@ def config_problem(config: StereoConfig) -> str | None:
             return f"{name} must be >= 0, got {getattr(config, name)}"
     if not (math.isfinite(config.min_depth_m) and config.min_depth_m > 0.0):
         return f"min_depth_m must be a positive finite depth, got {config.min_depth_m}"
+    if not (math.isfinite(config.max_disparity_jump_px) and config.max_disparity_jump_px >= 0.0):
+        return f"max_disparity_jump_px must be a finite value >= 0, got {config.max_disparity_jump_px}"
     if not config.max_depth_m > config.min_depth_m:  # also rejects NaN
         return f"max_depth_m ({config.max_depth_m}) must be greater than min_depth_m ({config.min_depth_m})"
     return None
@@ -329,6 +337,9 @@ class StereoProcessor:
         lo = max(cfg.min_disparity, delta_cx + fb / cfg.max_depth_m) * DISPARITY_SCALE
         hi = (delta_cx + fb / cfg.min_depth_m) * DISPARITY_SCALE
         valid = (raw >= lo) & (raw <= hi)
+        if cfg.max_disparity_jump_px > 0.0:
+            valid &= _smooth_disparity(raw, valid, cfg.block_size // 2 + 1,
+                                       cfg.max_disparity_jump_px * DISPARITY_SCALE)
         disparity = raw.astype(np.float32) * np.float32(1.0 / DISPARITY_SCALE)
         disparity[~valid] = cfg.min_disparity - 1
 
@@ -362,6 +373,16 @@ class StereoProcessor:
             ray_y = np.broadcast_to(v.astype(np.float32)[:, None], (model.height, model.width)).copy()
             self._ray_cache = (key, ray_x, ray_y)
         return self._ray_cache[1], self._ray_cache[2]
+
+
+def _smooth_disparity(raw: np.ndarray, valid: np.ndarray, half_width_px: int, max_jump: float) -> np.ndarray:
+    """True where the valid disparities within ``half_width_px`` columns and one row of a pixel span at
+    most ``max_jump`` (raw units); invalid neighbours are ignored."""
+    kernel = np.ones((3, 2 * half_width_px + 1), np.uint8)
+    as_max = np.where(valid, raw, np.int16(-32768)).astype(np.int16)
+    as_min = np.where(valid, raw, np.int16(32767)).astype(np.int16)
+    spread = cv2.dilate(as_max, kernel).astype(np.int32) - cv2.erode(as_min, kernel).astype(np.int32)
+    return spread <= max_jump
 
 
 def _make_matcher(cfg: StereoConfig) -> Any:

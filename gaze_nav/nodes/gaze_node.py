@@ -62,7 +62,7 @@ from gaze_nav.core.gaze import (
 )
 from gaze_nav.geometry import invert, transform_points, yaw_of
 from gaze_nav.ros.diagnostics import Health
-from gaze_nav.ros.params import ParamSpec, declare_parameters
+from gaze_nav.ros.params import ParamSpec, check_frame_name, declare_parameters
 from gaze_nav.ros.qos import LATCHED_QOS, RELIABLE_QOS
 from gaze_nav.ros.runner import run_node
 from gaze_nav.ros.transform_listener import TransformListener
@@ -78,6 +78,8 @@ def _check_limits(value: Any) -> str | None:
         return f"expected [lower, upper] with lower <= upper, got {list(value)}"
     return None
 
+
+FRAME_PARAMETERS = ("odom_frame", "base_frame", "head_frame")
 
 PARAMETERS = (
     ParamSpec("strategy", "active", "Gaze strategy: the paper's active gaze or one of its two baselines.",
@@ -105,9 +107,12 @@ PARAMETERS = (
               "(shared with the bridge).", minimum=-180.0, maximum=180.0, validate=_check_limits),
     ParamSpec("neck_pitch_limits_deg", [-20.0, 50.0], "Neck pitch (tilt) joint limits [deg], positive = "
               "looking down (shared with the bridge).", minimum=-90.0, maximum=90.0, validate=_check_limits),
-    ParamSpec("odom_frame", "odom", "World frame of the gaze target and the goal."),
-    ParamSpec("base_frame", "base_footprint", "Robot base frame (its yaw orients the random pan)."),
-    ParamSpec("head_frame", "camera_left_optical_frame", "Head (camera) frame: origin of random gaze."),
+    ParamSpec("odom_frame", "odom", "World frame of the gaze target and the goal.",
+              validate=check_frame_name),
+    ParamSpec("base_frame", "base_footprint", "Robot base frame (its yaw orients the random pan).",
+              validate=check_frame_name),
+    ParamSpec("head_frame", "camera_left_optical_frame", "Head (camera) frame: origin of random gaze.",
+              validate=check_frame_name),
 )
 
 
@@ -127,6 +132,9 @@ def config_from_params(values: Any) -> GazeConfig:
 
 
 def _check_all(values: dict[str, Any]) -> str | None:
+    frames = [values[name] for name in FRAME_PARAMETERS]
+    if len(set(frames)) != len(frames):
+        return f"{', '.join(FRAME_PARAMETERS)} must be three different frames, got {frames}"
     try:
         config_from_params(values)
     except (ValueError, TypeError) as error:

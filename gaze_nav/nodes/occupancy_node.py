@@ -52,7 +52,7 @@ from gaze_nav.core.occupancy import (
 )
 from gaze_nav.geometry import make_transform
 from gaze_nav.ros.diagnostics import Health
-from gaze_nav.ros.params import ParamSpec, declare_parameters
+from gaze_nav.ros.params import ParamSpec, check_frame_name, declare_parameters
 from gaze_nav.ros.qos import LATCHED_QOS, SENSOR_QOS
 from gaze_nav.ros.runner import run_node
 from gaze_nav.ros.transform_listener import TransformListener
@@ -92,10 +92,12 @@ PARAMETERS = (
     ParamSpec("transform_tolerance_s", 0.05, "How far [s] outside the transform history a cloud's stamp "
               "may lie and still take the nearest pose; further, the cloud is dropped.", minimum=0.0,
               maximum=10.0, read_only=True),
-    ParamSpec("odom_frame", "odom", "World frame (REP-105).", read_only=True),
+    ParamSpec("odom_frame", "odom", "World frame (REP-105).", read_only=True, validate=check_frame_name),
     ParamSpec("head_frame", "camera_left_optical_frame", "Head (optical) frame: the gaze_grid is its "
-              "origin projected on the floor with the yaw of its viewing axis.", read_only=True),
-    ParamSpec("grid_frame", "gaze_grid", "Name of the egocentric grid frame.", read_only=True),
+              "origin projected on the floor with the yaw of its viewing axis.", read_only=True,
+              validate=check_frame_name),
+    ParamSpec("grid_frame", "gaze_grid", "Name of the egocentric grid frame.", read_only=True,
+              validate=check_frame_name),
 )
 
 
@@ -107,6 +109,9 @@ def config_from_params(values: Any) -> OccupancyConfig:
 
 
 def _check_all(values: dict[str, Any]) -> str | None:
+    frames = [values[name] for name in ("odom_frame", "head_frame", "grid_frame")]
+    if len(set(frames)) != len(frames):
+        return f"odom_frame, head_frame and grid_frame must be three different frames, got {frames}"
     try:
         config_from_params(values)
     except (ValueError, TypeError) as error:
@@ -215,10 +220,16 @@ class OccupancyNode(Node):
 
     # ------------------------------------------------------------------ output
     def publish_views(self, stamp: Any) -> GridViews:
-        """Publish the grid, entropy, voxels and odom → gaze_grid, all stamped ``stamp``."""
+        """Publish odom → gaze_grid, then the grid, entropy and voxels, all stamped ``stamp``.
+
+        The transform goes first (as the bridge's transforms precede its images), so that a consumer
+        of the grid or voxels normally has the grid's pose when the map arrives.
+        """
         views = self.grid.views()
         nz = self.grid.config.size_cells[2]
         header = Header(stamp=stamp, frame_id=self.params["grid_frame"])
+        self.transform_pub.publish(matrix_to_transform(views.pose.matrix(), self.params["odom_frame"],
+                                                       self.params["grid_frame"], stamp))
         top = probability_to_percent(views.top_probability, views.column_observed)
         self.grid_pub.publish(array_to_grid(top, self._grid_info, header))
         entropy = probability_to_percent(views.column_entropy_bits / nz)
@@ -228,8 +239,6 @@ class OccupancyNode(Node):
             "probability": views.probability.reshape(-1).astype(np.float32),
             "entropy": views.entropy_bits.reshape(-1).astype(np.float32),
         }))
-        self.transform_pub.publish(matrix_to_transform(views.pose.matrix(), self.params["odom_frame"],
-                                                       self.params["grid_frame"], stamp))
         return views
 
 

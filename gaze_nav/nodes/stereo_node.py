@@ -26,12 +26,14 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2, RegionOfInterest
 from std_msgs.msg import Header
 from stereo_msgs.msg import DisparityImage
 
+from gaze_nav.camera_model import CameraModel
 from gaze_nav.conversions.camera_info import camera_info_to_model
 from gaze_nav.conversions.image import ENCODINGS, array_to_image, image_to_array
 from gaze_nav.conversions.pointcloud import make_xyz_cloud
@@ -76,9 +78,40 @@ PARAMETERS = (
     ParamSpec("min_depth_m", 0.3, "Nearest depth kept [m].", minimum=0.01, maximum=1000.0),
     ParamSpec("max_depth_m", 6.0, "Farthest depth kept [m]; must exceed min_depth_m.", minimum=0.01,
               maximum=1000.0),
+    ParamSpec("max_disparity_jump_px", 1.5, "Depth-discontinuity filter: drop pixels whose neighbourhood "
+              "(half a block, 3 rows) spans a larger disparity jump [px] (block matching's foreground "
+              "fattening at occluding edges); 0 disables.", minimum=0.0, maximum=256.0),
     ParamSpec("rectify", False, "Subscribe image_raw and rectify with the CameraInfo (K, D, R, P) instead "
               "of taking image_rect. Read-only: it selects the topics.", read_only=True),
 )
+
+
+#: Plausibility bounds of a calibration: focal lengths up to this [px], the principal point at most this
+#: many image sizes from the image centre, R orthonormal within this tolerance. Beyond them the float32
+#: reprojection overflows into inf points (found by fuzzing).
+MAX_FOCAL_PX = 1e6
+MAX_PRINCIPAL_OFFSET = 2.0
+ROTATION_TOLERANCE = 1e-3
+
+
+def check_calibration(model: CameraModel, side: str) -> None:
+    """Raise :class:`StereoInputError` for a calibration no camera has (see :data:`MAX_FOCAL_PX`).
+
+    A zero focal length is left to the core (reason ``focal_length`` there too).
+    """
+    for name, focal in (("P[0,0]", model.fx), ("P[1,1]", model.fy)):
+        if focal != 0.0 and not 0.0 < focal <= MAX_FOCAL_PX:
+            raise StereoInputError(f"{side} CameraInfo focal length {name}={focal} outside "
+                                   f"(0, {MAX_FOCAL_PX:g}]", "focal_length")
+    for name, centre, size in (("cx", model.cx, model.width), ("cy", model.cy, model.height)):
+        if abs(centre - size / 2.0) > MAX_PRINCIPAL_OFFSET * size:
+            raise StereoInputError(f"{side} CameraInfo principal point {name}={centre} is far outside the "
+                                   f"{model.width}x{model.height} image", "calibration")
+    rotation = np.asarray(model.R, dtype=float).reshape(3, 3)
+    with np.errstate(over="ignore", invalid="ignore"):  # huge entries: inf, not a rotation either
+        orthonormal = np.allclose(rotation @ rotation.T, np.eye(3), atol=ROTATION_TOLERANCE)
+    if not orthonormal or np.linalg.det(rotation) < 0:
+        raise StereoInputError(f"{side} CameraInfo R is not a rotation", "calibration")
 
 
 def _check_all(values: dict[str, Any]) -> str | None:
@@ -195,10 +228,14 @@ class StereoNode(Node):
             right_model = camera_info_to_model(stereo_set.right_info)
         except ValueError as error:
             raise StereoInputError(f"malformed camera info: {error}", "malformed_camera_info") from error
+        check_calibration(left_model, "left")
+        check_calibration(right_model, "right")
         frame_id = stereo_set.left_info.header.frame_id or left_msg.header.frame_id
         if not frame_id:
             raise StereoInputError("left camera info and image have an empty frame_id", "frame_id")
         result = self.processor.process(left, right, left_model, right_model, encoding=left_msg.encoding)
+        if not np.all(np.isfinite(result.points_m)):  # the contract: only valid points
+            raise StereoInputError("the calibration reprojects to non-finite points", "calibration")
         return result, Header(stamp=left_msg.header.stamp, frame_id=frame_id)
 
     @staticmethod

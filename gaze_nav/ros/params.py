@@ -94,6 +94,16 @@ class ParamSpec:
         return None
 
 
+def check_frame_name(value: Any) -> str | None:
+    """A ``validate`` for frame-name parameters: non-empty and without whitespace.
+
+    An empty frame name would silently match messages that carry no frame at all.
+    """
+    if not isinstance(value, str) or not value or any(c.isspace() for c in value):
+        return f"expected a non-empty frame name without spaces, got {value!r}"
+    return None
+
+
 class ParamStore(Mapping[str, Any]):
     """Live, read-only view of a node's current parameter values."""
 
