@@ -484,7 +484,8 @@ def planner_case() -> NodeCase:
                       accepted=_counter("grids"), rejected=_counter("rejected.malformed_grid")),
             TopicCase("/goal_pose", PoseStamped, LATCHED_QOS, template=lambda: goal(T0_NS),
                       accepted=_counter("goals"),
-                      rejected=_counters("rejected.goal_not_finite", "rejected.goal_frame")),
+                      rejected=_counters("rejected.goal_not_finite", "rejected.goal_too_far",
+                                         "rejected.goal_frame")),
             *_transform_cases([
                 ("/occupancy_node/transforms", odom_from_grid, "odom", "gaze_grid"),
                 ("/kobian_bridge/transforms", odom_from_base, "odom", "base_footprint"),
@@ -508,10 +509,7 @@ NODE_CASES: dict[str, Callable[[], NodeCase]] = {
 
 #: Defects found in nodes whose authors were still at work when the campaign ran: reported, not
 #: fixed here. Strict, so the test fails as soon as one is fixed and the mark must go.
-KNOWN_DEFECTS = {
-    "planner_node": "a finite goal at 1e308 m raises OverflowError (math.floor of inf) out of "
-                    "PlannerNode.on_goal -> Planner.plan: the node dies",
-}
+KNOWN_DEFECTS: dict[str, str] = {}
 
 
 def node_params(names: Sequence[str], known: dict[str, str]) -> list[Any]:

@@ -111,9 +111,7 @@ NODE_PARAMS: dict[str, Callable[[], NodeParams]] = {
 
 
 #: Defects found in nodes whose authors were still at work: reported, not fixed here (strict xfail).
-KNOWN_DEFECTS = {
-    "planner_node": "odom_frame, base_frame and grid_frame accept an empty name (no validate)",
-}
+KNOWN_DEFECTS: dict[str, str] = {}
 
 
 # -- invalid values from a ParamSpec ------------------------------------------------------------------

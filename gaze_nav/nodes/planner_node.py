@@ -43,7 +43,13 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from std_msgs.msg import Header
 
-from gaze_nav.conversions.occupancy_grid import GridInfo, array_to_grid, grid_to_array, probability_to_percent
+from gaze_nav.conversions.occupancy_grid import (
+    MAX_COORDINATE_M,
+    GridInfo,
+    array_to_grid,
+    grid_to_array,
+    probability_to_percent,
+)
 from gaze_nav.conversions.time import ns_to_stamp, stamp_to_ns
 from gaze_nav.conversions.transforms import matrix_to_pose
 from gaze_nav.core.costmap import Costmap, build_costmap
@@ -51,7 +57,7 @@ from gaze_nav.core.motions import generate_motions
 from gaze_nav.core.planner import Planner, PlannerConfig, PlanResult
 from gaze_nav.geometry import invert, rot_z, yaw_of
 from gaze_nav.ros.diagnostics import Health
-from gaze_nav.ros.params import ParamSpec, declare_parameters
+from gaze_nav.ros.params import ParamSpec, check_frame_name, declare_parameters
 from gaze_nav.ros.qos import LATCHED_QOS, RELIABLE_QOS
 from gaze_nav.ros.runner import run_node
 from gaze_nav.ros.transform_listener import TransformListener
@@ -76,9 +82,12 @@ def _check_turn_step(value: float) -> str | None:
 
 #: The node's parameters; names = :class:`PlannerConfig` / :func:`generate_motions` / costmap arguments.
 PARAMETERS = (
-    ParamSpec("odom_frame", "odom", "World frame of the path and the goal (REP-105)."),
-    ParamSpec("base_frame", "base_footprint", "Robot base frame: the path starts at its pose."),
-    ParamSpec("grid_frame", "gaze_grid", "Egocentric grid frame expected on /occupancy/grid."),
+    ParamSpec("odom_frame", "odom", "World frame of the path and the goal (REP-105).",
+              validate=check_frame_name),
+    ParamSpec("base_frame", "base_footprint", "Robot base frame: the path starts at its pose.",
+              validate=check_frame_name),
+    ParamSpec("grid_frame", "gaze_grid", "Egocentric grid frame expected on /occupancy/grid.",
+              validate=check_frame_name),
     ParamSpec(
         "footprint_m",
         0.60,
@@ -275,6 +284,9 @@ class PlannerNode(Node):
         p, q = msg.pose.position, msg.pose.orientation
         if not all(math.isfinite(v) for v in (p.x, p.y, p.z, q.x, q.y, q.z, q.w)):
             self.health.reject("goal_not_finite", f"goal ({p.x}, {p.y}, {p.z}) has a NaN or inf value")
+            return
+        if max(abs(p.x), abs(p.y), abs(p.z)) > MAX_COORDINATE_M:
+            self.health.reject("goal_too_far", f"goal ({p.x:g}, {p.y:g}, {p.z:g}) lies beyond {MAX_COORDINATE_M:g} m")
             return
         if not msg.header.frame_id:
             self.health.reject("goal_frame", "goal has an empty header.frame_id")
