@@ -63,7 +63,7 @@ from gaze_nav.core.gaze import (
 from gaze_nav.geometry import invert, transform_points, yaw_of
 from gaze_nav.ros.diagnostics import Health
 from gaze_nav.ros.params import ParamSpec, check_frame_name, declare_parameters
-from gaze_nav.ros.qos import LATCHED_QOS, RELIABLE_QOS
+from gaze_nav.ros.qos import LATCHED_QOS, LATCHED_QUEUE_QOS, RELIABLE_QOS
 from gaze_nav.ros.runner import run_node
 from gaze_nav.ros.transform_listener import TransformListener
 from gaze_nav.transform_history import ExtrapolationError, TransformHistory, TransformLookupError
@@ -191,7 +191,8 @@ class GazeNode(Node):
         self.target_pub = self.create_publisher(PointStamped, "/gaze/target", RELIABLE_QOS)
         self.candidates_pub = self.create_publisher(MarkerArray, "/gaze/candidates", RELIABLE_QOS)
         self.entropy_pub = self.create_publisher(Float32, "/gaze/path_entropy", RELIABLE_QOS)
-        self.create_subscription(PointCloud2, "/occupancy/voxels", self._on_voxels, LATCHED_QOS)
+        # Every map update counts for the decision schedule: queue a few while a decision is computed.
+        self.create_subscription(PointCloud2, "/occupancy/voxels", self._on_voxels, LATCHED_QUEUE_QOS)
         self.create_subscription(Path, "/planner/path", self._on_path, LATCHED_QOS)
         self.create_subscription(PoseStamped, "/goal_pose", self._on_goal, LATCHED_QOS)
         self.get_logger().info(
