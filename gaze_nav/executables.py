@@ -18,4 +18,5 @@ TOOL_EXECUTABLES = {
     "gaze-nav-experiment": "gaze_nav.tools.experiment:main",
     "gaze-nav-figures": "gaze_nav.tools.figures:main",
     "gaze-nav-bench": "gaze_nav.tools.bench:main",
+    "gaze-nav-demo": "gaze_nav.tools.demo:main",
 }

@@ -1,0 +1,131 @@
+"""gaze-nav-experiment: the footprint sweep against ground truth, the summary schema and numbers, the CLI."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from gaze_nav.sim.scenario import parse_scenario
+from gaze_nav.sim.scene import Scene
+from gaze_nav.tools.experiment import (
+    RunResult,
+    main,
+    parse_overrides,
+    path_collides,
+    plot_path_entropy,
+    summarize,
+)
+
+#: A 6 m room with one 0.40 m box at (2, 0): a robot (0.60 m square) passing it at y = 0 hits it.
+ROOM = parse_scenario({
+    "name": "one_box", "room": {"size_m": [6.0, 6.0]}, "robot": {"x": 0.0, "y": 0.0}, "goal": {"x": 2.5, "y": 0.0},
+    "obstacles": [{"type": "box", "center": [2.0, 0.0, 0.15], "size": [0.40, 0.40, 0.30]}],
+})
+
+
+def _line(x0: float, y0: float, x1: float, y1: float, n: int = 11) -> np.ndarray:
+    yaw = math.atan2(y1 - y0, x1 - x0)
+    return np.column_stack([np.linspace(x0, x1, n), np.linspace(y0, y1, n), np.full(n, yaw)])
+
+
+def test_path_through_the_box_collides_and_a_path_beside_it_does_not() -> None:
+    scene = Scene.from_scenario(ROOM)
+    assert path_collides(scene, _line(0.0, 0.0, 1.0, 0.0)) is False  # stops 0.70 m before the box's face
+    assert path_collides(scene, _line(0.0, 0.0, 2.6, 0.0)) is True
+    # the footprint's half side (0.30) + the box's half side (0.20) = 0.50: at y = 0.55 it passes, at 0.45 not
+    assert path_collides(scene, _line(0.0, 0.55, 2.6, 0.55)) is False
+    assert path_collides(scene, _line(0.0, 0.45, 2.6, 0.45)) is True
+
+
+def test_the_sweep_between_poses_is_checked_not_only_the_poses() -> None:
+    scene = Scene.from_scenario(ROOM)
+    # two poses on either side of the box, 1.4 m apart: neither overlaps, the segment between them does
+    poses = np.array([[1.2, 0.0, 0.0], [2.6, 0.0, 0.0]])
+    assert not scene.footprint_overlaps(*poses[0]) and not scene.footprint_overlaps(*poses[1])
+    assert path_collides(scene, poses) is True
+
+
+def test_no_path_crosses_nothing_and_walls_count() -> None:
+    scene = Scene.from_scenario(ROOM)
+    assert path_collides(scene, None) is False
+    assert path_collides(scene, np.zeros((0, 3))) is False
+    assert path_collides(scene, _line(0.0, -2.0, 0.0, -2.8)) is True  # the footprint reaches the wall at y = -3
+
+
+def _result(strategy: str, seed: int, entropy: list[float], collides: bool = False, reached: bool = True,
+            walked_into: bool = False) -> RunResult:
+    return RunResult(strategy=strategy, seed=seed, path_entropy=entropy, final_path=None,
+                     final_plan_status="reached" if reached else "no_path", final_path_collides=collides,
+                     walk_collided=walked_into, reached_goal=reached, no_path_updates=0, wall_time_s=1.0)
+
+
+def test_summary_has_the_issue_schema_and_exact_statistics() -> None:
+    nan = math.nan
+    results = [
+        _result("active", 0, [1.0, 0.5, 0.25]),
+        _result("active", 1, [1.0, 0.7, nan], collides=True),
+        _result("active", 2, [1.0, 0.3, 0.35], walked_into=True),
+        _result("random", 0, [nan, nan, 0.9], reached=False),
+    ]
+    summary = summarize(results, "paper", updates=3, seeds=3)
+    assert (summary["scenario"], summary["updates"], summary["seeds"]) == ("paper", 3, 3)
+    assert list(summary["strategies"]) == ["active", "random"]
+    active = summary["strategies"]["active"]
+    assert active["path_entropy_median"] == [1.0, 0.5, 0.3]  # NaN ignored: median(0.25, 0.35)
+    assert active["path_entropy_mean"] == [1.0, 0.5, 0.3]
+    assert active["path_entropy_runs"][1] == [1.0, 0.7, None]  # NaN -> null in JSON
+    assert (active["final_path_collides"], active["walk_collisions"], active["reached_goal"]) == (1, 1, 3)
+    random = summary["strategies"]["random"]
+    assert random["path_entropy_median"] == [None, None, 0.9]
+    assert random["reached_goal"] == 0
+    json.dumps(summary, allow_nan=False)  # strict JSON
+
+
+def test_figure_is_written(tmp_path) -> None:
+    summary = summarize([_result("active", 0, [1.0, 0.6, 0.4]), _result("random", 0, [1.0, 0.9, math.nan])],
+                        "paper", updates=3, seeds=1, extra={"first_gaze_update": 2, "gaze_period": 4})
+    plot_path_entropy(summary, tmp_path / "fig9.png")
+    assert (tmp_path / "fig9.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_overrides_parse_yaml_values_and_reject_malformed_items() -> None:
+    assert parse_overrides(["occupancy_node.max_range_m=3.0", "stereo_node.algorithm=sgbm",
+                            "occupancy_node.size_cells=[41, 41, 5]"]) == {
+        "occupancy_node": {"max_range_m": 3.0, "size_cells": [41, 41, 5]}, "stereo_node": {"algorithm": "sgbm"}}
+    for bad in ("max_range_m=3", "occupancy_node.max_range_m", ".x=1", "node.=1"):
+        with pytest.raises(ValueError, match="NODE.PARAM=VALUE"):
+            parse_overrides([bad])
+
+
+def test_cli_rejects_unknown_strategies(capsys) -> None:
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--strategies", "active,sideways", "--seeds", "1", "--updates", "1"])
+    assert exit_info.value.code == 2
+    assert "sideways" in capsys.readouterr().err
+
+
+def test_cli_runs_the_pipeline_and_writes_summary_and_figure(tmp_path, capsys) -> None:
+    out = tmp_path / "results"
+    code = main(["--strategies", "active,random", "--seeds", "2", "--updates", "4", "--out", str(out),
+                 "--no-progress"])
+    assert code == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert (summary["scenario"], summary["updates"], summary["seeds"]) == ("paper", 4, 2)
+    assert (summary["first_gaze_update"], summary["gaze_period"]) == (3, 4)  # the config's, the paper's
+    for name in ("active", "random"):
+        data = summary["strategies"][name]
+        assert len(data["path_entropy_median"]) == 4
+        assert len(data["path_entropy_runs"]) == 2 and all(len(run) == 4 for run in data["path_entropy_runs"])
+        assert data["walk_collisions"] == 0  # no walking: the robot never moved
+        for key in ("final_path_collides", "reached_goal"):
+            assert 0 <= data[key] <= 2
+        # before the first gaze (update 3) both strategies saw the same frames: same numbers
+    active, random = summary["strategies"]["active"], summary["strategies"]["random"]
+    assert active["path_entropy_runs"][0][:3] == random["path_entropy_runs"][0][:3]
+    # nothing on the path is known at the start: the entropy is near its maximum (1 bit per cell)
+    assert 0.9 < active["path_entropy_median"][0] <= 1.0
+    assert (out / "path_entropy.png").stat().st_size > 0
+    assert "active" in capsys.readouterr().out
