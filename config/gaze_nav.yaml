@@ -38,8 +38,11 @@ occupancy_node:
     p_occupied: 0.7           # inverse sensor model, paper (after [8])
     p_free: 0.4
     logodds_limit: 10.0       # paper: L clamped to [-10, 10]
-    max_range_m: 4.5          # longer rays are cut here and only clear
+    max_range_m: 3.5          # longer rays are cut here and only clear (block matching reads the far floor
+                              # too close: beyond 3.5 m it would land in the first layer as phantom obstacles)
     transform_tolerance_s: 0.05  # read-only; a cloud whose pose is further outside the history is dropped
+    transform_wait_s: 0.2     # read-only; a cloud ahead of its transforms waits this long (wall) for them
+    max_pending_clouds: 5     # read-only; clouds waiting for their transforms at most
 
 planner_node:
   ros__parameters:

@@ -208,6 +208,26 @@ def test_nan_and_inf_points_are_ignored(wall_grid):
     np.testing.assert_array_equal(grid.views().logodds, reference.views().logodds)
 
 
+def test_blocks_of_the_per_point_pass_do_not_change_the_result(monkeypatch):
+    """The per-point pass works in blocks (with NaN rows and cut rays in any block): same map as one block."""
+    import gaze_nav.core.occupancy as occupancy
+
+    pose = camera_pose(yaw=0.2, pitch=0.3)
+    xs, ys = np.meshgrid(np.arange(0.5, 6.0, 0.05), np.arange(-2.0, 2.0, 0.05))
+    floor = np.stack([xs.ravel(), ys.ravel(), np.zeros(xs.size)], axis=1)  # near and beyond max range
+    points = to_sensor(pose, np.vstack([floor, wall_points_odom(2.5, 0.02)]))
+    points[::97] = np.nan
+    whole = EgocentricOccupancyGrid()
+    expected = whole.integrate(points, pose)
+    monkeypatch.setattr(occupancy, "POINT_BLOCK", 1000)
+    blocks = EgocentricOccupancyGrid()
+    result = blocks.integrate(points, pose)
+    assert result == expected and expected.points_cut > 0 and expected.occupied_cells > 0
+    assert expected.points_used == len(points) - len(points[::97])
+    np.testing.assert_array_equal(blocks.storage_logodds, whole.storage_logodds)
+    np.testing.assert_array_equal(blocks.views().observed, whole.views().observed)
+
+
 def test_malformed_input_raises_and_changes_nothing(wall_grid):
     grid, pose, points = wall_grid
     grid.integrate(points, pose)
@@ -307,7 +327,7 @@ def test_walking_shifts_the_grid_by_whole_cells(wall_grid):
 def test_updates_stay_inside_the_egocentric_footprint():
     grid = EgocentricOccupancyGrid()
     pose = camera_pose()
-    # A wall 6 m ahead: beyond the grid (4.5 m), inside the storage; cut at max range anyway.
+    # A wall 4.4 m ahead: near the grid's edge (4.575 m), inside the storage; cut at max range anyway.
     far = wall_points_odom(4.4) + [0.0, 0.0, 0.0]
     grid.integrate(to_sensor(pose, far), pose)
     grid.move_to(GridPose(0.0, 0.0, math.radians(45.0)))  # corners of the storage come into view

@@ -27,7 +27,7 @@ from gaze_nav.conversions.transforms import matrix_to_transform, transform_to_ma
 from gaze_nav.core.occupancy import OccupancyConfig
 from gaze_nav.geometry import invert, make_transform
 from gaze_nav.nodes.occupancy_node import CONFIG_PARAMETERS, PARAMETERS, OccupancyNode
-from gaze_nav.ros.qos import LATCHED_QOS, SENSOR_QOS, TRANSFORM_QOS
+from gaze_nav.ros.qos import LATCHED_QOS, LATCHED_QUEUE_QOS, SENSOR_QOS, TRANSFORM_QOS
 
 CAMERA = "camera_left_optical_frame"
 STAMP_NS = 2_000_000_000
@@ -184,6 +184,81 @@ def test_pose_is_interpolated_at_the_cloud_stamp(harness: Harness) -> None:
     values, _ = grid_to_array(harness.grids[-1])
     assert harness.grid_frames[-1].transform.rotation.z == pytest.approx(0.0, abs=1e-9)  # yaw 0
     assert values[column(2.0)] == 70 and values[column(1.7)] == 40
+
+
+def _publish_cloud(harness: Harness, stamp_ns: int, t_odom_camera: np.ndarray) -> None:
+    """Publish the wall cloud seen from ``t_odom_camera`` at ``stamp_ns`` without waiting for its outcome."""
+    cloud = make_xyz_cloud(Header(frame_id=CAMERA), to_sensor(t_odom_camera, wall_points_odom()))
+    cloud.header.stamp = ns_to_stamp(stamp_ns)
+    harness.clouds.publish(cloud)
+
+
+def test_a_cloud_ahead_of_its_transforms_waits_for_them_and_is_integrated_in_stamp_order(ros: Any) -> None:
+    """In the live loop clouds often arrive before the transforms of their stamp: they wait for them."""
+    harness = Harness(ros, transform_wait_s=2.0)  # generous: the test machine may be busy
+    node = harness.node
+    grids = ros.collect("/occupancy/grid", OccupancyGrid, LATCHED_QUEUE_QOS)  # every grid, not the last
+    grid_frames = ros.collect("/occupancy_node/transforms", TransformStamped, LATCHED_QUEUE_QOS)
+    harness.send_pose(STAMP_NS, camera_pose(yaw=math.radians(-20.0)))  # the head is still turning
+    first, second = STAMP_NS + 50_000_000, STAMP_NS + 100_000_000  # 50 and 100 ms ahead: > the tolerance
+    _publish_cloud(harness, first, camera_pose())
+    _publish_cloud(harness, second, camera_pose())
+    assert harness.ros.spin_until(lambda: node.health.snapshot()["clouds_pending"] == 2)
+    snapshot = node.health.snapshot()
+    assert snapshot["clouds_integrated"] == 0 and snapshot["clouds_dropped"] == 0
+    assert grids == [] and not node.grid.views().observed.any()  # nothing integrated yet
+
+    harness.send_pose(second, camera_pose())  # the transforms of both stamps (the first interpolated)
+    assert harness.ros.spin_until(lambda: len(grids) == 2 and len(grid_frames) == 2), node.health.snapshot()
+    snapshot = node.health.snapshot()
+    assert snapshot["clouds_integrated"] == 2 and snapshot["clouds_waited"] == 2
+    assert snapshot["clouds_dropped"] == 0 and snapshot["clouds_pending"] == 0
+    assert [g.header.stamp for g in grids] == [ns_to_stamp(first), ns_to_stamp(second)]
+    # The first cloud took the pose interpolated at its stamp (yaw -10 deg), the second the exact one.
+    yaws = [2.0 * math.atan2(f.transform.rotation.z, f.transform.rotation.w) for f in grid_frames]
+    assert yaws == [pytest.approx(math.radians(-10.0), abs=1e-6), pytest.approx(0.0, abs=1e-9)]
+    values, _ = grid_to_array(grids[-1])
+    assert values[column(2.0)] == 84 or values[column(2.0)] == 85  # the wall seen twice
+
+
+def test_a_cloud_whose_transforms_never_arrive_is_dropped_after_the_wait_and_changes_nothing(
+        harness: Harness) -> None:
+    node = harness.node
+    pose = camera_pose()
+    harness.scan(STAMP_NS, wall_points_odom(), pose)
+    before = node.grid.views().logodds.copy()
+    published = len(harness.grids)
+    _publish_cloud(harness, STAMP_NS + 100_000_000, pose)  # its transforms never come
+    assert harness.ros.spin_until(lambda: node.health.snapshot()["clouds_pending"] == 1, timeout_s=0.5)
+    assert harness.ros.spin_until(lambda: node.health.snapshot()["clouds_dropped"] == 1, timeout_s=2.0)
+    snapshot = node.health.snapshot()
+    assert snapshot["rejected.no_pose"] == 1 and snapshot["clouds_pending"] == 0
+    assert snapshot["clouds_integrated"] == 1 and snapshot["clouds_waited"] == 0
+    harness.ros.spin_for(0.1)
+    assert len(harness.grids) == published
+    np.testing.assert_array_equal(node.grid.views().logodds, before)
+
+
+def test_the_wait_queue_is_bounded(ros: Any) -> None:
+    harness = Harness(ros, max_pending_clouds=2, transform_wait_s=2.0)
+    node = harness.node
+    grids = ros.collect("/occupancy/grid", OccupancyGrid, LATCHED_QUEUE_QOS)
+
+    def handled() -> int:
+        snapshot = node.health.snapshot()
+        return snapshot["clouds_pending"] + snapshot["clouds_dropped"]
+    harness.send_pose(STAMP_NS, camera_pose())
+    for k in range(1, 4):  # three clouds ahead of the transforms, 20 ms apart; room for two
+        _publish_cloud(harness, STAMP_NS + 100_000_000 + k * 20_000_000, camera_pose())
+        assert harness.ros.spin_until(lambda k=k: handled() == k)
+    snapshot = node.health.snapshot()
+    assert snapshot["clouds_pending"] == 2 and snapshot["clouds_dropped"] == 1  # the oldest pushed out
+    assert snapshot["rejected.no_pose"] == 1 and snapshot["clouds_integrated"] == 0
+    harness.send_pose(STAMP_NS + 200_000_000, camera_pose())
+    assert harness.ros.spin_until(lambda: node.health.snapshot()["clouds_integrated"] == 2)
+    assert harness.ros.spin_until(lambda: len(grids) == 2)
+    assert [g.header.stamp for g in grids] == [ns_to_stamp(STAMP_NS + 140_000_000),
+                                               ns_to_stamp(STAMP_NS + 160_000_000)]
 
 
 def test_sensor_model_changes_at_run_time_and_geometry_is_read_only(harness: Harness) -> None:

@@ -37,11 +37,13 @@ entropy, voxels) are *views*: each egocentric cell takes the value of the storag
 centre, recomputed at each update (cheap: one gather). A per-cell *observed* flag (any update ever)
 gives the OccupancyGrid's -1.
 
-Ray casting (after OctoMap's discretized insertion): endpoints are discretized first; the occupied set
-is the cells of in-grid, in-range endpoints; one ray per *unique* end cell (to its centre) is traversed
-with an exact vectorised 3D DDA (:mod:`gaze_nav.core.raycast`); the free set is the union of the
-traversed cells minus the occupied set; then one vectorised log-odds update. Dense boolean masks over
-the small storage replace sorting (``np.unique``).
+Ray casting (after OctoMap's discretized insertion): endpoints are discretized first, in one pass over the
+points (float32 for a float32 cloud, in blocks that stay in cache; each point's flat cell key computed once
+and flagged in a dense boolean mask over a local lattice around the sensor -- no sorting, no np.unique);
+the occupied set is the cells of in-grid, in-range endpoints; one ray per *unique* end cell (to its centre)
+is traversed with an exact vectorised 3D DDA (:mod:`gaze_nav.core.raycast`) into another such mask; the
+free set is the traversed cells minus the occupied set; only the flagged cells are then decoded and
+updated (eq. 2 and the clamp on those cells only).
 """
 
 from __future__ import annotations
@@ -52,7 +54,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gaze_nav.core.raycast import traverse_flat
-from gaze_nav.geometry import is_rigid, optical_yaw_of, planar_transform
+from gaze_nav.geometry import optical_yaw_of, planar_transform
 
 #: Config fields that fix the storage layout; they cannot change on a live grid.
 STRUCTURAL_FIELDS = ("size_cells", "resolution_xy_m", "resolution_z_m", "z_min_m", "p_prior")
@@ -102,7 +104,7 @@ class OccupancyConfig:
     p_free: float = 0.4
     p_prior: float = 0.5
     logodds_limit: float = 10.0
-    max_range_m: float = 4.5
+    max_range_m: float = 3.5
 
     def __post_init__(self) -> None:
         size = tuple(int(n) for n in self.size_cells)
@@ -226,6 +228,7 @@ class EgocentricOccupancyGrid:
         self._ego_x = (ix - (nx - 1) / 2.0) * cfg.resolution_xy_m
         self._ego_y = (iy - (ny - 1) / 2.0) * cfg.resolution_xy_m
         self._pose = GridPose(0.0, 0.0, 0.0)
+        self._scratch = _Scratch()
         self._update_sampling()
 
     # ------------------------------------------------------------------ state
@@ -274,6 +277,9 @@ class EgocentricOccupancyGrid:
         values = (pose.x_m, pose.y_m, pose.yaw_rad)
         if not all(math.isfinite(v) for v in values):
             raise ValueError(f"grid pose must be finite, got {pose}")
+        pose = GridPose(float(pose.x_m), float(pose.y_m), float(pose.yaw_rad))
+        if pose == self._pose:  # a head at rest: nothing to shift or resample
+            return
         res = self._config.resolution_xy_m
         centre = np.rint(np.array([pose.x_m, pose.y_m]) / res).astype(np.int64)
         origin = centre - self._side // 2
@@ -282,11 +288,11 @@ class EgocentricOccupancyGrid:
             self._logodds = _shifted(self._logodds, int(shift[0]), int(shift[1]), self._prior_logodds)
             self._observed = _shifted(self._observed, int(shift[0]), int(shift[1]), False)
             self._origin_cell = origin
-        self._pose = GridPose(float(pose.x_m), float(pose.y_m), float(pose.yaw_rad))
+        self._pose = pose
         self._update_sampling()
 
     def _update_sampling(self) -> None:
-        """Nearest storage cell of each egocentric cell, and the grid footprint in the storage."""
+        """Nearest storage cell of each egocentric cell, and what :meth:`_in_footprint` needs."""
         res = self._config.resolution_xy_m
         side = self._side
         c, s = math.cos(self._pose.yaw_rad), math.sin(self._pose.yaw_rad)
@@ -294,20 +300,31 @@ class EgocentricOccupancyGrid:
         odom_y = self._pose.y_m + s * self._ego_x + c * self._ego_y
         jx = np.rint(odom_x / res).astype(np.int64) - self._origin_cell[0]
         jy = np.rint(odom_y / res).astype(np.int64) - self._origin_cell[1]
-        if jx.min() < 0 or jy.min() < 0 or jx.max() >= side or jy.max() >= side:  # pragma: no cover
+        corners = np.array([jx[0, 0], jx[0, -1], jx[-1, 0], jx[-1, -1], jy[0, 0], jy[0, -1], jy[-1, 0],
+                            jy[-1, -1]])  # rint of an affine map: the extremes are at the corners
+        if corners.min() < 0 or corners.max() >= side:  # pragma: no cover
             raise AssertionError("storage too small for the egocentric grid")
         self._sample_xy = jy * side + jx  # (N_y, N_x) flat storage column index
-        # Footprint: storage columns whose centre lies in the egocentric grid, plus every sampled one.
+        sampled = np.zeros(side * side, dtype=bool)
+        sampled[self._sample_xy.reshape(-1)] = True
+        self._sampled_columns = sampled
+        # Offsets [m] of the storage column centres from the grid origin, along odom x (by jx) and y (by jy).
+        self._column_dx = (np.arange(side) + self._origin_cell[0]) * res - self._pose.x_m
+        self._column_dy = (np.arange(side) + self._origin_cell[1]) * res - self._pose.y_m
+
+    def _in_footprint(self, jx: np.ndarray, jy: np.ndarray) -> np.ndarray:
+        """Whether storage columns ``(jx, jy)`` (int arrays, inside the storage) belong to the map: their
+        centre lies in the egocentric grid (borders included), or an egocentric cell samples them."""
         nx, ny, _ = self._config.size_cells
-        gx = (np.arange(side) + self._origin_cell[0]) * res - self._pose.x_m
-        gy = (np.arange(side) + self._origin_cell[1]) * res - self._pose.y_m
-        dx, dy = np.meshgrid(gx, gy)  # (S, S) indexed [jy, jx]
+        res = self._config.resolution_xy_m
+        c, s = math.cos(self._pose.yaw_rad), math.sin(self._pose.yaw_rad)
+        dx, dy = self._column_dx[jx], self._column_dy[jy]
         local_x = c * dx + s * dy
         local_y = -s * dx + c * dy
         eps = 1e-9
-        footprint = (np.abs(local_x) <= nx * res / 2.0 + eps) & (np.abs(local_y) <= ny * res / 2.0 + eps)
-        footprint.reshape(-1)[self._sample_xy.reshape(-1)] = True
-        self._footprint = footprint
+        inside = (np.abs(local_x) <= nx * res / 2.0 + eps) & (np.abs(local_y) <= ny * res / 2.0 + eps)
+        inside |= self._sampled_columns[jy * self._side + jx]
+        return inside
 
     # ------------------------------------------------------------------ steps 1-3, 5
     def integrate(
@@ -330,7 +347,7 @@ class EgocentricOccupancyGrid:
         if not np.issubdtype(points.dtype, np.floating):
             points = points.astype(np.float64)
         t_odom_sensor = np.asarray(t_odom_sensor, dtype=float)
-        if not is_rigid(t_odom_sensor, tolerance=1e-4):
+        if not _is_rigid(t_odom_sensor, tolerance=1e-4):
             raise ValueError("sensor pose is not a finite rigid 4x4 transform")
         pose = head_pose if head_pose is not None else grid_pose_from_head(t_odom_sensor)
         self.move_to(pose)  # step 4 (validates the pose before anything changes)
@@ -340,100 +357,142 @@ class EgocentricOccupancyGrid:
 
     def _measure(self, points: np.ndarray, t_odom_sensor: np.ndarray) -> tuple[np.ndarray, np.ndarray,
                                                                                  ScanResult]:
-        """Steps 1-3: occupied and free masks over the storage (flat), max rule applied.
+        """Steps 1-3: flat storage indices of the cells to update as occupied and as free (max rule applied).
 
-        Works on coordinate-major (3, N) arrays: one contiguous row per axis is several times faster in
-        numpy than (N, 3) rows.
+        The per-point pass (:meth:`_flag_end_cells`) only flags each endpoint's cell in dense boolean masks
+        over a local lattice around the sensor that holds every endpoint and every ray; everything after it
+        works on unique cells: one ray per unique end cell, and only the few flagged cells are decoded and
+        updated.
         """
         cfg = self._config
-        side, nz = self._side, cfg.size_cells[2]
-        n_cells = side * side * nz
         n_in = len(points)
         dtype = points.dtype if points.dtype in (np.float32, np.float64) else np.float64
-        sensor_points = np.ascontiguousarray(points.T, dtype=dtype)  # (3, N)
-        range_sq = sensor_points[0] ** 2 + sensor_points[1] ** 2 + sensor_points[2] ** 2
-        finite = np.isfinite(range_sq)  # a NaN/inf coordinate makes the range NaN/inf
-        if not finite.all():
-            sensor_points, range_sq = sensor_points[:, finite], range_sq[finite]
-        n_used = len(range_sq)
-        if n_used == 0:
-            empty = np.zeros(n_cells, dtype=bool)
-            return empty, empty.copy(), ScanResult(n_in, 0, 0, 0, 0, 0)
-        # Rays beyond max range are cut there (in the sensor frame, the ray origin) and only clear.
-        cut = range_sq > cfg.max_range_m ** 2
-        n_cut = int(np.count_nonzero(cut))
-        if n_cut:
-            with np.errstate(divide="ignore"):
-                factor = np.where(cut, cfg.max_range_m / np.sqrt(range_sq), 1.0).astype(dtype)
-            sensor_points = sensor_points * factor
-        # Step 1: sensor frame -> storage lattice coordinates (x, y, z), one affine map.
+        # Step 1: sensor frame -> storage lattice coordinates (x, y, z), one affine map: the storage cell
+        # (jx, jy, iz) is the unit cube at (jx, jy, iz).
         offset = np.array([-self._origin_cell[0] + 0.5, -self._origin_cell[1] + 0.5,
                            -cfg.z_min_m / cfg.resolution_z_m])
         affine = (self._lattice_scale[:, None] * t_odom_sensor[:3, :3]).astype(dtype)
         sensor = self._lattice_scale * t_odom_sensor[:3, 3] + offset
-        lattice = affine @ sensor_points
-        lattice += sensor.astype(dtype)[:, None]
-        # Endpoints discretized on a local lattice around the sensor that holds every endpoint (all are
-        # within max range of it): key -> cell. Its dense masks replace sorting (np.unique).
-        reach = np.ceil(cfg.max_range_m * self._lattice_scale).astype(np.int64) + 1
+        # The local lattice: every endpoint lies within max range of the sensor, every ray in the box of
+        # its two ends; one cell of margin for rounding. Cell ``low + (x, y, z)`` has key
+        # ``(y w_x + x) w_z + z``.
+        reach = np.ceil(cfg.max_range_m * self._lattice_scale).astype(np.int64) + 2
         width = 2 * reach + 1
-        low = np.floor(sensor).astype(np.int64) - reach  # lattice cell of key 0
-        key = np.floor(lattice[1]).astype(np.int32) * int(width[0] * width[2])
-        key += np.floor(lattice[0]).astype(np.int32) * int(width[2])
-        key += np.floor(lattice[2]).astype(np.int32)
-        key -= int((low[1] * width[0] + low[0]) * width[2] + low[2])
+        low = np.floor(sensor).astype(np.int64) - reach
         n_keys = int(np.prod(width))
-        ends = np.zeros(n_keys, dtype=bool)
-        ends[key] = True
+        # marks[key]: a cell of an in-range endpoint; marks[n_keys + key]: of an endpoint cut at max range.
+        marks = np.zeros(2 * n_keys, dtype=bool)
+        n_used, n_cut = self._flag_end_cells(points, dtype, affine, sensor, low, width, marks)
+        if n_used == 0:
+            return _NO_CELLS, _NO_CELLS, ScanResult(n_in, 0, 0, 0, 0, 0)
+        # Occupied set (step 2, P_occupied): cells of in-range endpoints; the cut ones end a ray only.
+        hits = marks[:n_keys]
+        hit_keys = np.flatnonzero(hits)
+        end_keys = hit_keys
         if n_cut:
-            hits = np.zeros(n_keys, dtype=bool)
-            hits[key[~cut]] = True
-        else:
-            hits = ends
-
-        def decode(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-            return ((keys // width[2]) % width[0] + low[0], keys // (width[2] * width[0]) + low[1],
-                    keys % width[2] + low[2])
-
-        # Occupied set (step 2, P_occupied): cells of in-range endpoints inside the grid. Floor points and
-        # points above the grid fall outside it: their rays only clear.
-        hx, hy, hz = decode(np.flatnonzero(hits))
-        inside = (hx.view(np.uint64) < side) & (hy.view(np.uint64) < side) & (hz.view(np.uint64) < nz)
-        occupied = np.zeros(n_cells, dtype=bool)
-        occupied[((hy * side + hx) * nz + hz)[inside]] = True
-        # One ray per unique end cell, to its centre.
-        end_key = np.flatnonzero(ends)
-        end_centres = np.stack(decode(end_key)) + 0.5
-        # Step 2 (free): exact DDA of every ray, into a scratch volume that holds the storage and every
-        # ray (so no per-cell bounds test), then cropped to the storage.
-        scratch_low = np.minimum(low, 0)
-        scratch_dims = np.maximum(low + width, self._dims) - scratch_low
-        strides = np.array([scratch_dims[2], scratch_dims[0] * scratch_dims[2], 1])
-        scratch = np.zeros(int(np.prod(scratch_dims)), dtype=bool)
-        scratch[traverse_flat(sensor, end_centres, scratch_low, strides)] = True
-        o = -scratch_low
-        free = np.ascontiguousarray(
-            scratch.reshape(scratch_dims[1], scratch_dims[0], scratch_dims[2])[
-                o[1]:o[1] + side, o[0]:o[0] + side, o[2]:o[2] + nz]
-        ).reshape(-1)
-        # Only the egocentric grid is the map.
-        footprint = np.repeat(self._footprint.reshape(-1), nz)
-        occupied &= footprint
-        # Step 3: the max rule -- occupied wins over free, each cell updated once.
-        free &= footprint & ~occupied
-        stats = ScanResult(n_in, n_used, n_cut, len(end_key), int(np.count_nonzero(occupied)),
-                           int(np.count_nonzero(free)))
+            end_keys = np.flatnonzero(np.logical_or(hits, marks[n_keys:], out=marks[n_keys:]))
+        # Step 2 (free): one ray per unique end cell, to its centre, with an exact DDA into the local
+        # lattice. Step 3, the max rule: occupied wins over free, each cell updated once.
+        end_centres = np.stack(_decode(end_keys, low, width)).astype(np.float64) + 0.5
+        strides = np.array([width[2], width[0] * width[2], 1])
+        free_mask = np.zeros(n_keys, dtype=bool)
+        free_mask[traverse_flat(sensor, end_centres, low, strides)] = True
+        free_mask[hit_keys] = False
+        # Only the egocentric grid is the map: floor points and points above the grid fall outside the
+        # storage (their rays only clear), so do cells beyond the grid's footprint.
+        occupied, free = self._map_cells(hit_keys, np.flatnonzero(free_mask), low, width)
+        stats = ScanResult(n_in, n_used, n_cut, len(end_keys), len(occupied), len(free))
         return occupied, free, stats
 
+    def _flag_end_cells(self, points: np.ndarray, dtype: np.dtype, affine: np.ndarray, sensor: np.ndarray,
+                        low: np.ndarray, width: np.ndarray, marks: np.ndarray) -> tuple[int, int]:
+        """The per-point pass: sets ``marks[key]`` for the cell of every finite in-range point and
+        ``marks[n_keys + key]`` for that of every point beyond max range, cut there (in the sensor frame,
+        the ray origin). Returns (finite points, cut points).
+
+        Works block by block (:data:`POINT_BLOCK` points) on coordinate-major (3, n) arrays (one contiguous
+        row per axis is several times faster in numpy than (n, 3) rows) in reused scratch arrays, in the
+        points' float type; the flat key is computed once per point, as one matrix-vector product in
+        floating point (the cells are integers, so it is exact while the sums stay below 2^24 in float32),
+        and NaN/inf points are dropped.
+        """
+        max_range = self._config.max_range_m
+        limit_sq = max_range ** 2
+        n_keys = len(marks) // 2
+        stride_y, stride_x = int(width[0] * width[2]), int(width[2])
+        key_origin = int(low[1]) * stride_y + int(low[0]) * stride_x + int(low[2])  # key of lattice cell 0
+        largest = max(max(abs(int(low[a])), abs(int(low[a] + width[a]))) for a in range(3))
+        largest *= stride_y + stride_x + 1  # bounds every partial sum of a key
+        key_dtype = dtype if largest + abs(key_origin) + 2 * n_keys < 2 ** 24 else np.float64
+        key_weights = np.array([stride_x, stride_y, 1, n_keys], dtype=key_dtype)
+        sensor_d = sensor.astype(dtype)[:, None]
+        scratch = self._scratch
+        n_used = n_cut = 0
+        for first in range(0, len(points), POINT_BLOCK):
+            block = points[first:first + POINT_BLOCK]
+            n = len(block)
+            xyz = scratch.array("xyz", (3, n), dtype)
+            np.copyto(xyz, block.T)
+            range_sq = scratch.array("range_sq", (n,), dtype)  # (x^2 + y^2) + z^2
+            square = scratch.array("square", (n,), dtype)
+            np.multiply(xyz[0], xyz[0], out=range_sq)
+            range_sq += np.multiply(xyz[1], xyz[1], out=square)
+            range_sq += np.multiply(xyz[2], xyz[2], out=square)
+            finite = np.isfinite(range_sq, out=scratch.array("mask", (n,), bool))  # NaN/inf -> NaN/inf
+            if not finite.all():
+                xyz, range_sq = xyz[:, finite], range_sq[finite]
+                n = len(range_sq)
+                if n == 0:
+                    continue
+            n_used += n
+            cut = np.greater(range_sq, limit_sq, out=scratch.array("mask", (n,), bool))
+            cut_index = np.flatnonzero(cut)
+            if len(cut_index):
+                n_cut += len(cut_index)
+                factor = scratch.array("factor", (n,), dtype)
+                factor.fill(1.0)  # x 1.0 is exact
+                factor[cut_index] = max_range / np.sqrt(range_sq[cut_index])
+                xyz *= factor
+            lattice = scratch.array("lattice", (4, n), dtype)  # x, y, z and the cut flag
+            cells = lattice[:3]
+            np.matmul(affine, xyz, out=cells)
+            cells += sensor_d
+            np.floor(cells, out=cells)
+            rows, weights = (lattice, key_weights) if len(cut_index) else (cells, key_weights[:3])
+            if key_dtype != dtype:
+                rows = rows.astype(key_dtype)
+            if len(cut_index):
+                np.copyto(rows[3], cut)  # cut points: keys in the second half of ``marks``
+            key_f = np.matmul(weights, rows, out=scratch.array("key_f", (n,), key_dtype))
+            key_f -= key_origin
+            key = scratch.array("key", (n,), np.intp)
+            np.copyto(key, key_f, casting="unsafe")
+            marks[key] = True
+        return n_used, n_cut
+
+    def _map_cells(self, occupied_keys: np.ndarray, free_keys: np.ndarray, low: np.ndarray, width: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        """Flat storage indices ``(jy S + jx) N_z + iz`` of the local-lattice cells ``occupied_keys`` and
+        ``free_keys`` that lie in the storage and in the grid's footprint (the map)."""
+        side, nz = self._side, self._config.size_cells[2]
+        keys = np.concatenate([occupied_keys, free_keys])
+        jx, jy, iz = _decode(keys, low, width)
+        keep = (jx.view(np.uint64) < side) & (jy.view(np.uint64) < side) & (iz.view(np.uint64) < nz)
+        keep[keep] = self._in_footprint(jx[keep], jy[keep])
+        index = (jy * side + jx) * nz + iz
+        n_occupied = len(occupied_keys)
+        return index[:n_occupied][keep[:n_occupied]], index[n_occupied:][keep[n_occupied:]]
+
     def _apply(self, occupied: np.ndarray, free: np.ndarray) -> None:
-        """Step 5: eq. 2 on the flagged cells, clamped."""
+        """Step 5: eq. 2 on the given cells (flat storage indices, disjoint, each once), clamped."""
         cfg = self._config
         flat = self._logodds.reshape(-1)
-        flat[occupied] += logodds(cfg.p_occupied) - self._prior_logodds
-        flat[free] += logodds(cfg.p_free) - self._prior_logodds
-        touched = occupied | free
-        np.clip(flat, -cfg.logodds_limit, cfg.logodds_limit, out=flat)
-        self._observed.reshape(-1)[touched] = True
+        observed = self._observed.reshape(-1)
+        limit = cfg.logodds_limit
+        for cells, p in ((occupied, cfg.p_occupied), (free, cfg.p_free)):
+            if len(cells):
+                flat[cells] = np.clip(flat[cells] + (logodds(p) - self._prior_logodds), -limit, limit)
+                observed[cells] = True
 
     # ------------------------------------------------------------------ views
     def views(self) -> GridViews:
@@ -465,6 +524,56 @@ class EgocentricOccupancyGrid:
         centres[..., 1] = self._ego_y[:, :, None]
         centres[..., 2] = z[None, None, :]
         return centres
+
+
+#: Points per block of the per-point pass: a block's arrays stay in cache, and its matrix product stays
+#: below the size at which OpenBLAS splits it over threads (slow on a busy machine).
+POINT_BLOCK = 32768
+
+
+class _Scratch:
+    """Named scratch arrays reused from scan to scan (no allocation, no page faults in the hot loop)."""
+
+    def __init__(self) -> None:
+        self._buffers: dict[str, np.ndarray] = {}
+
+    def array(self, name: str, shape: tuple[int, ...], dtype: np.dtype | type) -> np.ndarray:
+        """A C-contiguous array of ``shape`` and ``dtype`` (contents undefined), reusing ``name``'s buffer."""
+        size = math.prod(shape)
+        buffer = self._buffers.get(name)
+        if buffer is None or buffer.dtype != dtype or buffer.size < size:
+            buffer = self._buffers[name] = np.empty(max(size, 1), dtype=dtype)
+        return buffer[:size].reshape(shape)
+
+
+#: An empty set of flat storage indices.
+_NO_CELLS = np.zeros(0, dtype=np.int64)
+_NO_CELLS.flags.writeable = False
+
+
+def _is_rigid(transform: np.ndarray, tolerance: float) -> bool:
+    """:func:`gaze_nav.geometry.is_rigid` (same test: ``allclose(R^T R, I, atol=tolerance)``, last row
+    ``allclose(0 0 0 1)``, ``det R > 0``), in a few microseconds instead of tens: it runs on every scan."""
+    if transform.shape != (4, 4) or not np.isfinite(transform).all():
+        return False
+    rotation = transform[:3, :3]
+    identity = np.eye(3)
+    gram_ok = np.abs(rotation.T @ rotation - identity) <= tolerance + 1e-5 * identity  # allclose, rtol 1e-5
+    last_ok = np.abs(transform[3] - _LAST_ROW) <= 1e-8 + 1e-5 * _LAST_ROW
+    return bool(gram_ok.all() and last_ok.all() and np.linalg.det(rotation) > 0.0)
+
+
+_LAST_ROW = np.array([0.0, 0.0, 0.0, 1.0])
+
+
+def _decode(keys: np.ndarray, low: np.ndarray, width: np.ndarray
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Lattice cells ``(x, y, z)`` (int64 arrays) of local-lattice keys ``(y w_x + x) w_z + z`` of the
+    box with low corner ``low`` and size ``width`` (x, y, z)."""
+    keys = np.asarray(keys, dtype=np.int64)
+    rest, z = np.divmod(keys, int(width[2]))
+    y, x = np.divmod(rest, int(width[0]))
+    return x + int(low[0]), y + int(low[1]), z + int(low[2])
 
 
 def _shifted(array: np.ndarray, shift_x: int, shift_y: int, fill) -> np.ndarray:

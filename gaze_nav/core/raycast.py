@@ -102,7 +102,10 @@ def traverse_flat(
     """Like :func:`traverse_cells`, but returns flat indices ``sum_a (cell_a - low[a]) * strides[a]``.
 
     The caller's array must hold every crossed cell (e.g. the bounding box of ``start`` and ``ends``,
-    whose low corner is ``low``); skipping the (3, K) cell array makes this the fast path.
+    whose low corner is ``low``); skipping the (3, K) cell array makes this the fast path. Same float64
+    arithmetic as :func:`traverse_cells` (so the same cells), with fewer passes: per axis the rays are
+    split by direction (no per-crossing sign), and the flat index is accumulated in float64 (exact for
+    integers below 2^53).
 
     Args:
         start: (3,) common start of the segments, lattice coordinates.
@@ -122,26 +125,34 @@ def traverse_flat(
     if ends.shape[1] == 0:
         return pieces[0]
     delta = ends - start[:, None]
-    steps = np.floor(ends).astype(np.int64) - start_cell[:, None]
+    steps = np.floor(ends).astype(np.int64) - start_cell[:, None]  # signed planes crossed per axis
+    with np.errstate(divide="ignore"):
+        inverse = 1.0 / delta  # never infinite where a plane is crossed
     for axis in range(3):
-        counts = np.abs(steps[axis])
-        total = int(counts.sum())
-        if total == 0:
+        forward, backward = np.flatnonzero(steps[axis] > 0), np.flatnonzero(steps[axis] < 0)
+        rays = np.concatenate([forward, backward])
+        if len(rays) == 0:
             continue
+        counts = np.abs(steps[axis, rays])
+        total = int(counts.sum())
+        forward_total = int(counts[: len(forward)].sum())
+        # One entry per crossing m = 1..counts[ray]; step = m * sign is the entered cell's index relative
+        # to the start cell, and the crossed plane is the entered cell's near face (step + (sign < 0)).
         first = np.cumsum(counts) - counts
-        m = np.arange(1, total + 1) - np.repeat(first, counts)
-        sign = np.repeat(np.sign(steps[axis]), counts)
-        step = m * sign  # entered cell index relative to the start cell on this axis
-        with np.errstate(divide="ignore"):
-            inverse = 1.0 / delta[axis]  # never infinite where counts > 0
-        t = (step + (sign < 0) + (start_cell[axis] - start[axis])) * np.repeat(inverse, counts)
-        flat = step * strides[axis]
-        flat += int((start_cell[axis] - low[axis]) * strides[axis])
-        for other in range(3):
-            if other != axis:
-                coordinate = np.floor(start[other] + t * np.repeat(delta[other], counts)).astype(np.int64)
-                coordinate -= low[other]
-                coordinate *= strides[other]
-                flat += coordinate
-        pieces.append(flat)
+        step = np.arange(1, total + 1) - np.repeat(first, counts)
+        step[forward_total:] *= -1
+        others = [other for other in range(3) if other != axis]
+        flat = (step * int(strides[axis])).astype(np.float64)
+        # the start cell's index on this axis; the others' low corners (their cells are added below)
+        offset = (start_cell[axis] - low[axis]) * strides[axis] - sum(low[o] * strides[o] for o in others)
+        flat += float(offset)
+        step[forward_total:] += 1
+        t = (step + (start_cell[axis] - start[axis])) * np.repeat(inverse[axis, rays], counts)
+        for other in others:
+            coordinate = t * np.repeat(delta[other, rays], counts)
+            coordinate += start[other]
+            np.floor(coordinate, out=coordinate)
+            coordinate *= float(strides[other])
+            flat += coordinate
+        pieces.append(flat.astype(np.int64))
     return np.concatenate(pieces)

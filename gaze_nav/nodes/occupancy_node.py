@@ -19,23 +19,36 @@ depth 1):
   float32 fields x, y, z, probability, entropy (bits), point index ``(iy N_x + ix) N_z + iz``.
 - ``/occupancy_node/transforms`` (``geometry_msgs/TransformStamped``): odom → gaze_grid.
 
+A cloud often arrives before the transforms of its own stamp (the bridge, the stereo node and this node
+run concurrently): a cloud stamped after the newest sample of one of its poses' transforms (by at most
+``transform_wait_s``) waits, in a queue of at most ``max_pending_clouds`` clouds, until those transforms
+arrive (re-checked on every new transform and on a short wall-clock timer), and is then integrated, in
+stamp order, with its interpolated pose. When the wait times out or the queue overflows, the cloud takes
+the nearest pose within ``transform_tolerance_s`` if there is one, else it is dropped (``no_pose``).
+
 A cloud that cannot be read, has no frame, or whose poses cannot be looked up within
 ``transform_tolerance_s`` is dropped: the map is untouched, a throttled warning names the problem and
-``/diagnostics`` counts it (``clouds_dropped``, ``rejected.<reason>``). The sensor model
-(``p_occupied``, ``p_free``, ``logodds_limit``, ``max_range_m``) can change at run time (from the next
-cloud on, the map kept); the grid geometry and frames are read-only.
+``/diagnostics`` counts it (``clouds_dropped``, ``rejected.<reason>``; ``clouds_waited`` counts the clouds
+integrated after waiting, ``clouds_pending`` the queue). The sensor model (``p_occupied``, ``p_free``,
+``logodds_limit``, ``max_range_m``) can change at run time (from the next integrated cloud on, the map
+kept); the grid geometry, frames and waiting are read-only.
 """
 
 from __future__ import annotations
 
+import bisect
 import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import TransformStamped
 from nav_msgs.msg import OccupancyGrid
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.qos import QoSProfile
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Header
 
@@ -87,11 +100,17 @@ PARAMETERS = (
               minimum=0.001, maximum=0.499),
     ParamSpec("logodds_limit", 10.0, "Log-odds clamp L_max: L stays in [-L_max, L_max] (paper: 10).",
               minimum=0.1, maximum=100.0),
-    ParamSpec("max_range_m", 4.5, "Rays longer than this are cut here and only clear [m].", minimum=0.1,
-              maximum=100.0),
+    ParamSpec("max_range_m", 3.5, "Rays longer than this are cut here and only clear [m]. Block matching "
+              "reads far points too close (the floor at 4.3-4.6 m comes out at 4.0-4.2 m, inside the grid's "
+              "first layer): beyond 3.5 m they would be phantom obstacles.", minimum=0.1, maximum=100.0),
     ParamSpec("transform_tolerance_s", 0.05, "How far [s] outside the transform history a cloud's stamp "
               "may lie and still take the nearest pose; further, the cloud is dropped.", minimum=0.0,
               maximum=10.0, read_only=True),
+    ParamSpec("transform_wait_s", 0.2, "A cloud stamped up to this much [s] after the newest transform "
+              "sample of its pose waits up to this long (wall clock) for that transform; 0 = never wait.",
+              minimum=0.0, maximum=5.0, read_only=True),
+    ParamSpec("max_pending_clouds", 5, "At most this many clouds wait for their transforms; one more "
+              "pushes the oldest out.", minimum=1, maximum=100, read_only=True),
     ParamSpec("odom_frame", "odom", "World frame (REP-105).", read_only=True, validate=check_frame_name),
     ParamSpec("head_frame", "camera_left_optical_frame", "Head (optical) frame: the gaze_grid is its "
               "origin projected on the floor with the yaw of its viewing axis.", read_only=True,
@@ -127,6 +146,73 @@ class CloudRejectedError(Exception):
         self.reason = reason
 
 
+#: ``/stereo/points``: best effort like the sensor streams, but deep enough that a short scheduling
+#: hiccup (a long integration, a burst of transforms) does not lose clouds.
+CLOUD_QOS = QoSProfile(history=SENSOR_QOS.history, depth=10, reliability=SENSOR_QOS.reliability,
+                       durability=SENSOR_QOS.durability)
+
+
+class PoseHistory(TransformHistory):
+    """A :class:`TransformHistory` that tells how far a stamp lies ahead of the transforms received so far
+    (:meth:`lag_ns`) and calls ``on_add`` after every added transform."""
+
+    def __init__(self, window_s: float = 10.0, tolerance_s: float = 0.05) -> None:
+        super().__init__(window_s=window_s, tolerance_s=tolerance_s)
+        self.on_add: Callable[[], None] | None = None
+        self._parent: dict[str, str] = {}
+        self._static: set[str] = set()
+
+    def add(self, parent: str, child: str, stamp_ns: int, transform: np.ndarray,
+            static: bool = False) -> None:
+        """:meth:`TransformHistory.add`, then ``on_add()``."""
+        super().add(parent, child, stamp_ns, transform, static=static)
+        self._parent[child] = parent
+        if static:
+            self._static.add(child)
+        else:
+            self._static.discard(child)
+        if self.on_add is not None:
+            self.on_add()
+
+    def clear(self) -> None:
+        """Forget everything."""
+        super().clear()
+        self._parent.clear()
+        self._static.clear()
+
+    def lag_ns(self, stamp_ns: int, *frames: str) -> int | None:
+        """``stamp_ns`` minus the newest sample of the least recent (non-static) edge between each of
+        ``frames`` and the root of its tree: > 0 when a transform at the stamp has yet to arrive for one of
+        them. None when a frame is unknown or an edge has no sample."""
+        known = self.frames()
+        newest: list[int] = []
+        for frame in frames:
+            if frame not in known:
+                return None
+            for _ in range(64):  # the tree has no loops (TransformHistory.add); bounded anyway
+                parent = self._parent.get(frame)
+                if parent is None:
+                    break
+                if frame not in self._static:
+                    latest = self.latest_stamp_ns(parent, frame)
+                    if latest is None:
+                        return None
+                    newest.append(latest)
+                frame = parent
+        return stamp_ns - min(newest) if newest else -(2 ** 62)
+
+
+@dataclass(order=True)
+class _Cloud:
+    """A read cloud: its points (N, 3) in ``frame`` at ``stamp_ns``; ``deadline_s`` (monotonic) if waiting."""
+
+    stamp_ns: int
+    frame: str = field(compare=False)
+    points: np.ndarray = field(compare=False, repr=False)
+    stamp: Any = field(compare=False, repr=False)
+    deadline_s: float = field(default=0.0, compare=False)
+
+
 class OccupancyNode(Node):
     """Point clouds in, the egocentric occupancy grid, its entropy and voxels out (module docstring).
 
@@ -143,18 +229,27 @@ class OccupancyNode(Node):
         self._pending_config: OccupancyConfig | None = None
         self.params.on_change(self._on_params_changed)
         self.health = Health(self, "occupancy", period_s=diagnostics_period_s)
-        for key in ("clouds_integrated", "clouds_dropped"):
+        for key in ("clouds_integrated", "clouds_dropped", "clouds_waited"):
             self.health.count(key, 0)
-        self.history = TransformHistory(tolerance_s=self.params["transform_tolerance_s"])
-        group = MutuallyExclusiveCallbackGroup()  # transforms and clouds in order, never concurrently
+        self.health.set("clouds_pending", 0)
+        self.history = PoseHistory(tolerance_s=self.params["transform_tolerance_s"])
+        self.history.on_add = self._on_transform_added
+        self._pending: list[_Cloud] = []  # clouds waiting for their transforms, in stamp order
+        group = MutuallyExclusiveCallbackGroup()  # transforms, clouds and the wait timer never concurrently
         self.listener = TransformListener(self, self.history, TRANSFORM_TOPICS, health=self.health,
                                           callback_group=group)
+        wait_s = float(self.params["transform_wait_s"])
+        steady = Clock(clock_type=ClockType.STEADY_TIME)  # a wall-clock wait, whatever the ROS time
+        self._wait_timer = self.create_timer(min(0.05, max(wait_s, 0.01) / 4.0), self._on_wait_timer,
+                                             callback_group=group, clock=steady, autostart=False)
 
         self.grid_pub = self.create_publisher(OccupancyGrid, "/occupancy/grid", LATCHED_QOS)
         self.entropy_pub = self.create_publisher(OccupancyGrid, "/occupancy/entropy", LATCHED_QOS)
         self.voxels_pub = self.create_publisher(PointCloud2, "/occupancy/voxels", LATCHED_QOS)
-        self.transform_pub = self.create_publisher(TransformStamped, "/occupancy_node/transforms", LATCHED_QOS)
-        self.create_subscription(PointCloud2, "/stereo/points", self.on_cloud, SENSOR_QOS, callback_group=group)
+        self.transform_pub = self.create_publisher(TransformStamped, "/occupancy_node/transforms",
+                                                   LATCHED_QOS)
+        self.create_subscription(PointCloud2, "/stereo/points", self.on_cloud, CLOUD_QOS,
+                                 callback_group=group)
 
         cfg = self.grid.config
         nx, ny, nz = cfg.size_cells
@@ -174,34 +269,25 @@ class OccupancyNode(Node):
 
     # ------------------------------------------------------------------ input
     def on_cloud(self, msg: PointCloud2) -> ScanResult | None:
-        """Integrate one cloud and publish the views; returns what was integrated (None if dropped)."""
-        start = time.perf_counter()
-        pending, self._pending_config = self._pending_config, None
-        if pending is not None:
-            self.grid.set_sensor_model(pending)
+        """Integrate one cloud and publish the views, or queue it until its transforms arrive (module
+        docstring). Returns what was integrated now (None if dropped or waiting)."""
         try:
-            points, t_odom_sensor, t_odom_head = self._prepare(msg)
-            integrate_start = time.perf_counter()
-            try:
-                result = self.grid.integrate(points, t_odom_sensor, grid_pose_from_head(t_odom_head))
-            except ValueError as error:
-                raise CloudRejectedError(f"cloud not integrated: {error}", "bad_input") from error
+            cloud = self._read(msg)
         except CloudRejectedError as rejected:
-            self.health.count("clouds_dropped")
-            self.health.reject(rejected.reason, str(rejected))
+            self._drop(rejected)
             return None
-        self.health.timing("integrate", time.perf_counter() - integrate_start)
-        self.publish_views(msg.header.stamp)
-        self.health.count("clouds_integrated")
-        self.health.set("points_last", result.points_used)
-        self.health.set("rays_last", result.rays)
-        self.health.set("occupied_cells_last", result.occupied_cells)
-        self.health.set("free_cells_last", result.free_cells)
-        self.health.timing("update", time.perf_counter() - start)
-        return result
+        behind = bool(self._pending) and cloud.stamp_ns > self._pending[0].stamp_ns
+        if not behind and not self._should_wait(cloud):
+            return self._resolve(cloud)
+        cloud.deadline_s = time.monotonic() + float(self.params["transform_wait_s"])
+        bisect.insort(self._pending, cloud)
+        if len(self._pending) > int(self.params["max_pending_clouds"]):
+            self._resolve(self._pending.pop(0), why="the queue of clouds waiting for transforms is full")
+        self._drain()
+        return None
 
-    def _prepare(self, msg: PointCloud2) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Points (N, 3) in the sensor frame and the sensor and head poses in odom at the cloud's stamp."""
+    def _read(self, msg: PointCloud2) -> _Cloud:
+        """The cloud's points (N, 3) in its frame and its stamp; raises CloudRejectedError."""
         frame = msg.header.frame_id
         if not frame:
             raise CloudRejectedError("cloud has an empty header.frame_id", "frame_id")
@@ -209,14 +295,95 @@ class OccupancyNode(Node):
             points = read_xyz(msg, skip_nans=False)  # the core ignores NaN/inf rows
         except ValueError as error:
             raise CloudRejectedError(f"malformed cloud: {error}", "malformed_cloud") from error
-        stamp_ns = stamp_to_ns(msg.header.stamp)
+        return _Cloud(stamp_to_ns(msg.header.stamp), frame, points, msg.header.stamp)
+
+    def _lag_ns(self, cloud: _Cloud) -> int | None:
+        """How far the cloud's stamp lies after the newest transform sample its poses need (None: unknown)."""
+        return self.history.lag_ns(cloud.stamp_ns, self.params["odom_frame"], cloud.frame,
+                                   self.params["head_frame"])
+
+    def _should_wait(self, cloud: _Cloud) -> bool:
+        """Its transforms have yet to arrive, and the stamp is near enough ahead of them to wait for them."""
+        lag = self._lag_ns(cloud)
+        return lag is not None and 0 < lag <= float(self.params["transform_wait_s"]) * 1e9
+
+    def _on_transform_added(self) -> None:
+        if self._pending:
+            self._drain()
+
+    def _on_wait_timer(self) -> None:
+        self._drain()
+
+    def _drain(self) -> None:
+        """Integrate the waiting clouds whose transforms arrived, in stamp order; resolve the timed-out ones
+        (and, to keep stamp order, the older ones before them) with what the history has."""
+        pending = self._pending
+        while pending:
+            lag = self._lag_ns(pending[0])
+            if lag is not None and lag <= 0:
+                self._resolve(pending.pop(0), waited=True)
+                continue
+            now = time.monotonic()
+            expired = [i for i, cloud in enumerate(pending) if cloud.deadline_s <= now]
+            if not expired:
+                break
+            for cloud in pending[:expired[-1] + 1]:
+                self._resolve(cloud, why=f"waited {float(self.params['transform_wait_s']):.2f} s for its "
+                                         "transforms")
+            del pending[:expired[-1] + 1]
+        self.health.set("clouds_pending", len(pending))
+        if pending and self._wait_timer.is_canceled():
+            self._wait_timer.reset()
+        elif not pending and not self._wait_timer.is_canceled():
+            self._wait_timer.cancel()
+
+    def _resolve(self, cloud: _Cloud, waited: bool = False, why: str = "") -> ScanResult | None:
+        """Integrate ``cloud`` with its poses from the history, or drop it; returns what was integrated."""
+        try:
+            t_odom_sensor, t_odom_head = self._poses(cloud, why)
+            return self._integrate(cloud, t_odom_sensor, t_odom_head, waited)
+        except CloudRejectedError as rejected:
+            self._drop(rejected)
+            return None
+
+    def _drop(self, rejected: CloudRejectedError) -> None:
+        self.health.count("clouds_dropped")
+        self.health.reject(rejected.reason, str(rejected))
+
+    def _poses(self, cloud: _Cloud, why: str = "") -> tuple[np.ndarray, np.ndarray]:
+        """The sensor and head poses in odom at the cloud's stamp; raises CloudRejectedError (no_pose)."""
         odom = self.params["odom_frame"]
         try:
-            t_odom_sensor = self.history.lookup(odom, frame, stamp_ns)
-            t_odom_head = self.history.lookup(odom, self.params["head_frame"], stamp_ns)
+            t_odom_sensor = self.history.lookup(odom, cloud.frame, cloud.stamp_ns)
+            t_odom_head = self.history.lookup(odom, self.params["head_frame"], cloud.stamp_ns)
         except TransformLookupError as error:
-            raise CloudRejectedError(f"no pose for the cloud at {stamp_ns * 1e-9:.3f} s: {error}", "no_pose") from error
-        return points, t_odom_sensor, t_odom_head
+            after = f" ({why})" if why else ""
+            message = f"no pose for the cloud at {cloud.stamp_ns * 1e-9:.3f} s{after}: {error}"
+            raise CloudRejectedError(message, "no_pose") from error
+        return t_odom_sensor, t_odom_head
+
+    def _integrate(self, cloud: _Cloud, t_odom_sensor: np.ndarray, t_odom_head: np.ndarray,
+                   waited: bool) -> ScanResult:
+        """Integrate the cloud (sensor-model changes first) and publish the views."""
+        start = time.perf_counter()
+        pending_config, self._pending_config = self._pending_config, None
+        if pending_config is not None:
+            self.grid.set_sensor_model(pending_config)
+        try:
+            result = self.grid.integrate(cloud.points, t_odom_sensor, grid_pose_from_head(t_odom_head))
+        except ValueError as error:
+            raise CloudRejectedError(f"cloud not integrated: {error}", "bad_input") from error
+        self.health.timing("integrate", time.perf_counter() - start)
+        self.publish_views(cloud.stamp)
+        self.health.count("clouds_integrated")
+        if waited:
+            self.health.count("clouds_waited")
+        self.health.set("points_last", result.points_used)
+        self.health.set("rays_last", result.rays)
+        self.health.set("occupied_cells_last", result.occupied_cells)
+        self.health.set("free_cells_last", result.free_cells)
+        self.health.timing("update", time.perf_counter() - start)
+        return result
 
     # ------------------------------------------------------------------ output
     def publish_views(self, stamp: Any) -> GridViews:
@@ -247,4 +414,4 @@ def main(args: list[str] | None = None) -> int:
     return run_node(OccupancyNode, args)
 
 
-__all__ = ["PARAMETERS", "OccupancyNode", "config_from_params", "main"]
+__all__ = ["CLOUD_QOS", "PARAMETERS", "OccupancyNode", "PoseHistory", "config_from_params", "main"]
