@@ -142,14 +142,20 @@ def interpolate_transform(t0: np.ndarray, t1: np.ndarray, alpha: float) -> np.nd
     return make_transform(quat_to_matrix(*q), translation)
 
 
+_LAST_ROW = np.array([0.0, 0.0, 0.0, 1.0])
+
+
 def is_rigid(transform: np.ndarray, tolerance: float = 1e-6) -> bool:
-    """True when ``transform`` is a finite 4x4 rigid transform (orthonormal rotation, last row 0 0 0 1)."""
+    """True when ``transform`` is a finite 4x4 rigid transform: ``R^T R = I`` within ``tolerance``
+    (plus numpy's default relative 1e-5), last row 0 0 0 1, ``det R > 0``.
+
+    Written without ``np.allclose`` (a few microseconds instead of tens): it runs on every scan.
+    """
     transform = np.asarray(transform, dtype=float)
-    if transform.shape != (4, 4) or not np.all(np.isfinite(transform)):
+    if transform.shape != (4, 4) or not np.isfinite(transform).all():
         return False
     rotation = transform[:3, :3]
-    return bool(
-        np.allclose(rotation.T @ rotation, np.eye(3), atol=tolerance)
-        and np.allclose(transform[3], (0.0, 0.0, 0.0, 1.0))
-        and np.linalg.det(rotation) > 0.0
-    )
+    identity = np.eye(3)
+    gram_ok = np.abs(rotation.T @ rotation - identity) <= tolerance + 1e-5 * identity
+    last_ok = np.abs(transform[3] - _LAST_ROW) <= 1e-8 + 1e-5 * _LAST_ROW
+    return bool(gram_ok.all() and last_ok.all() and np.linalg.det(rotation) > 0.0)

@@ -54,7 +54,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gaze_nav.core.raycast import traverse_flat
-from gaze_nav.geometry import optical_yaw_of, planar_transform
+from gaze_nav.geometry import is_rigid, optical_yaw_of, planar_transform
 
 #: Config fields that fix the storage layout; they cannot change on a live grid.
 STRUCTURAL_FIELDS = ("size_cells", "resolution_xy_m", "resolution_z_m", "z_min_m", "p_prior")
@@ -347,7 +347,7 @@ class EgocentricOccupancyGrid:
         if not np.issubdtype(points.dtype, np.floating):
             points = points.astype(np.float64)
         t_odom_sensor = np.asarray(t_odom_sensor, dtype=float)
-        if not _is_rigid(t_odom_sensor, tolerance=1e-4):
+        if not is_rigid(t_odom_sensor, tolerance=1e-4):
             raise ValueError("sensor pose is not a finite rigid 4x4 transform")
         pose = head_pose if head_pose is not None else grid_pose_from_head(t_odom_sensor)
         self.move_to(pose)  # step 4 (validates the pose before anything changes)
@@ -549,21 +549,6 @@ class _Scratch:
 #: An empty set of flat storage indices.
 _NO_CELLS = np.zeros(0, dtype=np.int64)
 _NO_CELLS.flags.writeable = False
-
-
-def _is_rigid(transform: np.ndarray, tolerance: float) -> bool:
-    """:func:`gaze_nav.geometry.is_rigid` (same test: ``allclose(R^T R, I, atol=tolerance)``, last row
-    ``allclose(0 0 0 1)``, ``det R > 0``), in a few microseconds instead of tens: it runs on every scan."""
-    if transform.shape != (4, 4) or not np.isfinite(transform).all():
-        return False
-    rotation = transform[:3, :3]
-    identity = np.eye(3)
-    gram_ok = np.abs(rotation.T @ rotation - identity) <= tolerance + 1e-5 * identity  # allclose, rtol 1e-5
-    last_ok = np.abs(transform[3] - _LAST_ROW) <= 1e-8 + 1e-5 * _LAST_ROW
-    return bool(gram_ok.all() and last_ok.all() and np.linalg.det(rotation) > 0.0)
-
-
-_LAST_ROW = np.array([0.0, 0.0, 0.0, 1.0])
 
 
 def _decode(keys: np.ndarray, low: np.ndarray, width: np.ndarray
