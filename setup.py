@@ -61,7 +61,6 @@ setup(
     maintainer_email="gaze-nav@example.org",
     description="Active gaze for reducing map uncertainty along a path, for the KOBIAN humanoid.",
     license="Apache-2.0",
-    tests_require=["pytest"],
     entry_points={
         "console_scripts": [f"{name} = {target}" for name, target in {**NODES, **TOOLS}.items()],
     },

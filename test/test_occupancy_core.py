@@ -375,3 +375,23 @@ def test_clip_segments_to_box():
                                   np.array([2, 2, 2]))
     np.testing.assert_allclose(t0, [0.0, 0.0])
     np.testing.assert_allclose(t1, [0.5, 0.375])
+
+
+def test_point_threshold_turns_sparse_hits_into_ray_ends() -> None:
+    # Two cells 2 m ahead at 0.5 m height: one hit by 2 points, one by 3. With min_points_occupied = 3
+    # the first is only the end of rays (measured free, p = 0.4), the second occupied (0.7). With the
+    # paper's rule (1) both are occupied.
+    t_odom_camera = make_transform(OPTICAL_FROM_BODY, (0.0, 0.0, 1.25))
+    sparse = np.array([[2.0, 0.30, 0.5]] * 2)
+    dense = np.array([[2.0, -0.30, 0.5]] * 3)
+    points = transform_points(invert(t_odom_camera), np.vstack([sparse, dense]))
+    ix, iz = math.floor((2.0 + 30.5 * 0.15) / 0.15), math.floor((0.5 - 0.05) / 0.30)
+    iy_sparse, iy_dense = (math.floor((y + 30.5 * 0.15) / 0.15) for y in (0.30, -0.30))
+    for threshold, expected_sparse in ((1, 0.7), (3, 0.4)):
+        grid = EgocentricOccupancyGrid(OccupancyConfig(min_points_occupied=threshold))
+        grid.integrate(points, t_odom_camera)
+        probability = grid.views().probability
+        assert probability[iy_sparse, ix, iz] == pytest.approx(expected_sparse)
+        assert probability[iy_dense, ix, iz] == pytest.approx(0.7)
+    with pytest.raises(ValueError, match="min_points_occupied"):
+        OccupancyConfig(min_points_occupied=0)

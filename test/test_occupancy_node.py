@@ -278,6 +278,10 @@ def test_parameters_match_the_config_and_the_yaml_defaults() -> None:
     core = {f.name: f.default for f in fields(OccupancyConfig)}
     for name in CONFIG_PARAMETERS:
         expected = list(core[name]) if name == "size_cells" else core[name]
+        if name == "min_points_occupied":
+            # The core keeps the paper's max rule (1 point); the node's stereo default asks for 3.
+            assert (core[name], specs[name]) == (1, 3)
+            continue
         assert specs[name] == expected, name
     root = yaml.safe_load((Path(__file__).resolve().parents[1] / "config" / "gaze_nav.yaml").read_text())
     block = root["occupancy_node"]["ros__parameters"]

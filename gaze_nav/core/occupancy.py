@@ -94,6 +94,11 @@ class OccupancyConfig:
         p_prior: prior ``p(O)`` of eq. 2 (paper: 0.5) and value of never-observed cells.
         logodds_limit: log-odds clamp ``L_max`` (paper: 10).
         max_range_m: rays longer than this are cut here and only clear [m].
+        min_points_occupied: a cell is measured occupied only when at least this many of the scan's points
+            fall in it; a cell with fewer only ends their rays (it is measured free). 1 is the paper's rule
+            (the max over the points: one point makes it occupied). Stereo needs more: block matching puts
+            a few percent of far floor points 5-15 cm up (sub-pixel bias), inside the first layer, and
+            with one point enough the max rule turns every far floor cell into an obstacle.
     """
 
     size_cells: tuple[int, int, int] = (61, 61, 5)
@@ -105,6 +110,7 @@ class OccupancyConfig:
     p_prior: float = 0.5
     logodds_limit: float = 10.0
     max_range_m: float = 3.5
+    min_points_occupied: int = 1
 
     def __post_init__(self) -> None:
         size = tuple(int(n) for n in self.size_cells)
@@ -123,6 +129,8 @@ class OccupancyConfig:
             raise ValueError(f"p_occupied must be in (p_prior, 1), got {self.p_occupied}")
         if not 0.0 < self.p_free < self.p_prior:
             raise ValueError(f"p_free must be in (0, p_prior), got {self.p_free}")
+        if int(self.min_points_occupied) < 1:
+            raise ValueError(f"min_points_occupied must be >= 1, got {self.min_points_occupied}")
 
     @property
     def storage_cells(self) -> int:
@@ -380,20 +388,25 @@ class EgocentricOccupancyGrid:
         width = 2 * reach + 1
         low = np.floor(sensor).astype(np.int64) - reach
         n_keys = int(np.prod(width))
-        # marks[key]: a cell of an in-range endpoint; marks[n_keys + key]: of an endpoint cut at max range.
-        marks = np.zeros(2 * n_keys, dtype=bool)
-        n_used, n_cut = self._flag_end_cells(points, dtype, affine, sensor, low, width, marks)
+        # counts[key]: points of the scan ending in that local cell (in range); counts[n_keys + key]: points
+        # cut at max range that end there. heights[...]: the sum of their lattice z, for the ray ends.
+        counts = np.zeros(2 * n_keys, dtype=np.float64)
+        heights = np.zeros(2 * n_keys, dtype=np.float64)
+        n_used, n_cut = self._flag_end_cells(points, dtype, affine, sensor, low, width, counts, heights)
         if n_used == 0:
             return _NO_CELLS, _NO_CELLS, ScanResult(n_in, 0, 0, 0, 0, 0)
-        # Occupied set (step 2, P_occupied): cells of in-range endpoints; the cut ones end a ray only.
-        hits = marks[:n_keys]
-        hit_keys = np.flatnonzero(hits)
-        end_keys = hit_keys
-        if n_cut:
-            end_keys = np.flatnonzero(np.logical_or(hits, marks[n_keys:], out=marks[n_keys:]))
-        # Step 2 (free): one ray per unique end cell, to its centre, with an exact DDA into the local
-        # lattice. Step 3, the max rule: occupied wins over free, each cell updated once.
+        # Occupied set (step 2, P_occupied): cells of at least ``min_points_occupied`` in-range endpoints
+        # (1: the paper's max rule); cut points, and cells with fewer points, only end rays.
+        hit_keys = np.flatnonzero(counts[:n_keys] >= cfg.min_points_occupied)
+        all_counts = counts[:n_keys] + counts[n_keys:]
+        end_keys = np.flatnonzero(all_counts)
+        # Step 2 (free): one ray per unique end cell, with an exact DDA into the local lattice, to the
+        # cell's centre in x and y but to the mean height of its points. A cell is 0.30 m tall: a ray to its
+        # centre height would be up to 0.15 m off at the end, and the floor points' cells (below the grid)
+        # would pull every floor ray 0.15 m down, through first-layer cells no ray of the scan crossed.
+        # Step 3, the max rule: occupied wins over free, each cell updated once.
         end_centres = np.stack(_decode(end_keys, low, width)).astype(np.float64) + 0.5
+        end_centres[2] = (heights[:n_keys][end_keys] + heights[n_keys:][end_keys]) / all_counts[end_keys]
         strides = np.array([width[2], width[0] * width[2], 1])
         free_mask = np.zeros(n_keys, dtype=bool)
         free_mask[traverse_flat(sensor, end_centres, low, strides)] = True
@@ -405,10 +418,12 @@ class EgocentricOccupancyGrid:
         return occupied, free, stats
 
     def _flag_end_cells(self, points: np.ndarray, dtype: np.dtype, affine: np.ndarray, sensor: np.ndarray,
-                        low: np.ndarray, width: np.ndarray, marks: np.ndarray) -> tuple[int, int]:
-        """The per-point pass: sets ``marks[key]`` for the cell of every finite in-range point and
-        ``marks[n_keys + key]`` for that of every point beyond max range, cut there (in the sensor frame,
-        the ray origin). Returns (finite points, cut points).
+                        low: np.ndarray, width: np.ndarray, counts: np.ndarray, heights: np.ndarray
+                        ) -> tuple[int, int]:
+        """The per-point pass: counts in ``counts[key]`` the finite in-range points of each cell and in
+        ``counts[n_keys + key]`` the points beyond max range, cut there (in the sensor frame,
+        the ray origin), and sums their lattice heights into ``heights`` the same way. Returns
+        (finite points, cut points).
 
         Works block by block (:data:`POINT_BLOCK` points) on coordinate-major (3, n) arrays (one contiguous
         row per axis is several times faster in numpy than (n, 3) rows) in reused scratch arrays, in the
@@ -418,7 +433,7 @@ class EgocentricOccupancyGrid:
         """
         max_range = self._config.max_range_m
         limit_sq = max_range ** 2
-        n_keys = len(marks) // 2
+        n_keys = len(counts) // 2
         stride_y, stride_x = int(width[0] * width[2]), int(width[2])
         key_origin = int(low[1]) * stride_y + int(low[0]) * stride_x + int(low[2])  # key of lattice cell 0
         largest = max(max(abs(int(low[a])), abs(int(low[a] + width[a]))) for a in range(3))
@@ -457,17 +472,19 @@ class EgocentricOccupancyGrid:
             cells = lattice[:3]
             np.matmul(affine, xyz, out=cells)
             cells += sensor_d
+            z_lattice = cells[2].astype(np.float64)  # the exact height, summed per cell for the ray ends
             np.floor(cells, out=cells)
             rows, weights = (lattice, key_weights) if len(cut_index) else (cells, key_weights[:3])
             if key_dtype != dtype:
                 rows = rows.astype(key_dtype)
             if len(cut_index):
-                np.copyto(rows[3], cut)  # cut points: keys in the second half of ``marks``
+                np.copyto(rows[3], cut)  # cut points: keys in the second half of ``counts``
             key_f = np.matmul(weights, rows, out=scratch.array("key_f", (n,), key_dtype))
             key_f -= key_origin
             key = scratch.array("key", (n,), np.intp)
             np.copyto(key, key_f, casting="unsafe")
-            marks[key] = True
+            counts += np.bincount(key, minlength=len(counts))
+            heights += np.bincount(key, weights=z_lattice, minlength=len(counts))
         return n_used, n_cut
 
     def _map_cells(self, occupied_keys: np.ndarray, free_keys: np.ndarray, low: np.ndarray, width: np.ndarray

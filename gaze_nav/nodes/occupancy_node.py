@@ -76,7 +76,7 @@ NODE_NAME = "occupancy_node"
 TRANSFORM_TOPICS = ("/kobian_bridge/transforms",)
 #: Parameters that are fields of :class:`OccupancyConfig` (the others are frames and the tolerance).
 CONFIG_PARAMETERS = ("size_cells", "resolution_xy_m", "resolution_z_m", "z_min_m", "p_occupied", "p_free",
-                     "logodds_limit", "max_range_m")
+                     "logodds_limit", "max_range_m", "min_points_occupied")
 
 
 def _check_size(value: Any) -> str | None:
@@ -103,6 +103,10 @@ PARAMETERS = (
     ParamSpec("max_range_m", 3.5, "Rays longer than this are cut here and only clear [m]. Block matching "
               "reads far points too close (the floor at 4.3-4.6 m comes out at 4.0-4.2 m, inside the grid's "
               "first layer): beyond 3.5 m they would be phantom obstacles.", minimum=0.1, maximum=100.0),
+    ParamSpec("min_points_occupied", 3, "A cell is measured occupied only when at least this many of a "
+              "scan's points fall in it, else it only ends their rays (measured free). 1 = the paper's max "
+              "rule; stereo needs a few: block matching puts some far floor points 5-15 cm up.",
+              minimum=1, maximum=1000),
     ParamSpec("transform_tolerance_s", 0.05, "How far [s] outside the transform history a cloud's stamp "
               "may lie and still take the nearest pose; further, the cloud is dropped.", minimum=0.0,
               maximum=10.0, read_only=True),
