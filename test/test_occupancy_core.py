@@ -395,3 +395,17 @@ def test_point_threshold_turns_sparse_hits_into_ray_ends() -> None:
         assert probability[iy_dense, ix, iz] == pytest.approx(0.7)
     with pytest.raises(ValueError, match="min_points_occupied"):
         OccupancyConfig(min_points_occupied=0)
+
+
+def test_floor_rays_end_at_the_floor_not_at_the_centre_of_the_cell_below_the_grid() -> None:
+    # A floor point 2.1 m ahead (a cell centre in x) of a camera 1.25 m up: its ray enters the first layer
+    # (top 0.35 m) only beyond x = 2.1 (1 - 0.35 / 1.25) = 1.51 m. Cast to the centre of the point's cell
+    # below the grid (0.15 m under the floor) it would already cross the first layer at x = 1.40 m.
+    t_odom_camera = make_transform(OPTICAL_FROM_BODY, (0.0, 0.0, 1.25))
+    grid = EgocentricOccupancyGrid(OccupancyConfig())
+    grid.integrate(transform_points(invert(t_odom_camera), np.array([[2.1, 0.0, 0.0]] * 5)), t_odom_camera)
+    origin_x, origin_y = grid.storage_origin_cell
+    column = grid.storage_logodds[round(0.0 / 0.15) - origin_y]
+    assert column[round(1.35 / 0.15) - origin_x, 0] == 0.0  # [1.275, 1.425] m: not crossed, the prior
+    assert column[round(1.35 / 0.15) - origin_x, 1] < 0.0  # the ray passes there at 0.45 m
+    assert column[round(1.65 / 0.15) - origin_x, 0] < 0.0  # and reaches the first layer here
