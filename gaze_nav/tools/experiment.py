@@ -1,8 +1,8 @@
 """``gaze-nav-experiment``: the paper's comparison (Fig. 8, 9) as deterministic lockstep runs.
 
 For every strategy (``active``, ``target``, ``random``) and seed ``0 .. N-1`` it runs the whole graph
-in this process (:class:`gaze_nav.tools.lockstep.LockstepGraph`, mock driver, one stereo pair per
-update) for ``K`` updates and writes to ``--out DIR``:
+in this process (:class:`gaze_nav.tools.lockstep.LockstepGraph`, mock driver, ``--scans-per-update``
+stereo pairs per update) for ``K`` updates and writes to ``--out DIR``:
 
 ``summary.json``
     ``{"scenario", "updates", "seeds", "strategies": {name: {...}}}`` with, per strategy:
@@ -45,7 +45,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from gaze_nav.tools.lockstep import LockstepGraph, LockstepSettings, UpdateRecord
+from gaze_nav.tools.lockstep import LockstepGraph, LockstepSettings, UpdateRecord, default_config_path
 
 __all__ = [
     "RunResult",
@@ -219,29 +219,52 @@ def parse_overrides(items: Sequence[str]) -> dict[str, dict[str, Any]]:
     return out
 
 
+def gaze_schedule(config: Path | None, overrides: Mapping[str, Mapping[str, Any]] | None) -> tuple[int, int]:
+    """``(first_gaze_update, gaze_period)`` in iterations: the parameters file's, or the overrides'."""
+    with open(config or default_config_path(), encoding="utf-8") as stream:
+        values = dict((yaml.safe_load(stream) or {}).get("gaze_node", {}).get("ros__parameters", {}))
+    values.update((overrides or {}).get("gaze_node", {}))
+    return int(values.get("first_gaze_update", 3)), int(values.get("gaze_period", 4))
+
+
 def run_experiment(scenario: Path | None, strategies: Sequence[str], seeds: int, updates: int,
-                   walk: bool = False, update_period_s: float = 0.5, config: Path | None = None,
+                   walk: bool = False, update_period_s: float = 1.0, config: Path | None = None,
                    overrides: Mapping[str, Mapping[str, Any]] | None = None,
-                   progress: Callable[[str, int, UpdateRecord], None] | None = None
+                   progress: Callable[[str, int, UpdateRecord], None] | None = None,
+                   scans_per_update: int = 1,
                    ) -> tuple[list[RunResult], dict[str, Any]]:
-    """Run every (strategy, seed); returns the results and the run settings (for the summary)."""
+    """Run every (strategy, seed); returns the results and the run settings (for the summary).
+
+    One *update* (the paper's iteration: map update, plan, gaze decision) spans ``update_period_s`` of
+    simulated time and integrates ``scans_per_update`` stereo pairs. The nodes see one map update per
+    pair, so the gaze schedule is given to them in pairs (first gaze at pair ``first * k``, then every
+    ``period * k``) and each update's record is that of its last pair.
+    """
+    if scans_per_update < 1:
+        raise ValueError(f"scans_per_update must be >= 1, got {scans_per_update}")
+    k = scans_per_update
+    first, period = gaze_schedule(config, overrides)
+    node_overrides = {node: dict(values) for node, values in (overrides or {}).items()}
+    node_overrides.setdefault("gaze_node", {}).update(first_gaze_update=first * k, gaze_period=period * k)
     results: list[RunResult] = []
-    info: dict[str, Any] = {"walk": walk, "update_period_s": update_period_s,
-                            "overrides": {k: dict(v) for k, v in (overrides or {}).items()}}
+    info: dict[str, Any] = {"walk": walk, "update_period_s": update_period_s, "scans_per_update": k,
+                            "first_gaze_update": first, "gaze_period": period,
+                            "overrides": {n: dict(v) for n, v in (overrides or {}).items()}}
     for strategy in strategies:
         for seed in range(seeds):
             settings = LockstepSettings(scenario=scenario, strategy=strategy, seed=seed, walk=walk,
-                                        update_period_s=update_period_s, config=config,
-                                        overrides=overrides or {})
+                                        update_period_s=update_period_s / k, config=config,
+                                        overrides=node_overrides)
             started = time.perf_counter()
+
+            def on_pair(record: UpdateRecord, s: str = strategy, seed_: int = seed) -> None:
+                if progress is not None and record.index % k == 0:
+                    progress(s, seed_, record)
+
             with LockstepGraph(settings) as graph:
-                gaze = graph.nodes["gaze_node"].params
                 info.setdefault("scenario_name", graph.scenario.name)
-                info.setdefault("first_gaze_update", int(gaze["first_gaze_update"]))
-                info.setdefault("gaze_period", int(gaze["gaze_period"]))
                 footprint = float(graph.nodes["planner_node"].params["footprint_m"])
-                records = graph.run(updates, None if progress is None else
-                                    (lambda r, s=strategy, k=seed: progress(s, k, r)))
+                records = graph.run(updates * k, on_pair)[k - 1::k]
                 scene = graph.simulator.scene
             results.append(RunResult.from_records(strategy, seed, records, scene, walk, footprint,
                                                   time.perf_counter() - started))
@@ -263,8 +286,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--walk", action="store_true", help="the simulated robot walks along the planned path")
     parser.add_argument("--out", type=Path, default=Path("experiment_output"),
                         help="output directory (default: experiment_output)")
-    parser.add_argument("--update-period", type=float, default=0.5, metavar="S",
-                        help="simulated time per update [s] (default 0.5)")
+    parser.add_argument("--update-period", type=float, default=1.0, metavar="S",
+                        help="simulated time per update (the paper's iteration) [s] (default 1.0)")
+    parser.add_argument("--scans-per-update", type=int, default=5, metavar="K",
+                        help="stereo pairs integrated per update (default 5, i.e. a 5 Hz camera)")
     parser.add_argument("--config", type=Path, default=None,
                         help="parameters file (default: the installed config/gaze_nav.yaml)")
     parser.add_argument("--set", action="append", default=[], metavar="NODE.PARAM=VALUE",
@@ -302,7 +327,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     started = time.perf_counter()
     try:
         results, info = run_experiment(args.scenario, strategies, args.seeds, args.updates, args.walk,
-                                       args.update_period, args.config, overrides, progress)
+                                       args.update_period, args.config, overrides, progress,
+                                       args.scans_per_update)
     except Exception as error:  # a stage timed out, a node rejected its configuration, ...
         bar.close()
         print(f"gaze-nav-experiment: error: {type(error).__name__}: {error}", file=sys.stderr)
