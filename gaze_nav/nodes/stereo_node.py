@@ -176,6 +176,7 @@ class StereoNode(Node):
     def add(self, slot: str, msg: Any) -> None:
         """Feed one message of ``slot`` (see :attr:`StereoPairer.SLOTS`); processes a completed set."""
         stereo_set = self.pairer.add(slot, stamp_to_ns(msg.header.stamp), msg)
+        self.health.set("pending_sets", len(self.pairer))  # bounded by queue_size (long-run test)
         dropped = self.pairer.dropped_sets - self._dropped_seen
         if dropped:
             self._dropped_seen = self.pairer.dropped_sets
