@@ -434,3 +434,31 @@ def test_budget_and_cancel():
 def test_config_rejects_bad_values():
     with pytest.raises(ValueError, match="velocity_mps"):
         PlannerConfig(motions=generate_motions(30, 15, 0.15), velocity_mps=0.0)
+
+
+def test_a_start_blocked_by_a_late_obstacle_steps_out_to_the_nearest_walkable_cell():
+    # An obstacle seen late, 2 cells beside the robot: the dilation blocks the robot's own cell. The
+    # robot is there all the same; the path steps out to the nearest walkable cell and goes on.
+    radius = footprint_radius_cells(0.60, RES)
+
+    def dilated(raw: np.ndarray) -> Costmap:
+        return Costmap(probability=dilate(raw, radius), resolution_m=RES, footprint_radius_cells=radius)
+
+    raw = np.full((41, 41), 0.05)
+    raw[20, 22] = 0.9
+    costmap = dilated(raw)
+    start = (*cell_centre(20, 20), 0.0)
+    assert costmap.probability[20, 20] >= 0.65
+    result = make_planner().plan(costmap, start, cell_centre(20, 35))
+    assert result.status.ok, result.reason
+    assert "stepped out" in result.reason
+    np.testing.assert_allclose(result.poses[0], start)
+    ex, ey = (math.floor(v / RES) for v in result.poses[1, :2])
+    assert costmap.probability[ey, ex] < 0.65
+    assert math.hypot(*(result.poses[1, :2] - result.poses[0, :2])) <= (costmap.footprint_radius_cells + 1) * RES
+    assert np.all(np.diff(result.times_s) > 0)
+    # Surrounded beyond one step: no escape, the blocked start is reported.
+    raw[12:29, 12:29] = 0.9
+    raw[20, 20] = 0.05
+    blocked = make_planner().plan(dilated(raw), start, cell_centre(20, 35))
+    assert not blocked.status.ok and "start cell" in blocked.reason

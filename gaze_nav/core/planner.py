@@ -415,10 +415,64 @@ class Planner:
             return _no_path(
                 t0, PlanStatus.INVALID, f"start {tuple(start)} or goal {tuple(goal)} is not finite"
             )
+        escape = self._escape(costmap, (values[0], values[1], values[2]))
+        if escape is not None:
+            return self._plan_from_escape(costmap, (values[0], values[1], values[2]), escape,
+                                          (values[3], values[4]), cancel, t0)
         request = self._prepare(costmap, (values[0], values[1], values[2]), (values[3], values[4]), t0)
         if isinstance(request, PlanResult):
             return request
         return self._search(costmap, request, cancel, t0)
+
+    def _escape(self, costmap: Costmap, start: tuple[float, float, float]) -> tuple[float, float] | None:
+        """The centre [m] of the nearest walkable cell when the robot stands in a blocked cell, else None.
+
+        The robot is where it is: a start cell blocked by the dilation (an obstacle seen late within a
+        footprint of the robot) is stepped out of along a straight line to the nearest walkable cell within
+        one footprint radius + 1 cell, and the path goes on from there. Farther (or no walkable cell): None,
+        and :meth:`_prepare` reports the blocked start.
+        """
+        res = costmap.resolution_m
+        six, siy = math.floor(start[0] / res), math.floor(start[1] / res)
+        if not (0 <= six < costmap.width and 0 <= siy < costmap.height):
+            return None
+        walkable = costmap.probability < self.config.p_walkable
+        if walkable[siy, six]:
+            return None
+        reach = costmap.footprint_radius_cells + 1
+        x0, y0 = max(0, six - reach), max(0, siy - reach)
+        window = walkable[y0:siy + reach + 1, x0:six + reach + 1]
+        iy, ix = np.nonzero(window)
+        if len(ix) == 0:
+            return None
+        centres_x, centres_y = (ix + x0 + 0.5) * res, (iy + y0 + 0.5) * res
+        dist = np.hypot(centres_x - start[0], centres_y - start[1])
+        best = int(np.argmin(dist))
+        if dist[best] > reach * res:
+            return None
+        return float(centres_x[best]), float(centres_y[best])
+
+    def _plan_from_escape(self, costmap: Costmap, start: tuple[float, float, float],
+                          escape: tuple[float, float], goal: tuple[float, float],
+                          cancel: Callable[[], bool] | None, t0: float) -> PlanResult:
+        """Plan from the escape cell and prepend the start: one straight step out of the blocked cell."""
+        heading = math.atan2(escape[1] - start[1], escape[0] - start[0])
+        rest = self.plan(costmap, (escape[0], escape[1], heading), goal, cancel)
+        res = costmap.resolution_m
+        p_start = float(costmap.probability[math.floor(start[1] / res), math.floor(start[0] / res)])
+        note = (f"start cell is blocked (p = {p_start:.2f} >= {self.config.p_walkable}): stepped out to "
+                f"({escape[0]:.2f}, {escape[1]:.2f}) m")
+        if not rest.status.ok:
+            return replace(rest, reason=f"{note}; {rest.reason}", planning_time_s=time.perf_counter() - t0)
+        step_m = math.hypot(escape[0] - start[0], escape[1] - start[1])
+        return replace(
+            rest,
+            reason=f"{note}; {rest.reason}",
+            poses=np.vstack([np.array([start]), rest.poses]),
+            times_s=np.concatenate([[0.0], rest.times_s + step_m / self.config.velocity_mps]),
+            cost=rest.cost + step_m * math.exp(self.config.cost_gain * p_start),
+            planning_time_s=time.perf_counter() - t0,
+        )
 
     def _prepare(
         self, costmap: Costmap, start: tuple[float, float, float], goal: tuple[float, float], t0: float
