@@ -53,3 +53,11 @@ def test_installed_prefix_layout():
         shim = prefix / "lib/gaze_nav" / name
         assert shim.is_file() and os.access(shim, os.X_OK), shim
         assert (prefix / "bin" / name).is_file(), name
+
+
+def test_readme_parameter_table_is_what_the_nodes_declare():
+    from gaze_nav.tools.param_table import BEGIN, END, render
+
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    table = readme.split(BEGIN, 1)[1].split(END, 1)[0].strip()
+    assert table == render(), "README parameter table is stale: python -m gaze_nav.tools.param_table"
