@@ -55,7 +55,7 @@ planner_node:
     step_m: 0.15              # one cell
     velocity_mps: 0.15        # paper: 1 cell/s
     goal_tolerance_m: 0.3
-    max_planning_time_s: 0.5
+    max_planning_time_s: 2.0     # a detour around the room through unknown space takes ~0.5 s
     max_expansions: 200000
     turn_cost_per_rad: 0.05   # small: prefers fewer/smaller turns among equally long paths
     replan_rate_hz: 0.0       # 0: replan on every new grid

@@ -139,7 +139,7 @@ class PlannerConfig:
     cost_gain: float = 5.0
     goal_tolerance_m: float = 0.3
     velocity_mps: float = 0.15
-    max_planning_time_s: float = 0.5
+    max_planning_time_s: float = 2.0
     max_expansions: int = 200_000
     turn_cost_per_rad: float = 0.05
 
@@ -613,18 +613,23 @@ class Planner:
         if hypot(sx - tx, sy - ty) <= ttol:
             return finish(PlanStatus.REACHED, "", -1)
         lower = self.cell_lower_bound(costmap, table, req.target, graph)
-        if lower[start_cell] == inf:
-            return finish(
-                PlanStatus.NO_PATH,
-                "no sequence of motions reaches the goal from the start (every way needs a step "
-                "that touches a blocked cell or leaves the grid)",
-                None,
-            )
         hcell = lower.tolist()
-        row = table[start_cell]
+        probability = costmap.probability
+
+        def first_step_cost(k: int) -> float:
+            # The table is conservative (a step from anywhere in its cell); the first step starts from the
+            # robot's known position, so it is costed on exactly the cells it crosses. A robot one cell
+            # from a blocked cell is not boxed in.
+            total = 0.0
+            for ix, iy, length in _segment_cells(sx, sy, sx + step_dx[k], sy + step_dy[k]):
+                if not (0 <= ix < width and 0 <= iy < height) or probability[iy, ix] >= cfg.p_walkable:
+                    return inf
+                total += length * res * math.exp(cfg.cost_gain * float(probability[iy, ix]))
+            return total
+
         for k in motions.headings_within_turn(syaw):
             turn = abs(math.remainder(motions.heading_rad(k) - syaw, 2.0 * math.pi))
-            c = float(row[k]) + cfg.turn_cost_per_rad * turn
+            c = first_step_cost(k) + cfg.turn_cost_per_rad * turn
             x2, y2 = sx + step_dx[k], sy + step_dy[k]
             ix2, iy2 = math.floor(x2), math.floor(y2)
             if c == inf or not (0 <= ix2 < width and 0 <= iy2 < height) or not walk_flat[iy2 * width + ix2]:
@@ -639,6 +644,13 @@ class Planner:
                 h2 = max(heuristic(hypot(x2 - tx, y2 - ty)), hcell[cell2])
                 h2 += turn_lower_bound(headings[k], tx - x2, ty - y2, h_tol, turn_rate)
                 heappush(heap, (c + h2, h2, b2))
+        if not heap:
+            return finish(
+                PlanStatus.NO_PATH,
+                "no sequence of motions reaches the goal from the start (every way needs a step "
+                "that touches a blocked cell or leaves the grid)",
+                None,
+            )
 
         count = 0
         while heap:

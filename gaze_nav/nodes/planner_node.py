@@ -136,7 +136,8 @@ PARAMETERS = (
         maximum=5.0,
     ),
     ParamSpec(
-        "max_planning_time_s", 0.5, "Wall-clock budget of one search [s].", minimum=0.001, maximum=10.0
+        "max_planning_time_s", 2.0, "Wall-clock budget of one search [s]; a detour through unknown space "
+        "can take ~0.5 s.", minimum=0.001, maximum=10.0
     ),
     ParamSpec("max_expansions", 200000, "Expansion budget of one search.", minimum=1, maximum=100000000),
     ParamSpec(
