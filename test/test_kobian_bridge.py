@@ -361,7 +361,7 @@ def test_parameters_are_described_and_match_the_config_file():
 @pytest.mark.parametrize(
     ("overrides", "reason"),
     [
-        ({"neck_yaw_limits_deg": [30.0, -30.0]}, "below the high limit"),
+        ({"neck_yaw_limits_deg": [30.0, -30.0]}, "lower < upper"),
         ({"neck_pitch_limits_deg": [-20.0, 95.0]}, "above the maximum"),
         ({"joint_names": ["neck_yaw"]}, "two distinct"),
         ({"driver": "bogus"}, "not one of mock, topics"),

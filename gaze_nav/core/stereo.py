@@ -288,7 +288,7 @@ class StereoProcessor:
     def set_config(self, config: StereoConfig) -> None:
         """Use ``config`` from the next :meth:`process` call on (rectification maps are kept)."""
         self._config = config
-        self._matcher = _make_matcher(config)
+        self._matcher = make_matcher(config)
 
     def rectify(self, side: str, image: np.ndarray, model: CameraModel) -> np.ndarray:
         """Undistort and rectify ``image`` with its CameraInfo (K, D, R, P); maps cached per side."""
@@ -385,7 +385,7 @@ def _smooth_disparity(raw: np.ndarray, valid: np.ndarray, half_width_px: int, ma
     return spread <= max_jump
 
 
-def _make_matcher(cfg: StereoConfig) -> Any:
+def make_matcher(cfg: StereoConfig) -> Any:
     """The OpenCV matcher object for ``cfg``."""
     if cfg.algorithm == "bm":
         matcher = cv2.StereoBM_create(numDisparities=cfg.num_disparities, blockSize=cfg.block_size)

@@ -62,7 +62,7 @@ from gaze_nav.core.gaze import (
 )
 from gaze_nav.geometry import invert, transform_points, yaw_of
 from gaze_nav.ros.diagnostics import Health
-from gaze_nav.ros.params import ParamSpec, check_frame_name, declare_parameters
+from gaze_nav.ros.params import ParamSpec, check_frame_name, check_limit_pair, declare_parameters
 from gaze_nav.ros.qos import LATCHED_QOS, LATCHED_QUEUE_QOS, RELIABLE_QOS
 from gaze_nav.ros.runner import run_node
 from gaze_nav.ros.transform_listener import TransformListener
@@ -70,13 +70,6 @@ from gaze_nav.transform_history import ExtrapolationError, TransformHistory, Tra
 
 NODE_NAME = "gaze_node"
 TRANSFORM_TOPICS = ("/occupancy_node/transforms", "/kobian_bridge/transforms")
-
-
-def _check_limits(value: Any) -> str | None:
-    """A joint-limit pair ``[lower, upper]`` [deg] with lower <= upper."""
-    if len(value) != 2 or not value[0] <= value[1]:
-        return f"expected [lower, upper] with lower <= upper, got {list(value)}"
-    return None
 
 
 FRAME_PARAMETERS = ("odom_frame", "base_frame", "head_frame")
@@ -104,9 +97,9 @@ PARAMETERS = (
     ParamSpec("wait_for_plan", True, "Evaluate a map update once the path planned on it arrives (else at "
               "once with the latest path)."),
     ParamSpec("neck_yaw_limits_deg", [-60.0, 60.0], "Neck yaw (pan) joint limits [deg], left positive "
-              "(shared with the bridge).", minimum=-180.0, maximum=180.0, validate=_check_limits),
+              "(shared with the bridge).", minimum=-180.0, maximum=180.0, validate=check_limit_pair),
     ParamSpec("neck_pitch_limits_deg", [-20.0, 50.0], "Neck pitch (tilt) joint limits [deg], positive = "
-              "looking down (shared with the bridge).", minimum=-90.0, maximum=90.0, validate=_check_limits),
+              "looking down (shared with the bridge).", minimum=-90.0, maximum=90.0, validate=check_limit_pair),
     ParamSpec("odom_frame", "odom", "World frame of the gaze target and the goal.",
               validate=check_frame_name),
     ParamSpec("base_frame", "base_footprint", "Robot base frame (its yaw orients the random pan).",

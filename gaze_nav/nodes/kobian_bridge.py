@@ -60,7 +60,7 @@ from gaze_nav.drivers.base import DRIVERS, DriverSettings, KobianDriver, TopicsD
 from gaze_nav.drivers.topics import neck_trajectory
 from gaze_nav.geometry import invert, quat_to_matrix, transform_points, yaw_of
 from gaze_nav.ros.diagnostics import Health
-from gaze_nav.ros.params import ParamSpec, declare_parameters
+from gaze_nav.ros.params import ParamSpec, check_limit_pair, check_name, declare_parameters
 from gaze_nav.ros.qos import DEFAULT_QOS, LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, TRANSFORM_QOS
 from gaze_nav.ros.runner import run_node
 from gaze_nav.transform_history import TransformHistory, TransformLookupError
@@ -77,32 +77,12 @@ FRAME_EARLY_FRACTION = 0.1
 OUTPUT_TOPICS = ("/joint_states", "/odom", "/kobian_bridge/neck_command", "/kobian_bridge/transforms")
 
 
-def _limits_validator(value: Any) -> str | None:
-    """``[low, high]`` with low < high."""
-    if len(value) != 2:
-        return f"expected [low, high], got {len(value)} numbers"
-    if not value[0] < value[1]:
-        return f"low limit {value[0]} must be below the high limit {value[1]}"
-    return None
-
-
 def _joint_names_validator(value: Any) -> str | None:
     """Two distinct, non-empty joint names (yaw, pitch)."""
     names = list(value)
     if len(names) != 2 or not all(isinstance(n, str) and n.strip() for n in names) or names[0] == names[1]:
         return f"joint_names: expected two distinct non-empty names [yaw, pitch], got {names}"
     return None
-
-
-def _name_validator(what: str):
-    """A validator for a non-empty name without spaces (topic or frame)."""
-
-    def validate(value: Any) -> str | None:
-        if not isinstance(value, str) or not value or any(c.isspace() for c in value):
-            return f"{what}: expected a non-empty name without spaces, got {value!r}"
-        return None
-
-    return validate
 
 
 def _scenario_validator(value: Any) -> str | None:
@@ -160,7 +140,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
         minimum=-180.0,
         maximum=180.0,
         read_only=True,
-        validate=_limits_validator,
+        validate=check_limit_pair,
     ),
     ParamSpec(
         "neck_pitch_limits_deg",
@@ -169,7 +149,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
         minimum=-90.0,
         maximum=90.0,
         read_only=True,
-        validate=_limits_validator,
+        validate=check_limit_pair,
     ),
     ParamSpec(
         "neck_max_speed_dps",
@@ -231,56 +211,56 @@ PARAMETERS: tuple[ParamSpec, ...] = (
         "odom",
         "World-fixed odometry frame.",
         read_only=True,
-        validate=_name_validator("odom_frame"),
+        validate=check_name,
     ),
     ParamSpec(
         "base_frame",
         "base_footprint",
         "Robot base frame on the floor.",
         read_only=True,
-        validate=_name_validator("base_frame"),
+        validate=check_name,
     ),
     ParamSpec(
         "head_frame",
         "camera_left_optical_frame",
         "Left camera optical frame (the gaze camera).",
         read_only=True,
-        validate=_name_validator("head_frame"),
+        validate=check_name,
     ),
     ParamSpec(
         "right_camera_frame",
         "camera_right_optical_frame",
         "Right camera optical frame.",
         read_only=True,
-        validate=_name_validator("right_camera_frame"),
+        validate=check_name,
     ),
     ParamSpec(
         "neck_command_topic",
         _DEFAULT_TOPICS.neck_command_topic,
         "Topics driver: where the neck JointTrajectory goes.",
         read_only=True,
-        validate=_name_validator("neck_command_topic"),
+        validate=check_name,
     ),
     ParamSpec(
         "robot_joint_states_topic",
         _DEFAULT_TOPICS.joint_states_topic,
         "Topics driver: the robot's JointState topic.",
         read_only=True,
-        validate=_name_validator("robot_joint_states_topic"),
+        validate=check_name,
     ),
     ParamSpec(
         "robot_odom_topic",
         _DEFAULT_TOPICS.odom_topic,
         "Topics driver: the robot's Odometry topic.",
         read_only=True,
-        validate=_name_validator("robot_odom_topic"),
+        validate=check_name,
     ),
     ParamSpec(
         "walk_path_topic",
         _DEFAULT_TOPICS.walk_path_topic,
         "Topics driver: where the timed path to walk goes (nav_msgs/Path).",
         read_only=True,
-        validate=_name_validator("walk_path_topic"),
+        validate=check_name,
     ),
 )
 

@@ -94,13 +94,24 @@ class ParamSpec:
         return None
 
 
-def check_frame_name(value: Any) -> str | None:
-    """A ``validate`` for frame-name parameters: non-empty and without whitespace.
+def check_name(value: Any) -> str | None:
+    """A ``validate`` for frame and topic names: non-empty and without whitespace.
 
     An empty frame name would silently match messages that carry no frame at all.
     """
     if not isinstance(value, str) or not value or any(c.isspace() for c in value):
-        return f"expected a non-empty frame name without spaces, got {value!r}"
+        return f"expected a non-empty name without spaces, got {value!r}"
+    return None
+
+
+#: Frame names and topic names follow the same rule.
+check_frame_name = check_name
+
+
+def check_limit_pair(value: Any) -> str | None:
+    """A ``validate`` for joint limits ``[lower, upper]`` with lower < upper."""
+    if len(value) != 2 or not value[0] < value[1]:
+        return f"expected [lower, upper] with lower < upper, got {list(value)}"
     return None
 
 

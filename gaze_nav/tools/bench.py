@@ -314,13 +314,7 @@ def figure_stereo(bench: Bench) -> dict[str, Any]:
     n = len(recording)
 
     # Raw OpenCV: the same matcher settings, compute + float disparity + reprojectImageTo3D.
-    matcher = cv2.StereoBM_create(numDisparities=cfg.num_disparities, blockSize=cfg.block_size)
-    matcher.setMinDisparity(cfg.min_disparity)
-    matcher.setUniquenessRatio(cfg.uniqueness_ratio)
-    matcher.setTextureThreshold(cfg.texture_threshold)
-    matcher.setSpeckleWindowSize(cfg.speckle_window_size)
-    matcher.setSpeckleRange(cfg.speckle_range)
-    matcher.setPreFilterCap(cfg.prefilter_cap)
+    matcher = stereo_mod.make_matcher(cfg)
     q = stereo_mod.reprojection_matrix(recording.left_model, recording.right_model)
 
     def raw(i: int) -> np.ndarray:
