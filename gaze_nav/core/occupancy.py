@@ -388,25 +388,36 @@ class EgocentricOccupancyGrid:
         width = 2 * reach + 1
         low = np.floor(sensor).astype(np.int64) - reach
         n_keys = int(np.prod(width))
-        # counts[key]: points of the scan ending in that local cell (in range); counts[n_keys + key]: points
-        # cut at max range that end there. heights[...]: the sum of their lattice z, for the ray ends.
-        counts = np.zeros(2 * n_keys, dtype=np.float64)
-        heights = np.zeros(2 * n_keys, dtype=np.float64)
-        n_used, n_cut = self._flag_end_cells(points, dtype, affine, sensor, low, width, counts, heights)
+        # marks[key]: a cell of an in-range endpoint; marks[n_keys + key]: of an endpoint cut at max range.
+        marks = np.zeros(2 * n_keys, dtype=bool)
+        n_used, n_cut, keys, heights = self._flag_end_cells(points, dtype, affine, sensor, low, width, marks)
         if n_used == 0:
             return _NO_CELLS, _NO_CELLS, ScanResult(n_in, 0, 0, 0, 0, 0)
+        # Per marked key (compacted to the few thousand marked ones): the number of its points and the mean
+        # of their heights.
+        marked = np.flatnonzero(marks)
+        slot = np.empty(2 * n_keys, dtype=np.intp)
+        slot[marked] = np.arange(len(marked))
+        point_slot = slot[keys]
+        count = np.bincount(point_slot, minlength=len(marked))
+        mean_height = np.bincount(point_slot, weights=heights, minlength=len(marked)) / count
         # Occupied set (step 2, P_occupied): cells of at least ``min_points_occupied`` in-range endpoints
         # (1: the paper's max rule); cut points, and cells with fewer points, only end rays.
-        hit_keys = np.flatnonzero(counts[:n_keys] >= cfg.min_points_occupied)
-        all_counts = counts[:n_keys] + counts[n_keys:]
-        end_keys = np.flatnonzero(all_counts)
+        n_in_range = int(np.searchsorted(marked, n_keys))
+        hit_keys = marked[:n_in_range][count[:n_in_range] >= cfg.min_points_occupied]
+        # One ray end per local cell: the in-range points' when there are any, else the cut points'.
+        cut_only = marked[n_in_range:] - n_keys
+        in_range_keys = marked[:n_in_range]
+        cut_only_mask = ~marks[:n_keys][cut_only]
+        end_keys = np.concatenate([in_range_keys, cut_only[cut_only_mask]])
+        end_heights = np.concatenate([mean_height[:n_in_range], mean_height[n_in_range:][cut_only_mask]])
         # Step 2 (free): one ray per unique end cell, with an exact DDA into the local lattice, to the
         # cell's centre in x and y but to the mean height of its points. A cell is 0.30 m tall: a ray to its
         # centre height would be up to 0.15 m off at the end, and the floor points' cells (below the grid)
         # would pull every floor ray 0.15 m down, through first-layer cells no ray of the scan crossed.
         # Step 3, the max rule: occupied wins over free, each cell updated once.
         end_centres = np.stack(_decode(end_keys, low, width)).astype(np.float64) + 0.5
-        end_centres[2] = (heights[:n_keys][end_keys] + heights[n_keys:][end_keys]) / all_counts[end_keys]
+        end_centres[2] = end_heights
         strides = np.array([width[2], width[0] * width[2], 1])
         free_mask = np.zeros(n_keys, dtype=bool)
         free_mask[traverse_flat(sensor, end_centres, low, strides)] = True
@@ -418,12 +429,11 @@ class EgocentricOccupancyGrid:
         return occupied, free, stats
 
     def _flag_end_cells(self, points: np.ndarray, dtype: np.dtype, affine: np.ndarray, sensor: np.ndarray,
-                        low: np.ndarray, width: np.ndarray, counts: np.ndarray, heights: np.ndarray
-                        ) -> tuple[int, int]:
-        """The per-point pass: counts in ``counts[key]`` the finite in-range points of each cell and in
-        ``counts[n_keys + key]`` the points beyond max range, cut there (in the sensor frame,
-        the ray origin), and sums their lattice heights into ``heights`` the same way. Returns
-        (finite points, cut points).
+                        low: np.ndarray, width: np.ndarray, marks: np.ndarray
+                        ) -> tuple[int, int, np.ndarray, np.ndarray]:
+        """The per-point pass: sets ``marks[key]`` for the cell of every finite in-range point and
+        ``marks[n_keys + key]`` for that of every point beyond max range, cut there (in the sensor frame,
+        the ray origin). Returns (finite points, cut points, every such point's key, its lattice height).
 
         Works block by block (:data:`POINT_BLOCK` points) on coordinate-major (3, n) arrays (one contiguous
         row per axis is several times faster in numpy than (n, 3) rows) in reused scratch arrays, in the
@@ -433,7 +443,7 @@ class EgocentricOccupancyGrid:
         """
         max_range = self._config.max_range_m
         limit_sq = max_range ** 2
-        n_keys = len(counts) // 2
+        n_keys = len(marks) // 2
         stride_y, stride_x = int(width[0] * width[2]), int(width[2])
         key_origin = int(low[1]) * stride_y + int(low[0]) * stride_x + int(low[2])  # key of lattice cell 0
         largest = max(max(abs(int(low[a])), abs(int(low[a] + width[a]))) for a in range(3))
@@ -443,6 +453,8 @@ class EgocentricOccupancyGrid:
         sensor_d = sensor.astype(dtype)[:, None]
         scratch = self._scratch
         n_used = n_cut = 0
+        all_keys: list[np.ndarray] = []
+        all_heights: list[np.ndarray] = []
         for first in range(0, len(points), POINT_BLOCK):
             block = points[first:first + POINT_BLOCK]
             n = len(block)
@@ -472,20 +484,23 @@ class EgocentricOccupancyGrid:
             cells = lattice[:3]
             np.matmul(affine, xyz, out=cells)
             cells += sensor_d
-            z_lattice = cells[2].astype(np.float64)  # the exact height, summed per cell for the ray ends
+            z_lattice = cells[2].astype(np.float64)  # the exact height, for the ray ends
             np.floor(cells, out=cells)
             rows, weights = (lattice, key_weights) if len(cut_index) else (cells, key_weights[:3])
             if key_dtype != dtype:
                 rows = rows.astype(key_dtype)
             if len(cut_index):
-                np.copyto(rows[3], cut)  # cut points: keys in the second half of ``counts``
+                np.copyto(rows[3], cut)  # cut points: keys in the second half of ``marks``
             key_f = np.matmul(weights, rows, out=scratch.array("key_f", (n,), key_dtype))
             key_f -= key_origin
             key = scratch.array("key", (n,), np.intp)
             np.copyto(key, key_f, casting="unsafe")
-            counts += np.bincount(key, minlength=len(counts))
-            heights += np.bincount(key, weights=z_lattice, minlength=len(counts))
-        return n_used, n_cut
+            marks[key] = True
+            all_keys.append(key.copy())
+            all_heights.append(z_lattice)
+        if not all_keys:
+            return n_used, n_cut, np.empty(0, np.intp), np.empty(0)
+        return n_used, n_cut, np.concatenate(all_keys), np.concatenate(all_heights)
 
     def _map_cells(self, occupied_keys: np.ndarray, free_keys: np.ndarray, low: np.ndarray, width: np.ndarray
                    ) -> tuple[np.ndarray, np.ndarray]:
@@ -545,7 +560,7 @@ class EgocentricOccupancyGrid:
 
 #: Points per block of the per-point pass: a block's arrays stay in cache, and its matrix product stays
 #: below the size at which OpenBLAS splits it over threads (slow on a busy machine).
-POINT_BLOCK = 32768
+POINT_BLOCK = 131072
 
 
 class _Scratch:
