@@ -385,7 +385,7 @@ def test_rviz_config_shows_the_graph():
 
 # ------------------------------------------------------------------------------- bringup, real nodes
 _MISSING = [n for n in NODES if importlib.util.find_spec(f"gaze_nav.nodes.{n}") is None]
-needs_nodes = pytest.mark.skipif(bool(_MISSING), reason=f"node modules not written yet: {_MISSING}")
+needs_nodes = pytest.mark.skipif(bool(_MISSING), reason=f"node modules missing: {_MISSING}")
 
 
 #: The bringup's status line, e.g. ``[   3.0 s] maps 1 | paths 0 | ...``.

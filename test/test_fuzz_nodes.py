@@ -507,17 +507,6 @@ NODE_CASES: dict[str, Callable[[], NodeCase]] = {
     "planner_node": planner_case,
 }
 
-#: Defects found in nodes whose authors were still at work when the campaign ran: reported, not
-#: fixed here. Strict, so the test fails as soon as one is fixed and the mark must go.
-KNOWN_DEFECTS: dict[str, str] = {}
-
-
-def node_params(names: Sequence[str], known: dict[str, str]) -> list[Any]:
-    """``names`` as pytest params, those with a known defect marked as a strict xfail."""
-    return [pytest.param(name, marks=pytest.mark.xfail(reason=known[name], strict=True)) if name in known
-            else name for name in sorted(names)]
-
-
 # -- the harness -----------------------------------------------------------------------------------
 @dataclass
 class Tally:
@@ -671,7 +660,7 @@ def _count(request: pytest.FixtureRequest) -> int:
 
 
 # -- the tests -------------------------------------------------------------------------------------
-@pytest.mark.parametrize("node_name", node_params(NODE_CASES, KNOWN_DEFECTS))
+@pytest.mark.parametrize("node_name", sorted(NODE_CASES))
 def test_fuzzed_callbacks_are_rejected_counted_and_change_nothing(ros: Any, request: pytest.FixtureRequest,
                                                                   node_name: str) -> None:
     case = NODE_CASES[node_name]()

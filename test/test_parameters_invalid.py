@@ -20,7 +20,7 @@ from typing import Any
 
 import pytest
 from rclpy.parameter import Parameter
-from test_fuzz_nodes import AFTER_NS, NODE_CASES, REFERENCE_NS, FuzzHarness, digest, node_params
+from test_fuzz_nodes import AFTER_NS, NODE_CASES, REFERENCE_NS, FuzzHarness, digest
 
 from gaze_nav.ros.params import ParamSpec
 
@@ -110,10 +110,6 @@ NODE_PARAMS: dict[str, Callable[[], NodeParams]] = {
 }
 
 
-#: Defects found in nodes whose authors were still at work: reported, not fixed here (strict xfail).
-KNOWN_DEFECTS: dict[str, str] = {}
-
-
 # -- invalid values from a ParamSpec ------------------------------------------------------------------
 def _number_outside(spec: ParamSpec, bound: float, sign: int, integer: bool) -> Any:
     """A number just beyond ``bound`` (``sign`` -1 below, +1 above)."""
@@ -188,7 +184,7 @@ def invalid_values(spec: ParamSpec, at_start_up: bool = False) -> list[tuple[str
 
 
 # -- the tests ----------------------------------------------------------------------------------------
-@pytest.mark.parametrize("node_name", node_params(NODE_PARAMS, KNOWN_DEFECTS))
+@pytest.mark.parametrize("node_name", sorted(NODE_PARAMS))
 def test_every_invalid_parameter_value_is_rejected_with_a_reason_and_changes_nothing(
         ros: Any, node_name: str) -> None:
     params = NODE_PARAMS[node_name]()
@@ -223,7 +219,7 @@ def test_every_invalid_parameter_value_is_rejected_with_a_reason_and_changes_not
     assert harness.probe(AFTER_NS) == reference, "the node behaves differently after the rejected sets"
 
 
-@pytest.mark.parametrize("node_name", node_params(NODE_PARAMS, KNOWN_DEFECTS))
+@pytest.mark.parametrize("node_name", sorted(NODE_PARAMS))
 def test_an_atomic_set_with_one_invalid_value_applies_nothing_and_valid_values_still_apply(
         ros: Any, node_name: str) -> None:
     params = NODE_PARAMS[node_name]()
@@ -288,7 +284,7 @@ def _construction_error(ros: Any, case: Any, name: str, value: Any) -> BaseExcep
     return None
 
 
-@pytest.mark.parametrize("node_name", node_params(NODE_PARAMS, KNOWN_DEFECTS))
+@pytest.mark.parametrize("node_name", sorted(NODE_PARAMS))
 def test_an_invalid_initial_value_stops_the_node_at_start_up(ros: Any, node_name: str) -> None:
     """A params file or a launch override with an invalid value fails loudly instead of starting broken."""
     params = NODE_PARAMS[node_name]()
