@@ -26,7 +26,8 @@ and ``figures.json`` with the numbers behind them. Everything is drawn in the eg
 transforms (``/occupancy_node/transforms``, ``/kobian_bridge/transforms``) at the update's stamp.
 
 The update of Fig. 3, 4 and 5 is, unless ``--update N`` (1-based) is given, the update of the first
-recorded gaze decision (``/gaze/target`` stamped with it), or ``first_gaze_update`` without one.
+recorded gaze decision (``/gaze/target`` stamped with it) that has window maxima to show, else of the first
+decision, or ``first_gaze_update`` without one.
 The gaze parameters are gaze_node's: its declared defaults, then ``--config`` (the ``/**`` and
 ``gaze_node`` blocks of a parameters YAML), then the command-line flags.
 """
@@ -197,6 +198,18 @@ def _update_of_evaluation(updates: Sequence[MapUpdate], paths: Sequence[BagMessa
         return index_of[stamp_to_ns(planned[-1].msg.header.stamp)]
     before = [u.index for u in updates if u.log_time_ns <= log_time_ns]
     return max(before) if before else 1
+
+
+def _first_shown_decision(run: Run, decided: list[int], config: Any, odom_frame: str, head_frame: str
+                          ) -> tuple[int | None, Any, Any]:
+    """The first gaze decision whose update has window maxima to show (a path and its profile), with its
+    frame and analysis; ``(None, None, None)`` when no decision has any (e.g. each fell back to the goal)."""
+    for index in decided:
+        frame = build_frame(run, run.updates[index - 1], odom_frame, head_frame)
+        analysis = analyse(frame, config)
+        if analysis.maxima:
+            return index, frame, analysis
+    return None, None, None
 
 
 def decision_updates(run: Run) -> list[int]:
@@ -691,15 +704,19 @@ def render_figures(bag: str | Path, out_dir: str | Path, update: int | None = No
     odom_frame, head_frame = str(values["odom_frame"]), str(values["head_frame"])
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    frame = analysis = None
     with BagReader(bag) as reader:
         run = load_run(reader)
         decided = decision_updates(run)
         if update is None:
-            update = decided[0] if decided else min(int(values["first_gaze_update"]), len(run.updates))
+            update, frame, analysis = _first_shown_decision(run, decided, config, odom_frame, head_frame)
+            if update is None:
+                update = decided[0] if decided else min(int(values["first_gaze_update"]), len(run.updates))
         if not 1 <= update <= len(run.updates):
             raise ValueError(f"--update {update} is out of range: the run has {len(run.updates)} map updates")
-        frame = build_frame(run, run.updates[update - 1], odom_frame, head_frame)
-        analysis = analyse(frame, config)
+        if frame is None or frame.update.index != update:
+            frame = build_frame(run, run.updates[update - 1], odom_frame, head_frame)
+            analysis = analyse(frame, config)
         files = {name: out / filename for name, filename in FILES.items()}
         fig3 = draw_fig3(frame, analysis, files["fig3"])
         draw_fig4(frame, analysis, config, files["fig4"])
