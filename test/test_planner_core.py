@@ -462,3 +462,19 @@ def test_a_start_blocked_by_a_late_obstacle_steps_out_to_the_nearest_walkable_ce
     raw[20, 20] = 0.05
     blocked = make_planner().plan(dilated(raw), start, cell_centre(20, 35))
     assert not blocked.status.ok and "start cell" in blocked.reason
+
+
+def test_a_dead_end_ahead_is_left_by_turning_in_place():
+    # A corridor 3 cells wide, the robot facing its closed end: a U-turn in 3 cells needs sharper turns
+    # than 30 degrees per step, so only a turn on the spot (which a humanoid can do) gets it out.
+    p = np.full((41, 41), 0.95)
+    p[19:22, 5:30] = 0.05
+    start = (*cell_centre(25, 20), 0.0)  # facing +x, the end wall 4 cells ahead
+    goal = cell_centre(8, 20)
+    planner = make_planner()
+    result = planner.plan(costmap_of(p), start, goal)
+    assert result.status.ok, result.reason
+    assert "turns in place" in result.reason
+    headings = np.unwrap(result.poses[1:, 2])
+    assert np.all(np.abs(np.diff(headings)) <= math.radians(30.0) + 1e-9)  # after the first step: the motions
+    assert abs(wrap(np.array([result.poses[1, 2] - start[2]]))[0]) > math.radians(90.0)

@@ -422,7 +422,15 @@ class Planner:
         request = self._prepare(costmap, (values[0], values[1], values[2]), (values[3], values[4]), t0)
         if isinstance(request, PlanResult):
             return request
-        return self._search(costmap, request, cancel, t0)
+        result = self._search(costmap, request, cancel, t0)
+        if result.status is PlanStatus.NO_PATH:
+            # A humanoid turns on the spot: facing a dead end (an obstacle seen late ahead), the path may
+            # start with a turn in place. Tried only when the motions alone find nothing, so a path that
+            # exists never takes a turn sharper than max_turn_deg.
+            turned = self._search(costmap, request, cancel, t0, turn_in_place=True)
+            if turned.status.ok:
+                return replace(turned, reason=f"turns in place at the start; {turned.reason}")
+        return result
 
     def _escape(self, costmap: Costmap, start: tuple[float, float, float]) -> tuple[float, float] | None:
         """The centre [m] of the nearest walkable cell when the robot stands in a blocked cell, else None.
@@ -553,9 +561,14 @@ class Planner:
         )
 
     def _search(
-        self, costmap: Costmap, req: _Request, cancel: Callable[[], bool] | None, t0: float
+        self, costmap: Costmap, req: _Request, cancel: Callable[[], bool] | None, t0: float,
+        turn_in_place: bool = False,
     ) -> PlanResult:
-        """The A* loop, in cell units; only list/dict lookups and heap operations per successor."""
+        """The A* loop, in cell units; only list/dict lookups and heap operations per successor.
+
+        ``turn_in_place``: the first step may take any heading (the robot turns on the spot before it),
+        not only those within ``max_turn_deg`` of the start heading.
+        """
         cfg = self.config
         motions = cfg.motions
         n = motions.num_headings
@@ -627,7 +640,8 @@ class Planner:
                 total += length * res * math.exp(cfg.cost_gain * float(probability[iy, ix]))
             return total
 
-        for k in motions.headings_within_turn(syaw):
+        first_headings = range(n) if turn_in_place else motions.headings_within_turn(syaw)
+        for k in first_headings:
             turn = abs(math.remainder(motions.heading_rad(k) - syaw, 2.0 * math.pi))
             c = first_step_cost(k) + cfg.turn_cost_per_rad * turn
             x2, y2 = sx + step_dx[k], sy + step_dy[k]
