@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import rclpy
 from rclpy.exceptions import InvalidParameterValueException, ParameterException
@@ -43,3 +44,22 @@ def run_node(
             node.destroy_node()
         rclpy.try_shutdown()
     return status
+
+
+def stop_executor(executor: Any, nodes: Sequence[Node]) -> None:
+    """Stop a (multi-threaded) executor of several nodes cleanly: no new callbacks, none running, then
+    ``shutdown()`` and the nodes destroyed (newest first).
+
+    rclpy 7.1's ``Executor.shutdown()`` does not wait for running callbacks (its wait is guarded by a flag
+    it has just set) and destroys the executor's guard condition, which a finishing callback still
+    triggers: they fail with "cannot use Destroyable". So the thread pool (private; absent in a
+    single-threaded executor) is drained first.
+    """
+    for node in nodes:
+        executor.remove_node(node)
+    pool = getattr(executor, "_executor", None)
+    if pool is not None:
+        pool.shutdown(wait=True)
+    executor.shutdown()
+    for node in reversed(list(nodes)):
+        node.destroy_node()

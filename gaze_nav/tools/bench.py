@@ -513,6 +513,8 @@ def serve_in_process(args: Sequence[str] | None = None) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 
+    from gaze_nav.ros.runner import stop_executor
+
     rclpy.init(args=list(args) if args is not None else sys.argv)
     nodes = []
     executor = None
@@ -527,9 +529,10 @@ def serve_in_process(args: Sequence[str] | None = None) -> int:
         pass
     finally:
         if executor is not None:
-            executor.shutdown()
-        for node in nodes:
-            node.destroy_node()
+            stop_executor(executor, nodes)
+        else:
+            for node in nodes:
+                node.destroy_node()
         rclpy.try_shutdown()
     return 0
 

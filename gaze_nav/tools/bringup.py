@@ -391,23 +391,12 @@ def load_node_class(name: str) -> type:
         raise BringupError(f"{name}: {module_name} has no class {class_name}") from None
 
 
-def _wait_for_running_callbacks(executor: Any) -> None:
-    """Wait for the callbacks a ``MultiThreadedExecutor`` is still running.
-
-    rclpy 7.1's ``Executor.shutdown()`` does not wait for them (its wait is guarded by a flag it has just
-    set) and destroys the executor's guard condition, which a finishing callback still triggers: they
-    fail with "cannot use Destroyable". So wait before ``shutdown()``. The thread pool is private;
-    without one there is nothing to wait for.
-    """
-    pool = getattr(executor, "_executor", None)
-    if pool is not None:
-        pool.shutdown(wait=True)
-
-
 def run_in_process(cfg: BringupConfig, nodes: Sequence[str] = NODE_ORDER) -> int:
     """Run ``nodes`` in one ``MultiThreadedExecutor`` in this process; returns the exit status."""
     from rclpy.executors import MultiThreadedExecutor
     from rclpy.parameter import Parameter
+
+    from gaze_nav.ros.runner import stop_executor
 
     classes = {name: load_node_class(name) for name in nodes}
     run = _Run(cfg)
@@ -431,12 +420,7 @@ def run_in_process(cfg: BringupConfig, nodes: Sequence[str] = NODE_ORDER) -> int
             print(f"error: {error}", file=sys.stderr, flush=True)
             run.failed = True
         finally:
-            for node in built:  # no new callbacks ...
-                executor.remove_node(node)
-            _wait_for_running_callbacks(executor)  # ... and none running (they use the executor's guard)
-            executor.shutdown()
-            for node in reversed(built):
-                node.destroy_node()
+            stop_executor(executor, built)
     print("all nodes exited cleanly" if not run.failed else "not all nodes exited cleanly", flush=True)
     return 1 if run.failed else 0
 
