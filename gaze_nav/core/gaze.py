@@ -58,6 +58,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from gaze_nav.core.kobian import NECK_PITCH_LIMITS_RAD, NECK_YAW_LIMITS_RAD
+
 #: Strategies: the paper's active gaze and its two baselines.
 STRATEGIES = ("active", "target", "random")
 
@@ -413,8 +415,8 @@ class GazeConfig:
     uncertainty_threshold_bits: float = 2.0
     region_level: float = 0.5
     target_height_m: float = 0.5
-    neck_yaw_limits_rad: tuple[float, float] = (math.radians(-60.0), math.radians(60.0))
-    neck_pitch_limits_rad: tuple[float, float] = (math.radians(-20.0), math.radians(50.0))
+    neck_yaw_limits_rad: tuple[float, float] = NECK_YAW_LIMITS_RAD
+    neck_pitch_limits_rad: tuple[float, float] = NECK_PITCH_LIMITS_RAD
     random_distance_m: float = 2.0
 
     def __post_init__(self) -> None:

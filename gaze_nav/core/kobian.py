@@ -29,6 +29,10 @@ import numpy as np
 
 from gaze_nav.geometry import OPTICAL_FROM_BODY, make_transform, rot_y, rot_z
 
+#: KOBIAN's neck joint limits [rad]: yaw (positive = left) and pitch (positive = looking down).
+NECK_YAW_LIMITS_RAD = (math.radians(-60.0), math.radians(60.0))
+NECK_PITCH_LIMITS_RAD = (math.radians(-20.0), math.radians(50.0))
+
 
 @dataclass(frozen=True)
 class HeadGeometry:
@@ -39,8 +43,8 @@ class HeadGeometry:
     camera_forward_m: float = 0.08
     camera_up_m: float = 0.10
     baseline_m: float = 0.065
-    yaw_limits_rad: tuple[float, float] = (math.radians(-60.0), math.radians(60.0))
-    pitch_limits_rad: tuple[float, float] = (math.radians(-20.0), math.radians(50.0))
+    yaw_limits_rad: tuple[float, float] = NECK_YAW_LIMITS_RAD
+    pitch_limits_rad: tuple[float, float] = NECK_PITCH_LIMITS_RAD
     max_speed_rad_s: float = math.radians(90.0)
 
     def __post_init__(self) -> None:
