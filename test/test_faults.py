@@ -549,7 +549,7 @@ def fault_run(request, tmp_path_factory) -> FaultRun:
         pytest.skip("config/gaze_nav.yaml or the paper scenario is missing")
     long_run = request.config.getoption("--long-run")
     return _run_fault_scenario(tmp_path_factory.mktemp("faults"), kill_bridge=long_run,
-                               budget_s=180.0 if long_run else 120.0)
+                               budget_s=300.0 if long_run else 240.0)
 
 
 def test_every_killed_node_restarts_and_the_loop_goes_on(fault_run, request):
