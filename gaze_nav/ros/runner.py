@@ -12,6 +12,16 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
 
+def shutting_down(error: BaseException) -> bool:
+    """True when ``error`` is rclpy tearing down under a running callback after Ctrl-C / SIGTERM (the
+    signal handler shut the context down): e.g. "timer is canceled" or "cannot use Destroyable" from a
+    callback that was already taken. Configuration errors (``ValueError`` and parameter exceptions)
+    are never that."""
+    if isinstance(error, (ValueError, InvalidParameterValueException, ParameterException)):
+        return False
+    return not rclpy.ok()
+
+
 def run_node(
     node_factory: Callable[[], Node],
     args: Sequence[str] | None = None,
@@ -39,6 +49,9 @@ def run_node(
         # configuration errors: say why and exit non-zero
         print(f"error: {error}", file=sys.stderr)
         status = 1
+    except Exception as error:  # re-raised unless it is a shutdown race
+        if not shutting_down(error):
+            raise
     finally:
         if node is not None:
             node.destroy_node()

@@ -513,7 +513,7 @@ def serve_in_process(args: Sequence[str] | None = None) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 
-    from gaze_nav.ros.runner import stop_executor
+    from gaze_nav.ros.runner import shutting_down, stop_executor
 
     rclpy.init(args=list(args) if args is not None else sys.argv)
     nodes = []
@@ -527,6 +527,9 @@ def serve_in_process(args: Sequence[str] | None = None) -> int:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception as error:  # re-raised unless it is a shutdown race
+        if not shutting_down(error):
+            raise
     finally:
         if executor is not None:
             stop_executor(executor, nodes)
