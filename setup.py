@@ -51,7 +51,7 @@ setup(
         ("share/" + PACKAGE + "/launch", sorted(glob("launch/*.launch.py"))),
         ("lib/" + PACKAGE, _write_shims()),
     ],
-    install_requires=["setuptools", "numpy", "scipy", "opencv-python-headless", "PyYAML"],
+    install_requires=["setuptools", "numpy", "scipy", "opencv-python-headless", "PyYAML", "numba"],
     extras_require={
         "tools": ["rosbags", "matplotlib", "tqdm", "cmeel-octomap"],
         "test": ["pytest", "ruff", "hypothesis", "wheel"],
