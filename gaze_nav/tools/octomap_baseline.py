@@ -22,7 +22,6 @@ import subprocess
 import sys
 import tempfile
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -39,27 +38,6 @@ CXX_FLAGS = ("-O2", "-std=c++17", "-DNDEBUG")
 
 class BaselineUnavailableError(RuntimeError):
     """The OctoMap baseline cannot be built or run here; the message says why."""
-
-
-@dataclass(frozen=True)
-class OctomapRun:
-    """Timed insertions of one run of the baseline program.
-
-    Attributes:
-        insert_ms: (repeats,) wall time of each timed ``insertPointCloud`` [ms].
-        points_per_scan: mean points per timed scan.
-        leaf_nodes: leaves of the final tree.
-        memory_bytes: the final tree's ``memoryUsage()`` [bytes].
-        binary: the compiled program.
-        prefix: the OctoMap install prefix it was linked against.
-    """
-
-    insert_ms: np.ndarray
-    points_per_scan: float
-    leaf_nodes: int
-    memory_bytes: int
-    binary: Path
-    prefix: Path
 
 
 def find_octomap_prefix() -> Path:
@@ -240,23 +218,3 @@ class OctomapSession:
                 stream.close()
         self._tmp.cleanup()
 
-
-def run(
-    scans: Sequence[tuple[np.ndarray, np.ndarray]],
-    resolution_m: float,
-    max_range_m: float,
-    warmup: int,
-    repeats: int,
-    cache_dir: Path,
-) -> OctomapRun:
-    """Build (cached) and run the baseline on ``scans``: ``warmup`` untimed then ``repeats`` timed
-    insertions into one tree, cycling through the scans in order.
-
-    Raises:
-        BaselineUnavailableError: the program cannot be built or failed (with its error output).
-    """
-    with OctomapSession(scans, resolution_m, max_range_m, warmup, cache_dir) as session:
-        times = session.insert(repeats)
-        stats = session.stats()
-    return OctomapRun(times, stats.get("points", float("nan")), int(stats.get("leaf_nodes", 0)),
-                      int(stats.get("memory_bytes", 0)), session.binary, session.prefix)
