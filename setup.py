@@ -53,7 +53,7 @@ setup(
     ],
     install_requires=["setuptools", "numpy", "scipy", "opencv-python-headless", "PyYAML", "numba"],
     extras_require={
-        "tools": ["rosbags", "matplotlib", "tqdm", "cmeel-octomap"],
+        "tools": ["rosbags", "matplotlib", "tqdm", "cmeel-octomap", "mcap", "zstandard"],
         "test": ["pytest", "ruff", "hypothesis", "wheel"],
     },
     zip_safe=False,

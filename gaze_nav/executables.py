@@ -10,6 +10,7 @@ NODE_EXECUTABLES = {
     "planner_node": "gaze_nav.nodes.planner_node:main",
     "gaze_node": "gaze_nav.nodes.gaze_node:main",
     "kobian_bridge": "gaze_nav.nodes.kobian_bridge:main",
+    "tf_relay": "gaze_nav.nodes.tf_relay:main",  # /tf for tf2 and RViz; needs tf2_msgs (a ROS install)
 }
 
 #: User tools (not nodes): console scripts only.
@@ -19,4 +20,5 @@ TOOL_EXECUTABLES = {
     "gaze-nav-figures": "gaze_nav.tools.figures:main",
     "gaze-nav-bench": "gaze_nav.tools.bench:main",
     "gaze-nav-demo": "gaze_nav.tools.demo:main",
+    "gaze-nav-bag-reindex": "gaze_nav.tools.bag_reindex:main",
 }

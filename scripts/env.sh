@@ -16,6 +16,12 @@ source "$_gn_venv/bin/activate"
 export AMENT_PREFIX_PATH="$_gn_venv${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
 export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
-export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( ($$ % 90) + 10 ))}"
+# One DDS domain per checkout (10..99 from a hash of its path), so every terminal that sources this file
+# sees the same graph; an exported ROS_DOMAIN_ID wins.
+_gn_domain="$(( $(printf '%s' "$_gn_root" | cksum | cut -d' ' -f1) % 90 + 10 ))"
+export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$_gn_domain}"
+if [ -z "${GAZE_NAV_ENV_QUIET:-}" ]; then
+  echo "gaze_nav env: ROS_DOMAIN_ID=$ROS_DOMAIN_ID (checkout default $_gn_domain), RMW $RMW_IMPLEMENTATION" >&2
+fi
 export PYTHONUNBUFFERED=1
-unset _gn_python
+unset _gn_python _gn_domain

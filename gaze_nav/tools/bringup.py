@@ -1,18 +1,21 @@
 """``gaze-nav-bringup``: the whole gaze_nav graph from one command.
 
 Starts ``kobian_bridge``, ``stereo_node``, ``occupancy_node``, ``planner_node`` and ``gaze_node``, each
-as its own process (``<exe> --ros-args --params-file <config> -p ...``) under a
-:class:`~gaze_nav.tools.supervisor.Supervisor`, or with ``--in-process`` all five in one
-``MultiThreadedExecutor`` in this process. Publishes the scenario's goal on ``/goal_pose`` (latched),
-optionally records every topic into an MCAP bag (``--record DIR``), and prints a status line while it
-runs. Ctrl-C (or the end of ``--duration``) stops everything; the exit status is 0 only when every
-node exited cleanly.
+as its own process (``<exe> --ros-args --params-file <config> -p <node>:<param>:=<value>``) under a
+:class:`~gaze_nav.tools.supervisor.Supervisor`, or with ``--in-process`` all in one
+``MultiThreadedExecutor`` in this process; plus ``tf_relay`` (the transform topics on ``/tf``) where
+``tf2_msgs`` can be imported (``--tf``/``--no-tf``). Publishes the scenario's goal on ``/goal_pose``
+(latched), optionally records every topic into an MCAP bag (``--record DIR``: zstd chunks written at
+least every second; ``gaze-nav-bag-reindex DIR`` repairs a recording cut short), and prints a status
+line while it runs. Ctrl-C (or the end of ``--duration``) stops everything; the exit status is 0 only
+when every node exited cleanly.
 
 Examples::
 
     gaze-nav-bringup --walk --duration 60 --record run1
+    gaze-nav-bringup --walk --record run2 --record-exclude '/stereo/(points|disparity)'
     gaze-nav-bringup --scenario my_room.yaml --strategy random --in-process
-    gaze-nav-bringup --goal-only --scenario my_room.yaml    # only the /goal_pose publisher
+    gaze-nav-bringup --goal-only --scenario my_room.yaml    # only the /goal_pose publisher, quiet
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ import contextlib
 import importlib
 import math
 import os
+import re
 import shutil
 import sys
 import threading
@@ -35,6 +39,7 @@ from typing import Any
 import yaml
 
 from gaze_nav.executables import NODE_EXECUTABLES
+from gaze_nav.launch_args import TF_RELAY, TF_UNAVAILABLE, tf2_msgs_available
 from gaze_nav.tools.supervisor import Supervisor, forward_signals
 
 PACKAGE = "gaze_nav"
@@ -49,7 +54,13 @@ NODE_CLASSES = {
     "occupancy_node": ("gaze_nav.nodes.occupancy_node", "OccupancyNode"),
     "planner_node": ("gaze_nav.nodes.planner_node", "PlannerNode"),
     "gaze_node": ("gaze_nav.nodes.gaze_node", "GazeNode"),
+    TF_RELAY: ("gaze_nav.nodes.tf_relay", "TfRelay"),
 }
+
+#: The heavy topics (~95 % of an uncompressed recording) and what reads them: ``gaze-nav-figures``
+#: needs none of them but ``/stereo/left/image_rect`` (Fig. 7), so
+#: ``--record-exclude '/stereo/(points|disparity|right/image_rect)'`` keeps every figure.
+HEAVY_TOPICS = ("/stereo/points", "/stereo/disparity", "/stereo/left/image_rect", "/stereo/right/image_rect")
 
 #: Name of the bringup's own node (goal publisher, status, recorder).
 BRINGUP_NODE = "gaze_nav_bringup"
@@ -149,7 +160,10 @@ class BringupConfig:
     duration_s: float | None = None
     record: Path | None = None
     record_exclude: tuple[str, ...] = ()
-    status_period_s: float = 2.0
+    record_compression: str = "zstd"
+    record_rates: Mapping[str, float] = field(default_factory=dict)
+    tf: bool = False
+    status_period_s: float | None = 2.0
     log_dir: Path | None = None
     stop_timeout_s: float = 5.0
 
@@ -276,10 +290,13 @@ class _Run:
         self.stop.set()
 
     def spin(self, executor: Any, status: Status, running: Any, check: Any = None) -> None:
-        """Spin ``executor`` until a stop; ``running()`` → ``"k/n"``; ``check()`` may request a stop."""
+        """Spin ``executor`` until a stop; ``running()`` → ``"k/n"``; ``check()`` may request a stop.
+
+        Prints the status line every ``status_period_s`` (never when it is None)."""
         started = time.monotonic()
         deadline = None if self.cfg.duration_s is None else started + self.cfg.duration_s
-        next_status = started + self.cfg.status_period_s
+        period = self.cfg.status_period_s
+        next_status = math.inf if period is None else started + period
         while not self.stop.is_set():
             now = time.monotonic()
             if deadline is not None and now >= deadline:
@@ -295,7 +312,7 @@ class _Run:
                 check()
             if now >= next_status:
                 print(status.line(now - started, running()), flush=True)
-                next_status += self.cfg.status_period_s
+                next_status += period
 
 
 @contextlib.contextmanager
@@ -318,17 +335,27 @@ def _recorder(cfg: BringupConfig, node: Any) -> Iterator[Any]:
         return
     from gaze_nav.tools.recording import BagRecorder
 
-    recorder = BagRecorder(node, cfg.record, exclude=cfg.record_exclude)
+    recorder = BagRecorder(node, cfg.record, exclude=cfg.record_exclude, compression=cfg.record_compression,
+                           max_rates=cfg.record_rates)
     try:
         yield recorder
     finally:
         recorder.close()
-        print(f"recorded {recorder.message_count} messages on {len(recorder.counts)} topics to {cfg.record}",
-              flush=True)
+        size_mb = sum(f.stat().st_size for f in cfg.record.iterdir() if f.is_file()) / 1e6
+        print(f"recorded {recorder.message_count} messages on {len(recorder.counts)} topics to {cfg.record} "
+              f"({size_mb:.1f} MB)", flush=True)
 
 
-def run_processes(cfg: BringupConfig, nodes: Sequence[str] = NODE_ORDER) -> int:
-    """Run ``nodes`` as child processes until stopped; returns the exit status (0: all clean)."""
+def graph_nodes(cfg: BringupConfig) -> tuple[str, ...]:
+    """The nodes to start: :data:`NODE_ORDER`, then ``tf_relay`` when ``cfg.tf``."""
+    return NODE_ORDER + ((TF_RELAY,) if cfg.tf else ())
+
+
+def run_processes(cfg: BringupConfig, nodes: Sequence[str] | None = None) -> int:
+    """Run ``nodes`` (default :func:`graph_nodes`) as child processes until stopped; returns the exit
+    status (0: all clean). With no node at all (``--goal-only``) it prints nothing but errors."""
+    nodes = graph_nodes(cfg) if nodes is None else tuple(nodes)
+    quiet = not nodes
     from rclpy.executors import SingleThreadedExecutor
 
     env = child_environment()
@@ -363,7 +390,8 @@ def run_processes(cfg: BringupConfig, nodes: Sequence[str] = NODE_ORDER) -> int:
                     with _recorder(cfg, node):
                         run.spin(executor, node.status,
                                  lambda: f"{len(supervisor.running())}/{len(nodes)}", check_children)
-                        print(f"stopping: {run.reason}", flush=True)
+                        if not quiet:
+                            print(f"stopping: {run.reason}", flush=True)
                 finally:
                     executor.shutdown()
                     node.destroy_node()
@@ -374,7 +402,8 @@ def run_processes(cfg: BringupConfig, nodes: Sequence[str] = NODE_ORDER) -> int:
     for result in results:
         print(("  ok    " if result.clean else "  FAIL  ") + result.describe(), flush=True)
     clean = supervisor.all_clean() and not run.failed
-    print("all nodes exited cleanly" if clean else "not all nodes exited cleanly", flush=True)
+    if not quiet or not clean:
+        print("all nodes exited cleanly" if clean else "not all nodes exited cleanly", flush=True)
     return 0 if clean else 1
 
 
@@ -391,13 +420,15 @@ def load_node_class(name: str) -> type:
         raise BringupError(f"{name}: {module_name} has no class {class_name}") from None
 
 
-def run_in_process(cfg: BringupConfig, nodes: Sequence[str] = NODE_ORDER) -> int:
-    """Run ``nodes`` in one ``MultiThreadedExecutor`` in this process; returns the exit status."""
+def run_in_process(cfg: BringupConfig, nodes: Sequence[str] | None = None) -> int:
+    """Run ``nodes`` (default :func:`graph_nodes`) in one ``MultiThreadedExecutor`` in this process;
+    returns the exit status."""
     from rclpy.executors import MultiThreadedExecutor
     from rclpy.parameter import Parameter
 
     from gaze_nav.ros.runner import stop_executor
 
+    nodes = graph_nodes(cfg) if nodes is None else tuple(nodes)
     classes = {name: load_node_class(name) for name in nodes}
     run = _Run(cfg)
     with forward_signals(lambda signame: run.request_stop(f"{signame} received")), \
@@ -426,8 +457,10 @@ def run_in_process(cfg: BringupConfig, nodes: Sequence[str] = NODE_ORDER) -> int
 
 
 def run_goal_only(cfg: BringupConfig) -> int:
-    """Only publish ``/goal_pose`` (latched) until stopped, e.g. beside ``ros2 launch``."""
-    return run_processes(cfg, nodes=())
+    """Only publish ``/goal_pose`` (latched) until stopped, e.g. beside ``ros2 launch``; no status line."""
+    from dataclasses import replace
+
+    return run_processes(replace(cfg, status_period_s=None), nodes=())
 
 
 # --------------------------------------------------------------------------------------------- CLI
@@ -446,9 +479,22 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--duration", type=float, default=None, metavar="S",
                         help="stop after S seconds (default: run until Ctrl-C)")
     parser.add_argument("--record", type=Path, default=None, metavar="DIR",
-                        help="record every topic into a new rosbag2 (MCAP) bag directory DIR")
+                        help="record every topic into a new rosbag2 (MCAP, zstd chunks) bag directory DIR; "
+                             "a recording cut short is repaired with gaze-nav-bag-reindex DIR")
     parser.add_argument("--record-exclude", action="append", default=[], metavar="REGEX",
-                        help="do not record topics matching REGEX (repeatable), e.g. '/stereo/disparity'")
+                        help="do not record topics matching REGEX (repeatable, whole name). The heavy ones: "
+                             f"{', '.join(HEAVY_TOPICS)}; gaze-nav-figures needs only /stereo/left/image_rect "
+                             "of them, so '/stereo/(points|disparity|right/image_rect)' keeps every figure")
+    parser.add_argument("--record-rate", action="append", default=[], metavar="REGEX=HZ",
+                        help="record topics matching REGEX at most HZ times a second (repeatable), e.g. "
+                             "'/stereo/.*image_rect=2' (gaze-nav-figures picks images within 0.5 s of a map)")
+    parser.add_argument("--record-compression", choices=("zstd", "lz4", "none"), default="zstd",
+                        help="chunk compression of the bag (default zstd; rosbag2 and the mcap tools read all)")
+    tf_help = ("relay the transform topics onto /tf (tf2_msgs/TFMessage) with the tf_relay node, for tf2 tools "
+               "and RViz (default: on where tf2_msgs can be imported)")
+    if not tf2_msgs_available():
+        tf_help += f"; unavailable here: {TF_UNAVAILABLE}"
+    parser.add_argument("--tf", action=argparse.BooleanOptionalAction, default=None, help=tf_help)
     parser.add_argument("--in-process", action="store_true",
                         help="all nodes in this process, one MultiThreadedExecutor (no IPC)")
     parser.add_argument("--goal-only", action="store_true",
@@ -459,6 +505,25 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--stop-timeout", type=float, default=5.0, metavar="S",
                         help="wait this long after SIGINT before escalating to SIGTERM, then SIGKILL [s]")
     return parser
+
+
+def parse_record_rates(items: Sequence[str]) -> dict[str, float]:
+    """``["REGEX=HZ", ...]`` → ``{REGEX: HZ}``; ``BringupError`` for a malformed item or rate <= 0."""
+    rates: dict[str, float] = {}
+    for item in items:
+        pattern, sep, value = item.rpartition("=")
+        try:
+            rate = float(value) if sep and pattern else math.nan
+        except ValueError:
+            rate = math.nan
+        if not (rate > 0 and math.isfinite(rate)):
+            raise BringupError(f"--record-rate {item!r}: expected REGEX=HZ with HZ > 0")
+        try:
+            re.compile(pattern)
+        except re.error as error:
+            raise BringupError(f"--record-rate {item!r}: bad regular expression ({error})") from None
+        rates[pattern] = rate
+    return rates
 
 
 def resolve(args: argparse.Namespace) -> BringupConfig:
@@ -475,6 +540,10 @@ def resolve(args: argparse.Namespace) -> BringupConfig:
         raise BringupError(f"--status-period must be positive, got {args.status_period}")
     if args.record is not None and args.record.exists():
         raise BringupError(f"--record {args.record} exists already; rosbag2 writes a new directory")
+    rates = parse_record_rates(args.record_rate)
+    tf = tf2_msgs_available() if args.tf is None else args.tf
+    if tf and not tf2_msgs_available():
+        raise BringupError(f"--tf: {TF_UNAVAILABLE}")
     return BringupConfig(
         config=config,
         scenario=scenario,
@@ -484,6 +553,9 @@ def resolve(args: argparse.Namespace) -> BringupConfig:
         duration_s=args.duration,
         record=args.record,
         record_exclude=tuple(args.record_exclude),
+        record_rates=rates,
+        record_compression="" if args.record_compression == "none" else args.record_compression,
+        tf=tf and not args.goal_only,
         status_period_s=args.status_period,
         log_dir=args.log_dir,
         stop_timeout_s=args.stop_timeout,
@@ -497,10 +569,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")  # DDS stays on this machine
     try:
         cfg = resolve(args)
-        print(f"gaze_nav bringup: config {cfg.config}, scenario {cfg.scenario}, goal "
-              f"({cfg.goal_xy_m[0]:.2f}, {cfg.goal_xy_m[1]:.2f}) m in {cfg.odom_frame}", flush=True)
         if args.goal_only:
             return run_goal_only(cfg)
+        print(f"gaze_nav bringup: config {cfg.config}, scenario {cfg.scenario}, goal "
+              f"({cfg.goal_xy_m[0]:.2f}, {cfg.goal_xy_m[1]:.2f}) m in {cfg.odom_frame}", flush=True)
         if args.in_process:
             return run_in_process(cfg)
         return run_processes(cfg)

@@ -1,7 +1,10 @@
-"""Record topics of the ROS graph into a rosbag2 bag (MCAP storage, metadata version 9).
+"""Record topics of the ROS graph into a rosbag2 bag (MCAP storage, zstd chunks, metadata version 9).
 
-Pure Python through the ``rosbags`` library, so ``ros2 bag info`` / ``ros2 bag play`` read the result on
-a full ROS install. :class:`BagRecorder` attaches to an existing node: it periodically scans the graph
+Pure Python: the container is written by :class:`gaze_nav.tools.bag_writer.McapBagWriter` (the ``mcap``
+library; chunks compressed with zstd and written at least every second, so a recording cut short loses
+at most the last second and ``gaze-nav-bag-reindex`` repairs it), the message definitions and type
+hashes come from the ``rosbags`` Jazzy type store, so ``ros2 bag info`` / ``ros2 bag play`` read the
+result on a full ROS install. :class:`BagRecorder` attaches to an existing node: it periodically scans the graph
 (``get_topic_names_and_types``), subscribes to every new topic that has a publisher (or only to a fixed
 list) with ``raw=True`` — the callback gets the CDR bytes as they came off the wire, so nothing is
 deserialized — and writes them with the node clock's receive time, like ``ros2 bag record``.
@@ -17,7 +20,7 @@ from __future__ import annotations
 import importlib
 import re
 import threading
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -26,11 +29,9 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
-from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-#: rosbag2 metadata version written (Jazzy's ``ros2 bag`` reads versions up to 9).
-BAG_VERSION = 9
+from gaze_nav.tools.bag_writer import BAG_VERSION, FLUSH_PERIOD_S, McapBagWriter, qos_dict
 
 #: Queue depth of every recording subscription (deep enough for a burst of transforms).
 RECORD_DEPTH = 100
@@ -97,6 +98,20 @@ def to_bag_qos(profile: QoSProfile) -> Qos:
     )
 
 
+def to_qos_dict(profile: QoSProfile) -> dict[str, Any]:
+    """An rclpy ``QoSProfile`` as rosbag2's v9 metadata mapping (see :func:`gaze_nav.tools.bag_writer.qos_dict`)."""
+    qos = to_bag_qos(profile)
+
+    def ns(value: QosTime) -> int:
+        return value.sec * 10**9 + value.nsec
+
+    return qos_dict(history=qos.history.name.lower(), depth=qos.depth, reliability=qos.reliability.name.lower(),
+                    durability=qos.durability.name.lower(), deadline_ns=ns(qos.deadline),
+                    lifespan_ns=ns(qos.lifespan), liveliness=qos.liveliness.name.lower(),
+                    liveliness_lease_duration_ns=ns(qos.liveliness_lease_duration),
+                    avoid_ros_namespace_conventions=qos.avoid_ros_namespace_conventions)
+
+
 def message_class(type_name: str) -> type:
     """The Python message class of ``"pkg/msg/Name"`` (e.g. ``sensor_msgs/msg/Image``).
 
@@ -122,9 +137,15 @@ class BagRecorder:
             ``None`` records every topic of the graph.
         exclude: regular expressions; topics matching any of them (``re.fullmatch``) are not recorded.
         rescan_period_s: graph scan period [s].
+        compression: chunk compression (``"zstd"``, ``"lz4"`` or ``""``).
+        flush_period_s: chunks are written at most this long after their first message [s].
+        max_rates: regular expression → rate [Hz]: a topic matching one (``re.fullmatch``, the first
+            match counts) keeps a message only when at least ``1/rate`` s (receive time) passed since
+            the last one it kept, e.g. ``{"/stereo/.*image_rect": 2.0}``; the rest are counted in
+            :attr:`throttled`.
 
     Call :meth:`close` (or use it as a context manager) to finish the bag; a bag that was not closed
-    lacks its ``metadata.yaml``.
+    lacks its summary and ``metadata.yaml`` (``gaze-nav-bag-reindex`` restores both).
     """
 
     def __init__(
@@ -134,22 +155,35 @@ class BagRecorder:
         topics: Iterable[str] | None = None,
         exclude: Iterable[str] = (),
         rescan_period_s: float = 1.0,
+        compression: str = "zstd",
+        flush_period_s: float = FLUSH_PERIOD_S,
+        max_rates: Mapping[str, float] | None = None,
     ) -> None:
         self.node = node
         self.path = Path(path)
         self.topics = None if topics is None else set(topics)
         self.exclude = [re.compile(pattern) for pattern in exclude]
+        self.max_rates = []
+        for pattern, rate in (max_rates or {}).items():
+            if not rate > 0:
+                raise ValueError(f"max rate of {pattern!r} must be positive, got {rate}")
+            self.max_rates.append((re.compile(pattern), float(rate)))
         self.counts: dict[str, int] = {}
+        self.throttled: dict[str, int] = {}  # topic → messages not kept because of its max rate
+        self._min_interval_ns: dict[str, int] = {}
+        self._last_kept_ns: dict[str, int] = {}
         self.skipped: dict[str, str] = {}  # topic → why it is not recorded
         self._typestore = get_typestore(Stores.ROS2_JAZZY)
         self._lock = threading.Lock()
         self._connections: dict[str, Any] = {}
         self._subscriptions: list[Any] = []
-        self._writer = Writer(self.path, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
-        self._writer.open()
+        if self.path.exists():
+            raise FileExistsError(f"{self.path} exists already; a bag is written into a new directory")
+        self._writer = McapBagWriter(self.path, compression=compression, flush_period_s=flush_period_s)
         self._closed = False
         self._group = MutuallyExclusiveCallbackGroup()
         self._timer = node.create_timer(rescan_period_s, self.scan, callback_group=self._group)
+        self._flush_timer = node.create_timer(flush_period_s / 4.0, self._flush_if_due, callback_group=self._group)
         self.scan()
 
     # -- discovery --------------------------------------------------------------------------------
@@ -191,9 +225,15 @@ class BagRecorder:
             self._skip(topic, str(error))
             return
         profile = qos_for_publishers(offered).profile()
+        msgdef, _ = self._typestore.generate_msgdef(type_name, ros_version=2)
         self._connections[topic] = self._writer.add_connection(
-            topic, type_name, typestore=self._typestore, offered_qos_profiles=[to_bag_qos(p) for p in offered])
+            topic, type_name, msgdef, type_hash=self._typestore.hash_rihs01(type_name),
+            offered_qos_profiles=[to_qos_dict(p) for p in offered])
         self.counts[topic] = 0
+        rate = next((r for pattern, r in self.max_rates if pattern.fullmatch(topic)), None)
+        if rate is not None:
+            self._min_interval_ns[topic] = int(1e9 / rate)
+            self.throttled[topic] = 0
         self._subscriptions.append(self.node.create_subscription(
             msg_type, topic, lambda data, name=topic: self._write(name, data), profile,
             callback_group=self._group, raw=True))
@@ -204,8 +244,20 @@ class BagRecorder:
         with self._lock:
             if self._closed:
                 return
+            interval = self._min_interval_ns.get(topic)
+            if interval is not None:
+                last = self._last_kept_ns.get(topic)
+                if last is not None and stamp_ns - last < interval:
+                    self.throttled[topic] += 1
+                    return
+                self._last_kept_ns[topic] = stamp_ns
             self._writer.write(self._connections[topic], stamp_ns, data)
             self.counts[topic] += 1
+
+    def _flush_if_due(self) -> None:
+        with self._lock:
+            if not self._closed:
+                self._writer.flush_if_due()
 
     @property
     def message_count(self) -> int:
@@ -218,8 +270,9 @@ class BagRecorder:
             if self._closed:
                 return
             self._closed = True
-            self._timer.cancel()
-            self.node.destroy_timer(self._timer)
+            for timer in (self._timer, self._flush_timer):  # the recorder's own timers, at its end
+                timer.cancel()
+                self.node.destroy_timer(timer)
             for subscription in self._subscriptions:
                 self.node.destroy_subscription(subscription)
             self._subscriptions.clear()
@@ -232,4 +285,5 @@ class BagRecorder:
         self.close()
 
 
-__all__ = ["BAG_VERSION", "BagRecorder", "TopicQos", "message_class", "qos_for_publishers", "to_bag_qos"]
+__all__ = ["BAG_VERSION", "BagRecorder", "TopicQos", "message_class", "qos_for_publishers", "to_bag_qos",
+           "to_qos_dict"]
