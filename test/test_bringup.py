@@ -292,6 +292,35 @@ def test_overrides_and_environment(tmp_path):
     assert status.line(3.0, "5/5") == "[   3.0 s] maps 1 | paths 0 | gaze targets 0 | path entropy 0.250 | nodes 5/5"
 
 
+def test_record_rates_and_tf_option(monkeypatch, capsys):
+    assert bringup.parse_record_rates(["/stereo/.*image_rect=2", "/a=0.5"]) == {"/stereo/.*image_rect": 2.0,
+                                                                                "/a": 0.5}
+    for bad in ("/a", "/a=0", "/a=-1", "=2", "/a=x", "([=2"):
+        with pytest.raises(bringup.BringupError, match="--record-rate"):
+            bringup.parse_record_rates([bad])
+    monkeypatch.setattr(bringup, "tf2_msgs_available", lambda: False)
+    assert bringup.main(["--tf"]) == bringup.USAGE_ERROR  # asked for explicitly: says why not
+    assert "--tf: tf2_msgs is not installed (there is no PyPI wheel of it)" in capsys.readouterr().err
+    cfg = bringup.resolve(bringup.build_parser().parse_args([]))
+    assert cfg.tf is False and bringup.graph_nodes(cfg) == bringup.NODE_ORDER  # default: silently off
+    monkeypatch.setattr(bringup, "tf2_msgs_available", lambda: True)
+    cfg = bringup.resolve(bringup.build_parser().parse_args([]))
+    assert cfg.tf is True and bringup.graph_nodes(cfg) == (*bringup.NODE_ORDER, "tf_relay")
+    assert bringup.resolve(bringup.build_parser().parse_args(["--no-tf"])).tf is False
+    assert bringup.resolve(bringup.build_parser().parse_args(["--goal-only"])).tf is False
+    assert cfg.record_compression == "zstd"
+    assert bringup.resolve(bringup.build_parser().parse_args(["--record-compression", "none"])).record_compression \
+        == ""
+
+
+def test_goal_only_prints_nothing_and_publishes_the_goal(tmp_path):
+    """Beside ``ros2 launch``: no status line, no 'nodes 0/0', no summary; exit 0 after its duration."""
+    process = _bringup("--goal-only", "--duration", "2")
+    output, _ = process.communicate(timeout=60)
+    assert process.returncode == 0, output
+    assert output == "", output
+
+
 def test_bringup_node_latches_the_goal(ros, tmp_path):
     from geometry_msgs.msg import PointStamped, PoseStamped
     from std_msgs.msg import Float32
@@ -320,17 +349,21 @@ def test_bringup_node_latches_the_goal(ros, tmp_path):
 LAUNCH = ROOT / "launch" / "gaze_nav.launch.py"
 
 
-def test_launch_file_compiles_and_names_the_five_executables(tmp_path):
+def test_launch_file_compiles_and_declares_the_mapped_arguments(tmp_path):
+    from gaze_nav.launch_args import ARGUMENTS
+    from gaze_nav.launch_args import NODES as LAUNCH_NODES
+
     py_compile.compile(str(LAUNCH), cfile=str(tmp_path / "launch.pyc"), doraise=True)
     tree = ast.parse(LAUNCH.read_text())
     strings = {node.value for node in ast.walk(tree) if isinstance(node, ast.Constant) and isinstance(node.value, str)}
-    assert set(NODES) <= strings
-    assert {"strategy", "scenario", "walk", "params_file", "gaze_nav.yaml", "gaze_nav.rviz"} <= strings
+    assert {"gaze_nav.yaml", "gaze_nav.rviz", "paper.yaml", "scenario", "params_file"} <= strings
     assert any(isinstance(n, ast.FunctionDef) and n.name == "generate_launch_description" for n in tree.body)
+    assert LAUNCH_NODES == NODES
+    assert {"strategy", "scenario", "walk", "params_file", "tf", "rviz"} == set(ARGUMENTS)
 
 
-def test_launch_description_with_stand_in_launch_modules(monkeypatch):
-    """``launch``/``launch_ros`` are not installable here: run the file against recording stand-ins."""
+def _stand_in_launch(monkeypatch):
+    """``launch``/``launch_ros`` are not installable here: the launch file against recording stand-ins."""
     import types
 
     class Action:
@@ -338,12 +371,10 @@ def test_launch_description_with_stand_in_launch_modules(monkeypatch):
             self.args, self.kwargs = args, kwargs
 
     modules = {
-        "launch": ["LaunchDescription"], "launch.actions": ["DeclareLaunchArgument", "ExecuteProcess",
-                                                            "SetEnvironmentVariable"],
-        "launch.conditions": ["IfCondition"],
-        "launch.substitutions": ["EnvironmentVariable", "LaunchConfiguration", "PathJoinSubstitution"],
-        "launch_ros.actions": ["Node"], "launch_ros.parameter_descriptions": ["ParameterValue"],
-        "launch_ros.substitutions": ["FindPackageShare"], "launch_ros": [],
+        "launch": ["LaunchDescription"],
+        "launch.actions": ["DeclareLaunchArgument", "ExecuteProcess", "OpaqueFunction", "SetEnvironmentVariable"],
+        "launch.substitutions": ["EnvironmentVariable", "PathJoinSubstitution"],
+        "launch_ros.actions": ["Node"], "launch_ros.substitutions": ["FindPackageShare"], "launch_ros": [],
     }
     for module_name, names in modules.items():
         module = types.ModuleType(module_name)
@@ -353,18 +384,42 @@ def test_launch_description_with_stand_in_launch_modules(monkeypatch):
     spec = importlib.util.spec_from_file_location("gaze_nav_launch", LAUNCH)
     launch_module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(launch_module)
+    return launch_module
+
+
+def test_launch_description_with_stand_in_launch_modules(monkeypatch, tmp_path):
+    import types
+
+    launch_module = _stand_in_launch(monkeypatch)
     (actions,) = launch_module.generate_launch_description().args
-    nodes = [a for a in actions if type(a).__name__ == "Node" and a.kwargs["package"] == "gaze_nav"]
+    declared = {a.args[0]: a.kwargs for a in actions if type(a).__name__ == "DeclareLaunchArgument"}
+    assert set(declared) == {"strategy", "scenario", "walk", "params_file", "tf", "rviz"}
+    assert declared["strategy"]["choices"] == ["", "active", "target", "random"]
+    assert declared["walk"]["default_value"] == ""  # empty: the params file's value
+    (opaque,) = [a for a in actions if type(a).__name__ == "OpaqueFunction"]
+    # what launch does once the arguments are resolved: ros2 launch ... walk:=true strategy:=random
+    config = str(ROOT / "config" / "gaze_nav.yaml")
+    scenario = str(ROOT / "config" / "scenarios" / "corridor.yaml")
+    context = types.SimpleNamespace(launch_configurations={
+        "walk": "true", "strategy": "random", "scenario": scenario, "params_file": config, "tf": "false",
+        "rviz": "true"})
+    monkeypatch.setattr("tempfile.tempdir", str(tmp_path))
+    built = opaque.kwargs["function"](context)
+    nodes = [a for a in built if type(a).__name__ == "Node" and a.kwargs["package"] == "gaze_nav"]
     assert [n.kwargs["executable"] for n in nodes] == list(NODES)
     assert all(n.kwargs["name"] == n.kwargs["executable"] for n in nodes)
     by_name = {n.kwargs["name"]: n.kwargs["parameters"] for n in nodes}
-    assert set(by_name["kobian_bridge"][1]) == {"scenario", "walk"}
-    assert by_name["kobian_bridge"][1]["walk"].kwargs["value_type"] is bool
-    assert set(by_name["gaze_node"][1]) == {"strategy"}
-    declared = {a.args[0] for a in actions if type(a).__name__ == "DeclareLaunchArgument"}
-    assert declared == {"strategy", "scenario", "walk", "params_file", "rviz"}
-    (goal,) = [a for a in actions if type(a).__name__ == "ExecuteProcess"]
-    assert goal.kwargs["cmd"][:2] == ["gaze-nav-bringup", "--goal-only"]
+    first, overrides = by_name["kobian_bridge"]
+    assert first == config
+    assert yaml.safe_load(Path(overrides).read_text()) == {
+        "kobian_bridge": {"ros__parameters": {"walk": True, "scenario": scenario}},
+        "gaze_node": {"ros__parameters": {"strategy": "random"}}}
+    assert by_name["gaze_node"] == [config, overrides]
+    assert by_name["stereo_node"] == [config]
+    (goal,) = [a for a in built if type(a).__name__ == "ExecuteProcess"]
+    assert goal.kwargs["cmd"] == ["gaze-nav-bringup", "--goal-only", "--config", config, "--scenario", scenario]
+    assert [a.kwargs["executable"] for a in built if type(a).__name__ == "Node" and a.kwargs["package"] == "rviz2"] \
+        == ["rviz2"]
 
 
 def test_rviz_config_shows_the_graph():

@@ -134,3 +134,57 @@ def test_fixed_topic_list_and_existing_directory(ros, tmp_path):
         assert [c.topic for c in reader.connections] == ["/a"]
     with pytest.raises(Exception, match="exists already"):
         BagRecorder(recorder_node, tmp_path / "bag")
+
+
+def test_rate_limit_compression_and_metadata(ros, tmp_path):
+    from mcap.reader import make_reader
+
+    helper = ros.helper_node()
+    fast = helper.create_publisher(Float32, "/fast", RELIABLE_QOS)
+    slow = helper.create_publisher(Float32, "/slow", RELIABLE_QOS)
+    recorder_node = ros.node(Node, name="recorder")
+    bag = tmp_path / "bag"
+    recorder = BagRecorder(recorder_node, bag, topics=["/fast", "/slow"], rescan_period_s=0.1,
+                           max_rates={"/fa.*": 0.2})
+    assert ros.spin_until(lambda: {"/fast", "/slow"} <= set(recorder.counts), timeout_s=10.0)
+    ros.spin_for(0.3)
+    for value in range(10):
+        fast.publish(Float32(data=float(value)))
+        slow.publish(Float32(data=float(value)))
+    assert ros.spin_until(lambda: recorder.counts["/slow"] == 10 and recorder.throttled["/fast"] == 9)
+    assert recorder.counts["/fast"] == 1 and "/slow" not in recorder.throttled  # at most 0.2 Hz: the first one
+    recorder.close()
+    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert info["ros_distro"] == "jazzy"
+    assert {t["topic_metadata"]["name"]: t["message_count"] for t in info["topics_with_message_count"]} == {
+        "/fast": 1, "/slow": 10}
+    (fast_info,) = [t["topic_metadata"] for t in info["topics_with_message_count"] if t["topic_metadata"]["name"]
+                    == "/fast"]
+    assert fast_info["type_description_hash"].startswith("RIHS01_")
+    assert fast_info["offered_qos_profiles"][0]["reliability"] == "reliable"
+    with open(bag / "bag.mcap", "rb") as stream:
+        summary = make_reader(stream).get_summary()
+    assert {c.compression for c in summary.chunk_indexes} == {"zstd"}
+
+
+def test_compressible_stream_is_written_compressed(tmp_path):
+    """A bag of smooth images (like a rendered room without noise) is much smaller than its messages."""
+    from gaze_nav.tools.bag_writer import McapBagWriter, qos_dict
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    msgdef, _ = store.generate_msgdef("sensor_msgs/msg/Image", ros_version=2)
+    ramp = np.tile(np.arange(320, dtype=np.uint16) % 256, (240, 1)).astype(np.uint8)
+    raw = 0
+    with McapBagWriter(tmp_path / "bag", flush_period_s=None) as writer:
+        channel = writer.add_connection("/img", "sensor_msgs/msg/Image", msgdef, store.hash_rihs01(
+            "sensor_msgs/msg/Image"), [qos_dict()])
+        from rclpy.serialization import serialize_message
+
+        for i in range(50):
+            data = serialize_message(array_to_image(np.roll(ramp, i, axis=1), "mono8"))
+            raw += len(data)
+            writer.write(channel, i * 10**8, data)
+    size = (tmp_path / "bag" / "bag.mcap").stat().st_size
+    assert size < raw / 10, (size, raw)
+    with Reader(tmp_path / "bag") as reader:  # rosbags reads the zstd chunks too
+        assert sum(1 for _ in reader.messages()) == 50
