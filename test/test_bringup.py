@@ -428,7 +428,7 @@ def test_rviz_config_shows_the_graph():
     assert manager["Global Options"]["Fixed Frame"] == "odom"
     displays = {d["Class"].split("/")[-1] + ":" + str(d.get("Topic", {}).get("Value", "")): d
                 for d in manager["Displays"]}
-    for key in ("Grid:", "Map:/occupancy/grid", "Map:/occupancy/entropy", "PointCloud2:/occupancy/voxels",
+    for key in ("Grid:", "TF:", "Map:/occupancy/grid", "Map:/occupancy/entropy", "PointCloud2:/occupancy/voxels",
                 "Path:/planner/path", "GridCells:/planner/explored", "PointStamped:/gaze/target",
                 "MarkerArray:/gaze/candidates", "Image:/stereo/left/image_rect"):
         assert key in displays, key
