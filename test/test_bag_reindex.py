@@ -183,3 +183,13 @@ def test_recorded_metadata_says_jazzy_and_chunks_are_zstd(tmp_path):
         assert header.profile == "ros2"
         (rosbag2,) = [m for m in reader.iter_metadata() if m.name == "rosbag2"]
         assert yaml.safe_load(rosbag2.metadata["serialized_metadata"])["ros_distro"] == "jazzy"
+
+
+def test_reader_names_the_reindexer_for_a_bag_cut_short(tmp_path):
+    clock = FakeClock()
+    writer, _ = _write_bag(tmp_path / "bag", 40, clock)
+    writer._stream.close()  # killed: no summary, no metadata.yaml
+    with pytest.raises(ValueError, match=f"gaze-nav-bag-reindex {tmp_path / 'bag'}"):
+        BagReader(tmp_path / "bag")
+    bag_reindex.reindex(tmp_path / "bag")
+    assert _values(tmp_path / "bag") == list(range(32))  # 2 flush periods of 16 were on disk

@@ -1,5 +1,9 @@
 """Read a recorded rosbag2 bag (MCAP or SQLite3 storage) into typed ROS messages, time-ordered.
 
+Reads the bags of :mod:`gaze_nav.tools.recording` (zstd-compressed MCAP chunks), older uncompressed
+ones and ``ros2 bag record``'s. A bag cut short (no ``metadata.yaml``) is refused with the hint to run
+``gaze-nav-bag-reindex`` on it.
+
 Pure Python through the ``rosbags`` library for the container; each message's CDR bytes are
 deserialized by rclpy (``rclpy.serialization.deserialize_message``) into the same Python message
 classes the nodes use, so the project's conversions (``gaze_nav.conversions``) apply unchanged.
@@ -75,7 +79,10 @@ class BagReader:
             self._reader = Reader(self.path)
             self._reader.open()
         except Exception as error:  # rosbags raises several types for a missing or broken bag
-            raise ValueError(f"{self.path}: not a readable rosbag2 bag ({error})") from error
+            hint = ""
+            if self.path.is_dir() and any(self.path.glob("*.mcap")):
+                hint = f"; a recording cut short is repaired with: gaze-nav-bag-reindex {self.path}"
+            raise ValueError(f"{self.path}: not a readable rosbag2 bag ({error}){hint}") from error
         self._classes: dict[str, type] = {}
 
     # -- metadata -----------------------------------------------------------------------------
