@@ -97,7 +97,7 @@ def test_truncated_bag_is_refused_then_reindexed_with_every_complete_message(tmp
                                                   for end, start, last in chunks)]
         assert len(expected) >= max((len(v) for size, v in flushed if size <= cut), default=0)
         result = bag_reindex.reindex(bag)
-        assert result == {"cut.mcap": len(expected)}, (cut, len(data))
+        assert (result.file, result.messages, result.complete) == ("cut.mcap", len(expected), False), (cut, len(data))
         assert _values(bag) == expected
         info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
         assert info["ros_distro"] == "jazzy" and info["relative_file_paths"] == ["cut.mcap"]
@@ -108,7 +108,7 @@ def test_truncated_bag_is_refused_then_reindexed_with_every_complete_message(tmp
             assert topics["/b"]["topic_metadata"]["offered_qos_profiles"][0]["durability"] == "transient_local"
         with open(bag / "cut.mcap", "rb") as stream:  # the indexed reader accepts it now
             assert make_reader(stream).get_summary().statistics.message_count == len(expected)
-        assert bag_reindex.reindex(bag) == {}  # complete: nothing to do
+        assert bag_reindex.reindex(bag) is None  # complete: nothing to do
 
 
 def test_reindex_of_a_complete_bag_is_a_no_op_unless_forced(tmp_path, capsys):
@@ -160,7 +160,7 @@ def test_sigkilled_writer_loses_at_most_one_flush_period(tmp_path):
             child.kill()
             child.wait()
     assert not (bag / "metadata.yaml").exists()
-    (count,) = bag_reindex.reindex(bag).values()
+    count = bag_reindex.reindex(bag).messages
     values = _values(bag)
     assert values == list(range(count))  # every message, in order, none invented
     assert count >= on_disk  # everything the writer had flushed survived
@@ -188,7 +188,7 @@ def test_recorded_metadata_says_jazzy_and_chunks_are_zstd(tmp_path):
 def test_reader_names_the_reindexer_for_a_bag_cut_short(tmp_path):
     clock = FakeClock()
     writer, _ = _write_bag(tmp_path / "bag", 40, clock)
-    writer._stream.close()  # killed: no summary, no metadata.yaml
+    writer.abort()  # killed: no summary, no metadata.yaml
     with pytest.raises(ValueError, match=f"gaze-nav-bag-reindex {tmp_path / 'bag'}"):
         BagReader(tmp_path / "bag")
     bag_reindex.reindex(tmp_path / "bag")

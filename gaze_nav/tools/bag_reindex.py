@@ -18,11 +18,11 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from collections.abc import Sequence
-from dataclasses import dataclass, field
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
-from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
@@ -31,41 +31,32 @@ from gaze_nav.tools.bag_writer import CHUNK_SIZE, McapBagWriter, load_qos_profil
 
 
 @dataclass
-class Recovered:
-    """What a sequential read of a (possibly truncated) MCAP file found."""
+class ReindexResult:
+    """What :func:`reindex` did with one file: ``messages`` and ``topics`` written, whether the file
+    had been ``complete`` (its footer was reached) and else the ``error`` the sequential read stopped at."""
 
-    schemas: dict[int, Schema] = field(default_factory=dict)
-    channels: dict[int, Channel] = field(default_factory=dict)
-    messages: list[Message] = field(default_factory=list)
-    complete: bool = False  # the footer was reached
-    error: str = ""  # why the read stopped early ("" when complete)
+    file: str
+    messages: int = 0
+    topics: int = 0
+    complete: bool = False
+    error: str = ""
 
 
-def scan_mcap(path: Path) -> Recovered:
-    """Read ``path`` record by record until its footer or the first incomplete/corrupt record."""
-    found = Recovered()
+def iter_records(path: Path, result: ReindexResult) -> Iterator[Any]:
+    """The records of ``path`` in file order (a chunk's records once the whole chunk was read), until
+    the footer (``result.complete``) or the first incomplete/corrupt record (``result.error``)."""
     with open(path, "rb") as stream:
-        reader = StreamReader(stream, record_size_limit=max(os.path.getsize(path), 1))
-        records = reader.records
+        records = StreamReader(stream, record_size_limit=max(os.path.getsize(path), 1)).records
         while True:
             try:
                 record = next(records)
             except StopIteration:
-                found.complete = True
-                break
-            except (McapError, EOFError, ValueError, OSError, MemoryError) as error:
-                found.error = f"{type(error).__name__}: {error}" if str(error) else type(error).__name__
-                break
-            except Exception as error:  # zstd / struct errors of a cut chunk
-                found.error = f"{type(error).__name__}: {error}"
-                break
-            if isinstance(record, Schema):
-                found.schemas[record.id] = record
-            elif isinstance(record, Channel):
-                found.channels[record.id] = record
-            elif isinstance(record, Message):
-                found.messages.append(record)
-    return found
+                result.complete = True
+                return
+            except Exception as error:  # McapError/EndOfFile, or zstd/struct errors of a damaged chunk
+                result.error = f"{type(error).__name__}: {error}" if str(error) else type(error).__name__
+                return
+            yield record
 
 
 def is_complete(path: Path) -> bool:
@@ -82,43 +73,51 @@ def mcap_files(bag_dir: Path) -> list[Path]:
     return sorted(p for p in Path(bag_dir).glob("*.mcap") if p.is_file())
 
 
-def rewrite(source: Path, found: Recovered, keep_original: bool = False) -> int:
-    """Write ``found`` as a complete bag file in place of ``source`` (and ``metadata.yaml`` beside
-    it); returns the number of messages written."""
+def rewrite(source: Path, keep_original: bool = False) -> ReindexResult:
+    """Stream every complete message of ``source`` into a complete file that replaces it, with
+    ``metadata.yaml`` beside it. Memory stays bounded (one chunk at a time)."""
+    result = ReindexResult(source.name)
     temporary = source.with_name(source.name + ".reindex")
     temporary.unlink(missing_ok=True)  # a leftover of an interrupted reindex
     writer = McapBagWriter(source.parent, chunk_size=CHUNK_SIZE, flush_period_s=None, fsync=True,
                            file_name=temporary.name, exist_ok=True)
     writer.relative_path = source.name
-    channel_ids: dict[int, int] = {}
-    for channel_id, channel in sorted(found.channels.items()):
-        schema = found.schemas.get(channel.schema_id)
-        if schema is None:  # a channel whose schema was lost: its messages cannot be decoded by type
-            continue
-        channel_ids[channel_id] = writer.add_connection(
-            channel.topic, schema.name, schema.data.decode("utf-8", errors="replace"),
-            type_hash=channel.metadata.get("topic_type_hash", ""),
-            offered_qos_profiles=load_qos_profiles(channel.metadata.get("offered_qos_profiles", "")),
-            serialization_format=channel.message_encoding or "cdr")
-    written = 0
-    for message in found.messages:
-        new_id = channel_ids.get(message.channel_id)
-        if new_id is None:
-            continue
-        writer.write(new_id, message.log_time, message.data)
-        written += 1
-    writer.close()  # also writes metadata.yaml, naming source
+    schemas: dict[int, Schema] = {}
+    channel_ids: dict[int, int] = {}  # id in source → id in the new file
+    try:
+        for record in iter_records(source, result):
+            if isinstance(record, Schema):
+                schemas[record.id] = record
+            elif isinstance(record, Channel) and record.id not in channel_ids:
+                schema = schemas.get(record.schema_id)
+                if schema is None:  # no schema: its messages could not be decoded by type; skipped
+                    continue
+                channel_ids[record.id] = writer.add_connection(
+                    record.topic, schema.name, schema.data.decode("utf-8", errors="replace"),
+                    type_hash=record.metadata.get("topic_type_hash", ""),
+                    offered_qos_profiles=load_qos_profiles(record.metadata.get("offered_qos_profiles", "")),
+                    serialization_format=record.message_encoding or "cdr")
+            elif isinstance(record, Message) and record.channel_id in channel_ids:
+                writer.write(channel_ids[record.channel_id], record.log_time, record.data)
+                result.messages += 1
+        result.topics = len(channel_ids)
+        writer.close()  # also writes metadata.yaml, naming source
+    except BaseException:
+        writer.abort()
+        temporary.unlink(missing_ok=True)
+        raise
     if keep_original:
         source.replace(source.with_name(source.name + ".orig"))
     temporary.replace(source)
-    return written
+    return result
 
 
-def reindex(bag_dir: str | Path, force: bool = False, keep_original: bool = False) -> dict[str, int]:
-    """Repair every MCAP file of ``bag_dir`` that lacks its summary (all with ``force``) and write
-    ``metadata.yaml``; returns file name → messages recovered. ``ValueError`` without any MCAP file.
+def reindex(bag_dir: str | Path, force: bool = False, keep_original: bool = False) -> ReindexResult | None:
+    """Repair the MCAP file of ``bag_dir`` when it lacks its summary or ``metadata.yaml`` is missing
+    (always with ``force``); returns what was written, or None when the bag was complete already.
 
-    Only one-file bags get a ``metadata.yaml`` (this package's recorder writes one file per bag).
+    ``ValueError`` when ``bag_dir`` has no ``.mcap`` file or several (this package's recorder writes
+    one file per bag).
     """
     bag_dir = Path(bag_dir)
     files = mcap_files(bag_dir)
@@ -127,12 +126,9 @@ def reindex(bag_dir: str | Path, force: bool = False, keep_original: bool = Fals
     if len(files) > 1:
         raise ValueError(f"{bag_dir}: {len(files)} .mcap files; only one-file bags are supported")
     (source,) = files
-    result: dict[str, int] = {}
     if not force and is_complete(source) and (bag_dir / "metadata.yaml").is_file():
-        return result
-    found = scan_mcap(source)
-    result[source.name] = rewrite(source, found, keep_original=keep_original)
-    return result
+        return None
+    return rewrite(source, keep_original=keep_original)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -146,23 +142,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--keep-original", action="store_true", help="keep the damaged file as <file>.orig")
     args = parser.parse_args(argv)
     try:
-        found_before = {p.name: scan_mcap(p) for p in mcap_files(args.bag)}
         result = reindex(args.bag, force=args.force, keep_original=args.keep_original)
     except (ValueError, OSError) as error:
         print(f"gaze-nav-bag-reindex: error: {error}", file=sys.stderr)
         return 1
-    if not result:
+    if result is None:
         print(f"{args.bag}: complete already (summary and metadata.yaml present); nothing to do")
         return 0
-    for name, count in result.items():
-        before = found_before.get(name)
-        reason = "" if before is None or before.complete else f" (read stopped at: {before.error})"
-        print(f"{args.bag / name}: {count} messages on {len(before.channels) if before else 0} topics "
-              f"written with summary and metadata.yaml{reason}")
+    how = "the file was complete" if result.complete else f"the file ends in an incomplete record: {result.error}"
+    print(f"{args.bag / result.file}: {result.messages} messages on {result.topics} topics written with summary "
+          f"and metadata.yaml ({how})")
     return 0
 
 
-__all__ = ["Recovered", "is_complete", "main", "mcap_files", "reindex", "rewrite", "scan_mcap"]
+__all__ = ["ReindexResult", "is_complete", "iter_records", "main", "mcap_files", "reindex", "rewrite"]
 
 
 if __name__ == "__main__":

@@ -297,6 +297,12 @@ class McapBagWriter:
         self.closed = True
         write_metadata_yaml(self.path, information)
 
+    def abort(self) -> None:
+        """Close the file as it is (no summary, no ``metadata.yaml``). Idempotent."""
+        if not self.closed:
+            self.closed = True
+            self._stream.close()
+
     def __enter__(self) -> McapBagWriter:
         return self
 
