@@ -20,7 +20,7 @@ from gaze_nav.core.occupancy import (
     logodds,
     probability_of,
 )
-from gaze_nav.core.raycast import clip_segments_to_box, traverse_cells, traverse_flat
+from gaze_nav.core.raycast import traverse_flat
 from gaze_nav.geometry import OPTICAL_FROM_BODY, invert, make_transform, rot_y, rot_z, transform_points
 
 RES = 0.15
@@ -351,30 +351,36 @@ def test_sensor_model_can_change_live_but_not_the_geometry(wall_grid):
 # ---------------------------------------------------------------- ray casting
 
 
+def _segments_touch_cell(start: np.ndarray, ends: np.ndarray, cell: tuple[int, int, int]) -> bool:
+    """True when one of the segments ``start -> ends[:, i]`` meets the unit cube of ``cell`` (Liang-Barsky
+    clipping of each segment to the cube)."""
+    low = np.asarray(cell, dtype=float)
+    t_enter, t_exit = np.zeros(ends.shape[1]), np.ones(ends.shape[1])
+    for axis in range(3):
+        d = ends[axis] - start[axis]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t_low, t_high = (low[axis] - start[axis]) / d, (low[axis] + 1.0 - start[axis]) / d
+        near, far = np.where(d > 0.0, t_low, t_high), np.where(d > 0.0, t_high, t_low)
+        inside = low[axis] <= start[axis] < low[axis] + 1.0
+        near[d == 0.0], far[d == 0.0] = (-np.inf, np.inf) if inside else (np.inf, -np.inf)
+        np.maximum(t_enter, near, out=t_enter)
+        np.minimum(t_exit, far, out=t_exit)
+    return bool(np.any(t_enter <= t_exit + 1e-9))
+
+
 def test_dda_matches_dense_sampling():
     rng = np.random.default_rng(3)
     start = np.array([10.3, 9.7, 2.4])
     ends = start[:, None] + rng.uniform(-8.0, 8.0, size=(3, 200))
-    cells = traverse_cells(start, ends)
-    dda = {tuple(c) for c in cells.T}
+    flat = traverse_flat(start, ends, np.array([-20, -20, -20]), np.array([1, 60, 3600]))
+    dda = {(int(f % 60) - 20, int(f // 60 % 60) - 20, int(f // 3600) - 20) for f in flat}
     t = np.linspace(0.0, 1.0, 5001)
     points = start[:, None, None] + (ends - start[:, None])[:, :, None] * t  # (3, rays, samples)
     sampled = {tuple(c) for c in np.unique(np.floor(points).astype(np.int64).reshape(3, -1), axis=1).T}
     assert sampled <= dda  # no cell missed
     # and nothing extra: every DDA cell is touched by a segment (checked by clipping to that cell).
     for cell in sorted(dda)[::7]:
-        t0, t1 = clip_segments_to_box(start - np.array(cell), ends - np.array(cell)[:, None], np.ones(3))
-        assert np.any(t0 <= t1 + 1e-9)
-    flat = traverse_flat(start, ends, np.array([-20, -20, -20]), np.array([1, 60, 3600]))
-    expected = (cells[0] + 20) + (cells[1] + 20) * 60 + (cells[2] + 20) * 3600
-    np.testing.assert_array_equal(np.sort(flat), np.sort(expected))
-
-
-def test_clip_segments_to_box():
-    t0, t1 = clip_segments_to_box(np.array([0.5, 0.5, 0.5]), np.array([[0.5, 4.5], [0.5, 0.5], [-0.5, 0.5]]),
-                                  np.array([2, 2, 2]))
-    np.testing.assert_allclose(t0, [0.0, 0.0])
-    np.testing.assert_allclose(t1, [0.5, 0.375])
+        assert _segments_touch_cell(start, ends, cell), cell
 
 
 def test_point_threshold_turns_sparse_hits_into_ray_ends() -> None:

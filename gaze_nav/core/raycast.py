@@ -5,10 +5,11 @@ unit cubes, and a box of ``dims`` cells spans ``[0, dims[a])`` on each axis ``a`
 coordinates per axis (``(x - origin) / resolution``), which keeps anisotropic cells exact. Arrays of
 points are *coordinate-major*, shaped (3, M) (one contiguous row per axis), which keeps numpy fast.
 
-:func:`traverse_cells` is an exact 3D DDA (Amanatides & Woo) done for many rays at once: instead of
+:func:`traverse_flat` is an exact 3D DDA (Amanatides & Woo) done for many rays at once: instead of
 stepping ray by ray, it enumerates every lattice plane each segment crosses; the cell entered at a
 crossing is known on the crossing axis and found by ``floor`` on the two others. The start cell plus the
-cells entered at all crossings are exactly the cells the segment passes through.
+cells entered at all crossings are exactly the cells the segment passes through; they are returned as
+flat indices into the caller's array.
 """
 
 from __future__ import annotations
@@ -16,96 +17,16 @@ from __future__ import annotations
 import numpy as np
 
 
-def clip_segments_to_box(
-    start: np.ndarray, ends: np.ndarray, dims: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Liang-Barsky clipping of the segments ``start -> ends[:, i]`` to the box ``[0, dims)``.
-
-    Args:
-        start: (3,) common segment start, lattice coordinates.
-        ends: (3, M) segment ends, lattice coordinates.
-        dims: (3,) box size in cells.
-
-    Returns:
-        ``(t_enter, t_exit)``, each (M,): the segment parameters (0 at ``start``, 1 at the end) where the
-        segment enters and leaves the box; the segment misses the box where ``t_enter > t_exit``.
-    """
-    start = np.asarray(start, dtype=np.float64).reshape(3)
-    ends = np.asarray(ends)
-    count = ends.shape[1]
-    t_enter = np.zeros(count)
-    t_exit = np.ones(count)
-    for axis in range(3):
-        d = ends[axis] - start[axis]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t_low = -start[axis] / d
-            t_high = (float(dims[axis]) - start[axis]) / d
-        positive = d > 0.0
-        t_near = np.where(positive, t_low, t_high)
-        t_far = np.where(positive, t_high, t_low)
-        parallel = d == 0.0
-        if parallel.any():  # a segment parallel to the slab is inside it for all t or for none
-            inside = 0.0 <= start[axis] < dims[axis]
-            t_near[parallel] = -np.inf if inside else np.inf
-            t_far[parallel] = np.inf if inside else -np.inf
-        np.maximum(t_enter, t_near, out=t_enter)
-        np.minimum(t_exit, t_far, out=t_exit)
-    return t_enter, t_exit
-
-
-def traverse_cells(start: np.ndarray, ends: np.ndarray) -> np.ndarray:
-    """All cells crossed by the segments ``start -> ends[:, i]`` (start and end cells included).
-
-    Args:
-        start: (3,) common start of the segments (the sensor), lattice coordinates.
-        ends: (3, M) segment ends, lattice coordinates.
-
-    Returns:
-        (3, K) int64 cell indices, possibly repeated (a cell crossed by several rays) and possibly
-        outside any box (callers filter). Exact up to floating point rounding at plane crossings.
-    """
-    start = np.asarray(start, dtype=np.float64).reshape(3)
-    ends = np.asarray(ends, dtype=np.float64).reshape(3, -1)
-    start_cell = np.floor(start).astype(np.int64)
-    pieces = [start_cell.reshape(3, 1)]
-    if ends.shape[1] == 0:
-        return pieces[0]
-    delta = ends - start[:, None]
-    steps = np.floor(ends).astype(np.int64) - start_cell[:, None]  # signed planes crossed per axis
-    for axis in range(3):
-        counts = np.abs(steps[axis])
-        total = int(counts.sum())
-        if total == 0:
-            continue
-        # One entry per crossing m = 1..counts[ray] of this axis' planes (per-ray values by np.repeat).
-        first = np.cumsum(counts) - counts
-        m = np.arange(1, total + 1) - np.repeat(first, counts)
-        sign = np.repeat(np.sign(steps[axis]), counts)
-        entered = start_cell[axis] + m * sign  # cell index entered on this axis
-        plane = entered + (sign < 0)  # the crossed plane is the entered cell's near face
-        with np.errstate(divide="ignore"):
-            inverse = 1.0 / delta[axis]  # never infinite where counts > 0
-        t = (plane - start[axis]) * np.repeat(inverse, counts)
-        cells = np.empty((3, total), dtype=np.int64)
-        for other in range(3):
-            if other == axis:
-                cells[other] = entered
-            else:
-                cells[other] = np.floor(start[other] + t * np.repeat(delta[other], counts))
-        pieces.append(cells)
-    return np.concatenate(pieces, axis=1)
-
-
 def traverse_flat(
     start: np.ndarray, ends: np.ndarray, low: np.ndarray, strides: np.ndarray
 ) -> np.ndarray:
-    """Like :func:`traverse_cells`, but returns flat indices ``sum_a (cell_a - low[a]) * strides[a]``.
+    """All cells crossed by the segments ``start -> ends[:, i]`` (start and end cells included), as flat
+    indices ``sum_a (cell_a - low[a]) * strides[a]``.
 
     The caller's array must hold every crossed cell (e.g. the bounding box of ``start`` and ``ends``,
-    whose low corner is ``low``); skipping the (3, K) cell array makes this the fast path. Same float64
-    arithmetic as :func:`traverse_cells` (so the same cells), with fewer passes: per axis the rays are
-    split by direction (no per-crossing sign), and the flat index is accumulated in float64 (exact for
-    integers below 2^53).
+    whose low corner is ``low``). Per axis the rays are split by direction (no per-crossing sign), and
+    the flat index is accumulated in float64 (exact for integers below 2^53). Exact up to floating point
+    rounding at plane crossings.
 
     Args:
         start: (3,) common start of the segments, lattice coordinates.
