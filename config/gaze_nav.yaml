@@ -44,6 +44,7 @@ occupancy_node:
     transform_tolerance_s: 0.05  # read-only; a cloud whose pose is further outside the history is dropped
     transform_wait_s: 0.2     # read-only; a cloud ahead of its transforms waits this long (wall) for them
     max_pending_clouds: 5     # read-only; clouds waiting for their transforms at most
+    iteration_period_s: 1.0   # read-only; one iteration (map published, plan, gaze) per 1 s of camera time
 
 planner_node:
   ros__parameters:
@@ -68,12 +69,12 @@ gaze_node:
     window_s: 3.0             # d in eq. 6: 3 cells at 1 cell/s, shorter than the 0.60 m footprint
     uncertainty_threshold: 2.0  # TH_uncertain on H(x, y), bits (max n_z = 5): 0.4 bit per cell
     region_level: 0.5         # Fig. 5 height: regions of h >= 0.5 max h, gaze at the largest's centre
-    gaze_period: 4            # paper: gaze every 4 iterations
-    first_gaze_update: 3      # paper: first gaze at t = 3
+    gaze_period: 4            # paper: gaze every 4 iterations (published maps)
+    first_gaze_update: 3      # paper: first gaze at iteration t = 3
     random_seed: 0            # random baseline (read-only)
     target_height_m: 0.5      # gaze height over the goal (target strategy, active fallback)
     random_distance_m: 2.0    # random baseline: point this far from the head along the drawn direction
-    wait_for_plan: true       # decide on the path planned on the same map update
+    wait_for_plan: true       # decide on the path planned on the same iteration's map
 
 kobian_bridge:
   ros__parameters:

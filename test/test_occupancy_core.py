@@ -14,6 +14,7 @@ import pytest
 from gaze_nav.core.occupancy import (
     EgocentricOccupancyGrid,
     GridPose,
+    IterationClock,
     OccupancyConfig,
     binary_entropy_bits,
     grid_pose_from_head,
@@ -415,3 +416,44 @@ def test_floor_rays_end_at_the_floor_not_at_the_centre_of_the_cell_below_the_gri
     assert column[round(1.35 / 0.15) - origin_x, 0] == 0.0  # [1.275, 1.425] m: not crossed, the prior
     assert column[round(1.35 / 0.15) - origin_x, 1] < 0.0  # the ray passes there at 0.45 m
     assert column[round(1.65 / 0.15) - origin_x, 0] < 0.0  # and reaches the first layer here
+
+
+# ---------------------------------------------------------------- the iteration clock
+
+
+def _closing(clock: IterationClock, stamps: list[int]) -> list[int]:
+    return [i for i, stamp in enumerate(stamps) if clock.tick(stamp)]
+
+
+def test_thirty_frames_of_a_rounded_30_hz_period_close_a_one_second_iteration():
+    frame_ns = round(1e9 / 30)  # 33333333 ns: 30 frames are 10 ns short of 1 s
+    stamps = [7_000_000_000 + k * frame_ns for k in range(91)]
+    clock = IterationClock(1_000_000_000)
+    assert _closing(clock, stamps) == [0, 30, 60, 90]  # the first at once, then every 30th frame
+    assert clock.iterations == 4 and clock.boundary_ns == 7_000_000_000 + 4_000_000_000
+
+
+def test_clouds_spanning_k_periods_make_k_maps_after_the_first():
+    clock = IterationClock(1_000_000_000)
+    stamps = [k * 200_000_000 for k in range(1, 27)]  # 5 Hz for 5 s after the first
+    assert _closing(clock, stamps) == [0, 5, 10, 15, 20, 25]
+
+
+def test_gaps_skip_boundaries_on_the_same_lattice_and_a_jump_back_restarts():
+    clock = IterationClock(1_000_000_000)
+    s = 1_000_000_000
+    assert clock.tick(10 * s) and clock.boundary_ns == 11 * s
+    assert not clock.tick(10 * s + s // 2)
+    assert not clock.tick(10 * s + s // 4)  # a little older than the newest: nothing
+    assert clock.tick(13 * s + s // 2) and clock.boundary_ns == 14 * s  # the gap: 11, 12, 13 passed
+    assert not clock.tick(14 * s - 2_000_000)  # 2 ms short of the boundary: more than the tolerance
+    assert clock.tick(14 * s - 999_999) and clock.boundary_ns == 15 * s  # within 1 ms: reaches it
+    assert clock.tick(2 * s) and clock.restarts == 1 and clock.boundary_ns == 3 * s  # a looping bag
+    assert clock.iterations == 4
+
+
+def test_a_zero_period_closes_every_scan():
+    clock = IterationClock(0)
+    assert _closing(clock, [5, 5, 7, 3, 9]) == [0, 1, 2, 3, 4]
+    with pytest.raises(ValueError):
+        IterationClock(-1)

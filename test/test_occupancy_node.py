@@ -2,6 +2,9 @@
 
 The issue's scene: robot at the odom origin, head yaw 0, left camera 1.25 m high looking along +x, one
 cloud of a dense wall at x = 2 m (y in [-1, 1], z in [0.06, 1.54]) in the camera's optical frame.
+
+The map's integration and the transform wait are tested with ``iteration_period_s: 0`` (every integrated
+cloud publishes the views); the iteration clock itself with the default period (1 s of camera time).
 """
 
 from __future__ import annotations
@@ -45,7 +48,8 @@ class Harness:
 
     def __init__(self, ros: Any, **overrides: Any) -> None:
         self.ros = ros
-        self.node: OccupancyNode = ros.node(OccupancyNode, parameter_overrides=overrides or None,
+        overrides = {"iteration_period_s": 0.0, **overrides}
+        self.node: OccupancyNode = ros.node(OccupancyNode, parameter_overrides=overrides,
                                             diagnostics_period_s=0.2)
         self.transforms = ros.publisher("/kobian_bridge/transforms", TransformStamped, TRANSFORM_QOS)
         self.clouds = ros.publisher("/stereo/points", PointCloud2, SENSOR_QOS)
@@ -117,7 +121,7 @@ def test_one_and_two_scans_of_the_wall(harness: Harness) -> None:
     snapshot = harness.node.health.snapshot()
     assert snapshot["clouds_integrated"] == 2 and snapshot["clouds_dropped"] == 0
     assert snapshot["points_last"] == len(wall_points_odom())
-    assert "update_ms_median" in snapshot
+    assert "cloud_ms_median" in snapshot and snapshot["iterations"] == 2
 
 
 def test_voxels_and_the_grid_frame(harness: Harness) -> None:
@@ -299,3 +303,51 @@ def test_grid_geometry_of_the_message_matches_the_contract(harness: Harness) -> 
     np.testing.assert_allclose(xs, centres[:, :, 0, 0], atol=1e-5)  # resolution is float32
     np.testing.assert_allclose(ys, centres[:, :, 0, 1], atol=1e-5)
     assert invert(info.origin)[0, 3] == pytest.approx(30.5 * RES)
+
+
+# ------------------------------------------------------------------ the iteration clock
+def test_the_views_are_published_once_per_iteration_of_camera_time(ros: Any) -> None:
+    """30 Hz camera stamps (a ns-rounded period), 0.2 s iterations: 6 frames each, the first at once."""
+    harness = Harness(ros, iteration_period_s=0.2)
+    node = harness.node
+    grids = ros.collect("/occupancy/grid", OccupancyGrid, LATCHED_QUEUE_QOS)
+    grid_frames = ros.collect("/occupancy_node/transforms", TransformStamped, LATCHED_QUEUE_QOS)
+    frame_ns = round(1e9 / 30)
+    pose = camera_pose()
+    stamps = [STAMP_NS + k * frame_ns for k in range(14)]
+    for stamp in stamps:
+        harness.send_pose(stamp, pose)
+        harness.send_cloud(stamp, make_xyz_cloud(Header(frame_id=CAMERA), to_sensor(pose, wall_points_odom())))
+    assert ros.spin_until(lambda: len(grids) == 3 and len(grid_frames) == 3)
+    ros.spin_for(0.1)
+    closing = [stamps[0], stamps[6], stamps[12]]  # 6 x 33333333 ns = 0.2 s - 2 ns closes the iteration
+    assert [g.header.stamp for g in grids] == [ns_to_stamp(s) for s in closing]
+    assert [f.header.stamp for f in grid_frames] == [ns_to_stamp(s) for s in closing]
+    snapshot = node.health.snapshot()
+    assert (snapshot["clouds_integrated"], snapshot["iterations"], snapshot["clouds_dropped"]) == (14, 3, 0)
+    assert node.clock.boundary_ns == stamps[0] + 3 * 200_000_000
+    # the map published holds every cloud integrated so far: the wall seen 13 times
+    values, _ = grid_to_array(grids[-1])
+    assert values[column(2.0)] == 100
+
+
+def test_a_gap_skips_boundaries_and_a_jump_back_restarts_the_clock(ros: Any) -> None:
+    harness = Harness(ros, iteration_period_s=1.0)
+    node = harness.node
+    grids = ros.collect("/occupancy/grid", OccupancyGrid, LATCHED_QUEUE_QOS)
+    pose = camera_pose()
+
+    def scan(stamp_ns: int) -> None:
+        harness.send_pose(stamp_ns, pose)
+        harness.send_cloud(stamp_ns, make_xyz_cloud(Header(frame_id=CAMERA), to_sensor(pose, wall_points_odom())))
+
+    second = 1_000_000_000
+    for stamp in (STAMP_NS, STAMP_NS + second // 2, STAMP_NS + 3 * second + second // 2,  # a 3 s gap
+                  STAMP_NS + 4 * second - 2_000_000, STAMP_NS + 4 * second,  # 2 ms short: beyond the 1 ms
+                  STAMP_NS + 30 * second, STAMP_NS + 5 * second):  # then 25 s back: a restart
+        scan(stamp)
+    assert ros.spin_until(lambda: len(grids) == 5)
+    ros.spin_for(0.1)
+    assert [g.header.stamp for g in grids] == [ns_to_stamp(STAMP_NS + int(k * second)) for k in (0, 3.5, 4, 30, 5)]
+    assert node.clock.restarts == 1 and node.clock.boundary_ns == STAMP_NS + 6 * second
+    assert node.health.snapshot()["iterations"] == 5

@@ -558,6 +558,67 @@ class EgocentricOccupancyGrid:
         return centres
 
 
+#: How far [ns] before an iteration boundary a stamp still reaches it: covers the nanosecond rounding of
+#: camera periods (30 frames of round(1e9 / 30) ns end 10 ns before 1 s) and a little stamp jitter, far
+#: below half a frame period of any camera up to several hundred Hz.
+ITERATION_TOLERANCE_NS = 1_000_000
+
+
+@dataclass
+class IterationClock:
+    """The map's iteration clock: which integrated scans close an iteration (the paper's "map update,
+    plan, gaze" cycle), measured in message time (the scans' stamps), so that a live run, a bag replay
+    and a lockstep experiment count iterations alike.
+
+    Rule, for the stamp ``s`` of each *integrated* scan, with period ``P = period_ns`` and tolerance
+    ``tol = ITERATION_TOLERANCE_NS``:
+
+    1. the first scan (``boundary_ns`` None) closes iteration 1 at once; the next boundary is ``s + P``;
+    2. a stamp that jumps back (``s < newest_ns - P``: a looping bag, a clock reset) restarts the clock:
+       it closes an iteration at once and the next boundary is ``s + P``;
+    3. a stamp that reaches the next boundary (``s >= boundary_ns - tol``) closes an iteration; the next
+       boundary is the first ``boundary_ns + k P`` (k >= 1) with ``s < boundary_ns + k P - tol`` (after a
+       gap longer than a period the boundaries passed are skipped, they stay on the same lattice);
+    4. any other stamp (inside the iteration, or a little older than the newest) closes nothing.
+
+    ``P = 0`` closes an iteration on every scan. Pure Python, no ROS.
+
+    Attributes:
+        period_ns: iteration period [ns] (>= 0).
+        boundary_ns: the next boundary [ns] (None before the first scan).
+        newest_ns: newest stamp seen [ns] (None before the first scan).
+        iterations: iterations closed so far.
+        restarts: clock restarts (rule 2).
+    """
+
+    period_ns: int
+    boundary_ns: int | None = None
+    newest_ns: int | None = None
+    iterations: int = 0
+    restarts: int = 0
+
+    def __post_init__(self) -> None:
+        if self.period_ns < 0:
+            raise ValueError(f"period_ns must be >= 0, got {self.period_ns}")
+
+    def tick(self, stamp_ns: int) -> bool:
+        """Account for one integrated scan at ``stamp_ns`` [ns]; True when it closes an iteration."""
+        period, tolerance = self.period_ns, ITERATION_TOLERANCE_NS
+        restart = self.newest_ns is not None and stamp_ns < self.newest_ns - period
+        if self.boundary_ns is None or restart or period == 0:
+            self.restarts += int(restart)
+            self.boundary_ns = stamp_ns + period
+            closes = True
+        elif stamp_ns >= self.boundary_ns - tolerance:
+            self.boundary_ns += ((stamp_ns - self.boundary_ns + tolerance) // period + 1) * period
+            closes = True
+        else:
+            closes = False
+        self.newest_ns = stamp_ns if self.newest_ns is None or restart else max(self.newest_ns, stamp_ns)
+        self.iterations += int(closes)
+        return closes
+
+
 #: Points per block of the per-point pass: a block's arrays stay in cache, and its matrix product stays
 #: below the size at which OpenBLAS splits it over threads (slow on a busy machine).
 POINT_BLOCK = 131072
