@@ -75,6 +75,7 @@ gaze_node:
     target_height_m: 0.5      # gaze height over the goal (target strategy, active fallback)
     random_distance_m: 2.0    # random baseline: point this far from the head along the drawn direction
     wait_for_plan: true       # decide on the path planned on the same iteration's map
+    transform_wait_s: 1.0     # read-only; an iteration's voxels wait this long for odom -> gaze_grid
 
 kobian_bridge:
   ros__parameters:

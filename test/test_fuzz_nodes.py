@@ -300,7 +300,7 @@ def gaze_case() -> NodeCase:
         return msg
 
     def update(stamp_ns: int) -> Delivery:
-        """One iteration as the other nodes send it: transforms, goal, path, then the map update."""
+        """One iteration as the other nodes send it: transforms, goal, path, then the map (voxels)."""
         return [
             ("/kobian_bridge/transforms", _transform(odom_from_base, "odom", "base_footprint", stamp_ns)),
             ("/kobian_bridge/transforms",
@@ -312,12 +312,12 @@ def gaze_case() -> NodeCase:
         ]
 
     def state(node: Any) -> Any:
-        return (node.map_updates, node._pending, node._path, node._goal_odom_m, node.last_decision,
-                node.history, node.selector.config)
+        return (node.iterations, node._ready, node.maps.pending, node._path, node._goal_odom_m,
+                node.last_decision, node.history, node.selector.config)
 
     topics = [
         TopicCase("/occupancy/voxels", PointCloud2, LATCHED_QOS, template=lambda: voxels(h, T0_NS),
-                  accepted=_counter("map_updates"), rejected=_counter("rejected.voxels")),
+                  accepted=_counter("iterations"), rejected=_counter("rejected.voxels")),
         TopicCase("/planner/path", Path, LATCHED_QOS, template=lambda: path_msg(T0_NS),
                   accepted=_counter("paths"), rejected=_counter("rejected.path")),
         TopicCase("/goal_pose", PoseStamped, LATCHED_QOS, template=lambda: goal(T0_NS),
@@ -384,8 +384,9 @@ def occupancy_case() -> NodeCase:
                       rejected=_counter("rejected.transform")),
         ],
         prime=lambda: scan(T0_NS),
-        state=lambda node: (vars(node.grid), node._pending_config, node.history),
-        probe=scan,
+        state=lambda node: (vars(node.grid), node._pending_config, node.history, node.clock, node.clouds.pending),
+        # two scans a period apart: the second closes an iteration whatever the clock's phase
+        probe=lambda stamp_ns: [*scan(stamp_ns), *scan(stamp_ns + 1_000_000_000)],
         probe_output="/occupancy/grid",
         signature=signature,
     )
@@ -527,8 +528,10 @@ class FuzzHarness:
         self.callbacks: dict[str, Callable[[Any], None]] = {}
         for subscription in self.node.subscriptions:
             topic = subscription.topic_name
-            assert topic not in self.callbacks, f"two subscriptions of {topic}"
-            self.callbacks[subscription.topic_name] = subscription.callback
+            # a topic taken from publishers of any durability (the goal) has two subscriptions with one
+            # handler: the fuzzed messages go through the first
+            assert topic not in self.callbacks or topic == "/goal_pose", f"two subscriptions of {topic}"
+            self.callbacks.setdefault(topic, subscription.callback)
         self.outputs: list[tuple[str, Any]] = []
         for publisher in self.node.publishers:
             if publisher.topic_name not in NOT_OUTPUTS:

@@ -35,7 +35,7 @@ ODOM_FROM_GRID = planar_transform(1.0, 0.5, math.pi / 2)
 BACKGROUND = 0.1
 FIG5 = [1.0, 1.0, 0.1, 0.1, 0.9]  # gaze height: centre of layers 0-1 = 0.35 m
 START_NS = 10_000_000_000
-UPDATE_NS = 500_000_000
+ITERATION_NS = 500_000_000  # between two iterations' maps
 
 
 def entropy(high: dict[int, list[float]]) -> np.ndarray:
@@ -113,12 +113,12 @@ class Harness:
         self.goal_pub.publish(msg)
         assert self.ros.spin_until(lambda: self.counter("goals") > before)
 
-    def map_update(self, h: np.ndarray, stamp_ns: int, frame: str = "gaze_grid") -> None:
-        """The occupancy node's output for one update: its transform, then its voxels."""
+    def publish_iteration(self, h: np.ndarray, stamp_ns: int, frame: str = "gaze_grid") -> None:
+        """The occupancy node's output for one iteration: its transform, then its voxels."""
         self.transform(self.grid_tf_pub, ODOM_FROM_GRID, "odom", "gaze_grid", stamp_ns)
-        before = self.node.map_updates
+        before = self.node.iterations
         self.voxels_pub.publish(voxels(h, stamp_ns, frame))
-        assert self.ros.spin_until(lambda: self.node.map_updates > before)
+        assert self.ros.spin_until(lambda: self.node.iterations > before)
 
     def plan(self, msg: Path, expect: str = "paths") -> None:
         before = self.counter(expect)
@@ -133,17 +133,17 @@ def test_targets_on_the_schedule_at_the_expected_column_and_height(ros: Any) -> 
     # window) is above 2 bit and chosen before the later, higher col 18 (t = 8 s)
     first = entropy({12: [1.0] * 5, 15: FIG5, 18: [1.0] * 5})
     later = entropy({12: [1.0] * 5, 18: [1.0] * 5})  # col 15 became known: the gaze moves on
-    stamps = [START_NS + k * UPDATE_NS for k in range(1, 9)]
+    stamps = [START_NS + k * ITERATION_NS for k in range(1, 9)]
     for k, stamp in enumerate(stamps, start=1):
-        harness.map_update(first if k < 7 else later, stamp)
-        if k == 3:  # the decision waits for the path planned on this map update
+        harness.publish_iteration(first if k < 7 else later, stamp)
+        if k == 3:  # the decision waits for the path planned on this iteration's map
             ros.spin_for(0.1)
             assert harness.targets == []
         harness.plan(path_msg(stamp))
         assert ros.spin_until(lambda k=k: len(harness.entropies) == k)
     ros.spin_until(lambda: len(harness.targets) >= 2 and len(harness.candidates) >= 2, timeout_s=2.0)
     ros.spin_for(0.1)
-    assert [stamp_to_ns(t.header.stamp) for t in harness.targets] == [stamps[2], stamps[6]]  # updates 3, 7
+    assert [stamp_to_ns(t.header.stamp) for t in harness.targets] == [stamps[2], stamps[6]]  # iterations 3, 7
     assert all(t.header.frame_id == "odom" for t in harness.targets)
     p3, p7 = ([t.point.x, t.point.y, t.point.z] for t in harness.targets)
     np.testing.assert_allclose(p3, grid_to_odom(5 * RES, 0.0, 0.35), atol=1e-5)  # col 15, Fig. 5 height
@@ -164,32 +164,32 @@ def test_target_strategy_empty_path_and_bad_input(ros: Any) -> None:
     harness = Harness(ros, strategy="target", first_gaze_update=1, gaze_period=1, wait_for_plan=False)
     h = entropy({15: FIG5})
     harness.plan(path_msg(START_NS))
-    harness.map_update(h, START_NS + UPDATE_NS)  # no goal yet: the path's end
+    harness.publish_iteration(h, START_NS + ITERATION_NS)  # no goal yet: the path's end
     assert ros.spin_until(lambda: len(harness.targets) == 1)
     np.testing.assert_allclose([harness.targets[0].point.x, harness.targets[0].point.y],
                                grid_to_odom(10 * RES, 0.0, 0.0)[:2], atol=1e-6)
     harness.goal(3.0, 2.0)
-    harness.map_update(h, START_NS + 2 * UPDATE_NS)
+    harness.publish_iteration(h, START_NS + 2 * ITERATION_NS)
     assert ros.spin_until(lambda: len(harness.targets) == 2)
     goal_target = harness.targets[1].point
     assert (goal_target.x, goal_target.y, goal_target.z) == pytest.approx((3.0, 2.0, 0.5))
 
     # bad inputs: rejected, counted, nothing changes
     harness.plan(path_msg(START_NS, times_s=[0, 1, 1, 2, 3, 4, 5, 6, 7, 8, 9]), expect="rejected.path")
-    bad = voxels(h, START_NS + 3 * UPDATE_NS)
+    bad = voxels(h, START_NS + 3 * ITERATION_NS)
     bad.data = bytes(bad.data[:-4])
-    updates = harness.node.map_updates
+    iterations = harness.node.iterations
     harness.voxels_pub.publish(bad)
     assert ros.spin_until(lambda: harness.counter("rejected.voxels") == 1)
-    assert harness.node.map_updates == updates and len(harness.targets) == 2
+    assert harness.node.iterations == iterations and len(harness.targets) == 2
     # voxels in a frame that cannot be related to odom: hold, warn
-    harness.voxels_pub.publish(voxels(h, START_NS + 3 * UPDATE_NS, frame="elsewhere"))
+    harness.voxels_pub.publish(voxels(h, START_NS + 3 * ITERATION_NS, frame="elsewhere"))
     assert ros.spin_until(lambda: harness.counter("held.frames") == 1)
     assert harness.counter("rejected.transform") >= 1 and len(harness.targets) == 2
 
     # a path in a frame that cannot be related to the grid: hold, warn; a goal there: rejected
-    harness.plan(path_msg(START_NS + 4 * UPDATE_NS, frame="map"))
-    harness.map_update(h, START_NS + 4 * UPDATE_NS)
+    harness.plan(path_msg(START_NS + 4 * ITERATION_NS, frame="map"))
+    harness.publish_iteration(h, START_NS + 4 * ITERATION_NS)
     assert ros.spin_until(lambda: harness.counter("held.frames") == 2)
     bad_goal = PoseStamped(header=Header(frame_id="map"))
     bad_goal.pose.orientation.w = 1.0
@@ -203,21 +203,21 @@ def test_target_strategy_empty_path_and_bad_input(ros: Any) -> None:
     assert harness.node.set_parameters([Parameter("strategy", value="active")])[0].successful
     assert harness.node.selector.config.strategy == "active"
     # an empty path: gaze at the goal
-    harness.plan(Path(header=Header(stamp=ns_to_stamp(START_NS + 5 * UPDATE_NS), frame_id="odom")))
-    harness.map_update(h, START_NS + 5 * UPDATE_NS)
+    harness.plan(Path(header=Header(stamp=ns_to_stamp(START_NS + 5 * ITERATION_NS), frame_id="odom")))
+    harness.publish_iteration(h, START_NS + 5 * ITERATION_NS)
     assert ros.spin_until(lambda: len(harness.targets) == 3)
     assert (harness.targets[2].point.x, harness.targets[2].point.y) == pytest.approx((3.0, 2.0))
     assert harness.counter("targets.goal") == 2
 
 
-def test_a_map_update_ahead_of_its_transform_waits_for_it(ros: Any) -> None:
-    harness = Harness(ros, first_gaze_update=2)
+def test_an_iteration_ahead_of_its_transform_waits_for_it(ros: Any) -> None:
+    harness = Harness(ros, first_gaze_update=2, transform_wait_s=10.0)  # generous: a busy test machine
     h = entropy({15: FIG5})
-    harness.map_update(h, START_NS)
+    harness.publish_iteration(h, START_NS)
     harness.plan(path_msg(START_NS))
-    late = START_NS + UPDATE_NS  # voxels before the occupancy node's transform at that stamp
+    late = START_NS + ITERATION_NS  # voxels before the occupancy node's transform at that stamp
     harness.voxels_pub.publish(voxels(h, late))
-    assert ros.spin_until(lambda: harness.node.map_updates == 2)
+    assert ros.spin_until(lambda: harness.node.iterations == 2)
     harness.plan(path_msg(late))
     assert harness.counter("waiting_for_transform") == 1 and harness.targets == []
     harness.transform(harness.grid_tf_pub, ODOM_FROM_GRID, "odom", "gaze_grid", late)
@@ -237,11 +237,11 @@ def test_random_strategy_within_the_neck_limits(ros: Any) -> None:
     head_odom = (odom_from_base @ base_from_head)[:3, 3]
     h = entropy({})
     for k in range(1, 6):
-        stamp = START_NS + k * UPDATE_NS
+        stamp = START_NS + k * ITERATION_NS
         harness.transform(harness.bridge_tf_pub, odom_from_base, "odom", "base_footprint", stamp)
         harness.transform(harness.bridge_tf_pub, base_from_head, "base_footprint",
                           "camera_left_optical_frame", stamp)
-        harness.map_update(h, stamp)
+        harness.publish_iteration(h, stamp)
         harness.plan(path_msg(stamp))
         assert ros.spin_until(lambda k=k: len(harness.targets) == k)
     points = np.array([[t.point.x, t.point.y, t.point.z] for t in harness.targets])
@@ -264,3 +264,49 @@ def test_parameters_match_the_yaml_defaults_and_the_core() -> None:
     assert set(block) <= set(specs)
     assert config_from_params(specs) == GazeConfig()
     assert all(spec.description for spec in PARAMETERS)
+
+
+def test_decisions_fall_on_iterations_3_7_11_of_the_published_maps(ros: Any) -> None:
+    harness = Harness(ros)
+    harness.goal(3.0, 2.0)
+    h = entropy({15: FIG5})
+    stamps = [START_NS + k * ITERATION_NS for k in range(1, 13)]
+    for k, stamp in enumerate(stamps, start=1):
+        harness.publish_iteration(h, stamp)
+        harness.plan(path_msg(stamp))
+        assert ros.spin_until(lambda k=k: harness.counter("evaluations") == k)
+    ros.spin_for(0.1)
+    assert harness.node.iterations == 12 and harness.counter("iterations") == 12
+    assert [stamp_to_ns(t.header.stamp) for t in harness.targets] == [stamps[2], stamps[6], stamps[10]]
+    assert [k for k in range(1, 13) if harness.node.is_decision_iteration(k)] == [3, 7, 11]
+
+
+def test_a_goal_from_a_volatile_publisher_arrives_once_and_a_late_node_gets_the_latched_goal(ros: Any) -> None:
+    from rclpy.qos import QoSProfile
+
+    latched = ros.publisher("/goal_pose", PoseStamped, LATCHED_QOS)
+    bringup_goal = PoseStamped(header=Header(frame_id="odom"))
+    bringup_goal.pose.position.x, bringup_goal.pose.position.y = 1.5, -0.5
+    bringup_goal.pose.orientation.w = 1.0
+    latched.publish(bringup_goal)  # before the node exists: a node started late
+    node = ros.node(GazeNode, diagnostics_period_s=0.2)
+    assert ros.spin_until(lambda: int(node.health.snapshot().get("goals", 0)) == 1)
+    np.testing.assert_allclose(node._goal_odom_m, [1.5, -0.5, 0.0])
+    ros.spin_for(0.2)
+    assert node.health.snapshot()["goals"] == 1 and node.goal.received == 1  # the latched goal once
+
+    volatile = ros.publisher("/goal_pose", PoseStamped, QoSProfile(depth=1))  # ros2 topic pub, RViz
+    assert ros.spin_until(lambda: volatile.get_subscription_count() >= 1)
+    rviz_goal = PoseStamped(header=Header(frame_id="odom"))
+    rviz_goal.pose.position.x, rviz_goal.pose.position.y = 3.0, 2.0
+    rviz_goal.pose.orientation.w = 1.0
+    volatile.publish(rviz_goal)
+    assert ros.spin_until(lambda: node.health.snapshot()["goals"] == 2)
+    np.testing.assert_allclose(node._goal_odom_m, [3.0, 2.0, 0.0])
+
+    bringup_goal.pose.position.x = 2.5  # a new latched goal reaches both subscriptions: passed on once
+    latched.publish(bringup_goal)
+    assert ros.spin_until(lambda: node.goal.duplicates == 1)
+    ros.spin_for(0.2)
+    assert node.health.snapshot()["goals"] == 3 and node.goal.received == 3
+    np.testing.assert_allclose(node._goal_odom_m, [2.5, -0.5, 0.0])

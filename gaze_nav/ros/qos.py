@@ -39,7 +39,7 @@ TRANSFORM_QOS = QoSProfile(
 #: rclpy's default (reliable, volatile, depth 10).
 DEFAULT_QOS = 10
 
-#: Subscriber side of a latched stream where every message counts (the gaze node counts map updates):
+#: Subscriber side of a latched stream where every message counts (the gaze node counts iterations):
 #: compatible with LATCHED_QOS publishers, but queues a few messages while the callback is busy.
 LATCHED_QUEUE_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
