@@ -59,7 +59,7 @@ def _result(strategy: str, seed: int, entropy: list[float], collides: bool = Fal
             walked_into: bool = False) -> RunResult:
     return RunResult(strategy=strategy, seed=seed, path_entropy=entropy, final_path=None,
                      final_plan_status="reached" if reached else "no_path", final_path_collides=collides,
-                     walk_collided=walked_into, reached_goal=reached, no_path_updates=0, wall_time_s=1.0)
+                     walk_collided=walked_into, reached_goal=reached, no_path_iterations=0, wall_time_s=1.0)
 
 
 def test_summary_has_the_issue_schema_and_exact_statistics() -> None:
@@ -70,8 +70,8 @@ def test_summary_has_the_issue_schema_and_exact_statistics() -> None:
         _result("active", 2, [1.0, 0.3, 0.35], walked_into=True),
         _result("random", 0, [nan, nan, 0.9], reached=False),
     ]
-    summary = summarize(results, "paper", updates=3, seeds=3)
-    assert (summary["scenario"], summary["updates"], summary["seeds"]) == ("paper", 3, 3)
+    summary = summarize(results, "paper", iterations=3, seeds=3)
+    assert (summary["scenario"], summary["iterations"], summary["seeds"]) == ("paper", 3, 3)
     assert list(summary["strategies"]) == ["active", "random"]
     active = summary["strategies"]["active"]
     assert active["path_entropy_median"] == [1.0, 0.5, 0.3]  # NaN ignored: median(0.25, 0.35)
@@ -86,7 +86,7 @@ def test_summary_has_the_issue_schema_and_exact_statistics() -> None:
 
 def test_figure_is_written(tmp_path) -> None:
     summary = summarize([_result("active", 0, [1.0, 0.6, 0.4]), _result("random", 0, [1.0, 0.9, math.nan])],
-                        "paper", updates=3, seeds=1, extra={"first_gaze_update": 2, "gaze_period": 4})
+                        "paper", iterations=3, seeds=1, extra={"first_gaze_update": 2, "gaze_period": 4})
     plot_path_entropy(summary, tmp_path / "fig9.png")
     assert (tmp_path / "fig9.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
@@ -100,20 +100,29 @@ def test_overrides_parse_yaml_values_and_reject_malformed_items() -> None:
             parse_overrides([bad])
 
 
+def test_cli_rejects_a_period_that_is_not_a_whole_number_of_pairs(capsys) -> None:
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--strategies", "active", "--seeds", "1", "--iterations", "1", "--iteration-period", "0.5",
+              "--camera-rate", "5"])
+    assert exit_info.value.code == 2
+    assert "whole number of stereo pairs" in capsys.readouterr().err
+
+
 def test_cli_rejects_unknown_strategies(capsys) -> None:
     with pytest.raises(SystemExit) as exit_info:
-        main(["--strategies", "active,sideways", "--seeds", "1", "--updates", "1"])
+        main(["--strategies", "active,sideways", "--seeds", "1", "--iterations", "1"])
     assert exit_info.value.code == 2
     assert "sideways" in capsys.readouterr().err
 
 
 def test_cli_runs_the_pipeline_and_writes_summary_and_figure(tmp_path, capsys) -> None:
     out = tmp_path / "results"
-    code = main(["--strategies", "active,random", "--seeds", "2", "--updates", "4", "--out", str(out),
+    code = main(["--strategies", "active,random", "--seeds", "2", "--iterations", "4", "--out", str(out),
                  "--no-progress"])
     assert code == 0
     summary = json.loads((out / "summary.json").read_text())
-    assert (summary["scenario"], summary["updates"], summary["seeds"]) == ("paper", 4, 2)
+    assert (summary["scenario"], summary["iterations"], summary["seeds"]) == ("paper", 4, 2)
+    assert (summary["iteration_period_s"], summary["camera_rate_hz"]) == (1.0, 5.0)  # 5 pairs an iteration
     assert (summary["first_gaze_update"], summary["gaze_period"]) == (3, 4)  # the config's, the paper's
     for name in ("active", "random"):
         data = summary["strategies"][name]
@@ -122,7 +131,7 @@ def test_cli_runs_the_pipeline_and_writes_summary_and_figure(tmp_path, capsys) -
         assert data["walk_collisions"] == 0  # no walking: the robot never moved
         for key in ("final_path_collides", "reached_goal"):
             assert 0 <= data[key] <= 2
-        # before the first gaze (update 3) both strategies saw the same frames: same numbers
+        # before the first gaze (iteration 3) both strategies saw the same frames: same numbers
     active, random = summary["strategies"]["active"], summary["strategies"]["random"]
     assert active["path_entropy_runs"][0][:3] == random["path_entropy_runs"][0][:3]
     # nothing on the path is known at the start: the entropy is near its maximum (1 bit per cell)

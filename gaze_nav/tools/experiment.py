@@ -1,33 +1,37 @@
 """``gaze-nav-experiment``: the paper's comparison (Fig. 8, 9) as deterministic lockstep runs.
 
 For every strategy (``active``, ``target``, ``random``) and seed ``0 .. N-1`` it runs the whole graph
-in this process (:class:`gaze_nav.tools.lockstep.LockstepGraph`, mock driver, ``--scans-per-update``
-stereo pairs per update) for ``K`` updates and writes to ``--out DIR``:
+in this process (:class:`gaze_nav.tools.lockstep.LockstepGraph`, mock driver) for ``K`` iterations and
+writes to ``--out DIR``. An *iteration* is the occupancy node's: ``--iteration-period`` seconds of
+simulated camera time (default 1 s), whose stereo pairs (``--camera-rate``, default 5 Hz: 5 pairs; the
+first iteration has one) are all integrated; its last pair closes it and stamps the map, which is then
+planned on and, on the gaze schedule, gazed at.
 
 ``summary.json``
-    ``{"scenario", "updates", "seeds", "strategies": {name: {...}}}`` with, per strategy:
-    ``path_entropy_median`` (one value per update: the median over seeds of ``/gaze/path_entropy``,
+    ``{"scenario", "iterations", "seeds", "strategies": {name: {...}}}`` with, per strategy:
+    ``path_entropy_median`` (one value per iteration: the median over seeds of ``/gaze/path_entropy``,
     the mean cell entropy along the planned path [bit]; ``null`` where no seed had a path),
-    ``path_entropy_runs`` (per seed, per update; ``null`` = no path that update),
+    ``path_entropy_runs`` (per seed, per iteration; ``null`` = no path that iteration),
     ``final_path_collides`` (seeds whose final planned path, swept with the robot's 0.60 m square
     footprint, overlaps a ground-truth obstacle or wall: :func:`path_collides`),
     ``walk_collisions`` (with ``--walk``: seeds whose executed footprint overlapped an obstacle, the
     simulator's ground truth; 0 without walking), ``reached_goal`` (with ``--walk``: seeds whose robot
     ended within 0.3 m of the goal; without: seeds whose final plan reaches the goal).
-    Also recorded: ``path_entropy_mean`` per update, ``final_plan_status`` per seed, ``no_path_updates``
-    per seed (updates whose plan was empty or missing), and the run settings (``walk``,
-    ``update_period_s``, ``first_gaze_update``, ``gaze_period``, ``overrides``).
+    Also recorded: ``path_entropy_mean`` per iteration, ``final_plan_status`` per seed,
+    ``no_path_iterations`` per seed (iterations whose plan was empty or missing), and the run settings
+    (``walk``, ``iteration_period_s``, ``camera_rate_hz``, ``first_gaze_update``, ``gaze_period``,
+    ``overrides``).
 ``path_entropy.png``
-    the paper's Fig. 9: median path entropy vs update per strategy, the seeds' range shaded, the
-    gaze-decision updates marked.
+    the paper's Fig. 9: median path entropy vs iteration per strategy, the seeds' range shaded, the
+    gaze-decision iterations marked.
 
-The seed drives the simulator's image noise and the random baseline. The first gaze update and the
-gaze period are the parameters file's (paper: 3 and 4). Same command, same numbers.
+The seed drives the simulator's image noise and the random baseline. The first gaze iteration and the
+gaze period are the parameters file's (paper: 3 and 4), in iterations. Same command, same numbers.
 
 Example::
 
     gaze-nav-experiment --scenario config/scenarios/paper.yaml --strategies active,target,random \\
-        --seeds 10 --updates 20 --out results/
+        --seeds 10 --iterations 20 --out results/
 """
 
 from __future__ import annotations
@@ -45,7 +49,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from gaze_nav.tools.lockstep import LockstepGraph, LockstepSettings, UpdateRecord, default_config_path
+from gaze_nav.tools.lockstep import IterationRecord, LockstepGraph, LockstepSettings, default_config_path
 
 __all__ = [
     "RunResult",
@@ -101,11 +105,11 @@ class RunResult:
     final_path_collides: bool
     walk_collided: bool
     reached_goal: bool
-    no_path_updates: int
+    no_path_iterations: int
     wall_time_s: float
 
     @classmethod
-    def from_records(cls, strategy: str, seed: int, records: Sequence[UpdateRecord], scene: Any,
+    def from_records(cls, strategy: str, seed: int, records: Sequence[IterationRecord], scene: Any,
                      walk: bool, footprint_m: float, wall_time_s: float) -> RunResult:
         """Reduce a run's records: the final path is the newest one the planner published."""
         planned = [r for r in records if r.path_poses is not None]
@@ -119,7 +123,7 @@ class RunResult:
             final_path=final_path, final_plan_status=status,
             final_path_collides=path_collides(scene, final_path, footprint_m),
             walk_collided=bool(walk and last.collided), reached_goal=bool(reached),
-            no_path_updates=sum(1 for r in records if r.path_poses is None or len(r.path_poses) == 0),
+            no_path_iterations=sum(1 for r in records if r.path_poses is None or len(r.path_poses) == 0),
             wall_time_s=wall_time_s,
         )
 
@@ -129,7 +133,7 @@ def _json_number(value: float) -> float | None:
 
 
 def _column_stat(runs: np.ndarray, stat: Callable[..., np.ndarray]) -> list[float | None]:
-    """Per update (column) statistic over seeds, ignoring NaN; None where every seed is NaN."""
+    """Per iteration (column) statistic over seeds, ignoring NaN; None where every seed is NaN."""
     out: list[float | None] = []
     for column in runs.T:
         finite = column[np.isfinite(column)]
@@ -137,13 +141,13 @@ def _column_stat(runs: np.ndarray, stat: Callable[..., np.ndarray]) -> list[floa
     return out
 
 
-def summarize(results: Sequence[RunResult], scenario_name: str, updates: int, seeds: int,
+def summarize(results: Sequence[RunResult], scenario_name: str, iterations: int, seeds: int,
               extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """The ``summary.json`` document of a set of runs (the issue's schema, plus the documented extras)."""
     strategies: dict[str, Any] = {}
     for name in dict.fromkeys(r.strategy for r in results):
         runs = [r for r in results if r.strategy == name]
-        matrix = np.array([r.path_entropy for r in runs], dtype=float).reshape(len(runs), updates)
+        matrix = np.array([r.path_entropy for r in runs], dtype=float).reshape(len(runs), iterations)
         strategies[name] = {
             "path_entropy_median": _column_stat(matrix, np.median),
             "path_entropy_runs": [[_json_number(v) for v in row] for row in matrix],
@@ -152,29 +156,29 @@ def summarize(results: Sequence[RunResult], scenario_name: str, updates: int, se
             "reached_goal": sum(r.reached_goal for r in runs),
             "path_entropy_mean": _column_stat(matrix, np.mean),
             "final_plan_status": [r.final_plan_status for r in runs],
-            "no_path_updates": [r.no_path_updates for r in runs],
+            "no_path_iterations": [r.no_path_iterations for r in runs],
             "wall_time_s": round(sum(r.wall_time_s for r in runs), 2),
         }
-    summary: dict[str, Any] = {"scenario": scenario_name, "updates": updates, "seeds": seeds,
+    summary: dict[str, Any] = {"scenario": scenario_name, "iterations": iterations, "seeds": seeds,
                                "strategies": strategies}
     summary.update(extra or {})
     return summary
 
 
 def plot_path_entropy(summary: Mapping[str, Any], path: Path) -> None:
-    """Fig. 9: median path entropy vs update per strategy, the seeds' min–max range shaded."""
+    """Fig. 9: median path entropy vs iteration per strategy, the seeds' min–max range shaded."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7.0, 4.2), dpi=120)
-    updates = int(summary["updates"])
-    x = np.arange(1, updates + 1)
+    iterations = int(summary["iterations"])
+    x = np.arange(1, iterations + 1)
     colors = {"active": "tab:blue", "target": "tab:green", "random": "tab:red"}
     for name, data in summary["strategies"].items():
         runs = np.array([[np.nan if v is None else v for v in row] for row in data["path_entropy_runs"]],
-                        dtype=float).reshape(-1, updates)
+                        dtype=float).reshape(-1, iterations)
         median = np.array([np.nan if v is None else v for v in data["path_entropy_median"]], dtype=float)
         color = colors.get(name)
         ax.plot(x, median, marker="o", markersize=3, color=color, label=f"{name} (median of {len(runs)})")
@@ -185,12 +189,13 @@ def plot_path_entropy(summary: Mapping[str, Any], path: Path) -> None:
         ax.fill_between(x, lo, hi, color=color, alpha=0.15, linewidth=0)
     first, period = summary.get("first_gaze_update"), summary.get("gaze_period")
     if first and period:
-        for k, update in enumerate(range(int(first), updates + 1, int(period))):
-            ax.axvline(update, color="0.6", linestyle=":", linewidth=1, label="gaze decision" if k == 0 else None)
-    ax.set_xlabel("update (algorithm iteration)")
+        for k, iteration in enumerate(range(int(first), iterations + 1, int(period))):
+            ax.axvline(iteration, color="0.6", linestyle=":", linewidth=1,
+                       label="gaze decision" if k == 0 else None)
+    ax.set_xlabel("iteration")
     ax.set_ylabel("mean cell entropy along the path [bit]")
     ax.set_title(f"Path entropy, scenario {summary['scenario']}" + (" (walking)" if summary.get("walk") else ""))
-    ax.set_xlim(1, updates)
+    ax.set_xlim(1, iterations)
     ax.set_ylim(0.0, 1.05)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
@@ -227,44 +232,39 @@ def gaze_schedule(config: Path | None, overrides: Mapping[str, Mapping[str, Any]
     return int(values.get("first_gaze_update", 3)), int(values.get("gaze_period", 4))
 
 
-def run_experiment(scenario: Path | None, strategies: Sequence[str], seeds: int, updates: int,
-                   walk: bool = False, update_period_s: float = 1.0, config: Path | None = None,
-                   overrides: Mapping[str, Mapping[str, Any]] | None = None,
-                   progress: Callable[[str, int, UpdateRecord], None] | None = None,
-                   scans_per_update: int = 1,
+def run_experiment(scenario: Path | None, strategies: Sequence[str], seeds: int, iterations: int,
+                   walk: bool = False, iteration_period_s: float = 1.0, camera_rate_hz: float = 5.0,
+                   config: Path | None = None, overrides: Mapping[str, Mapping[str, Any]] | None = None,
+                   progress: Callable[[str, int, IterationRecord], None] | None = None,
                    ) -> tuple[list[RunResult], dict[str, Any]]:
-    """Run every (strategy, seed); returns the results and the run settings (for the summary).
+    """Run every (strategy, seed) for ``iterations`` iterations; returns the results and the run settings
+    (for the summary).
 
-    One *update* (the paper's iteration: map update, plan, gaze decision) spans ``update_period_s`` of
-    simulated time and integrates ``scans_per_update`` stereo pairs. The nodes see one map update per
-    pair, so the gaze schedule is given to them in pairs (first gaze at pair ``first * k``, then every
-    ``period * k``) and each update's record is that of its last pair.
+    One iteration (the paper's: map, plan, gaze decision) spans ``iteration_period_s`` of simulated
+    time and integrates ``iteration_period_s * camera_rate_hz`` stereo pairs (the first iteration: one);
+    the gaze schedule (``first_gaze_update``, ``gaze_period``) counts these iterations.
     """
-    if scans_per_update < 1:
-        raise ValueError(f"scans_per_update must be >= 1, got {scans_per_update}")
-    k = scans_per_update
     first, period = gaze_schedule(config, overrides)
     node_overrides = {node: dict(values) for node, values in (overrides or {}).items()}
-    node_overrides.setdefault("gaze_node", {}).update(first_gaze_update=first * k, gaze_period=period * k)
     results: list[RunResult] = []
-    info: dict[str, Any] = {"walk": walk, "update_period_s": update_period_s, "scans_per_update": k,
-                            "first_gaze_update": first, "gaze_period": period,
+    info: dict[str, Any] = {"walk": walk, "iteration_period_s": iteration_period_s,
+                            "camera_rate_hz": camera_rate_hz, "first_gaze_update": first, "gaze_period": period,
                             "overrides": {n: dict(v) for n, v in (overrides or {}).items()}}
     for strategy in strategies:
         for seed in range(seeds):
             settings = LockstepSettings(scenario=scenario, strategy=strategy, seed=seed, walk=walk,
-                                        update_period_s=update_period_s / k, config=config,
-                                        overrides=node_overrides)
+                                        iteration_period_s=iteration_period_s, camera_rate_hz=camera_rate_hz,
+                                        config=config, overrides=node_overrides)
             started = time.perf_counter()
 
-            def on_pair(record: UpdateRecord, s: str = strategy, seed_: int = seed) -> None:
-                if progress is not None and record.index % k == 0:
+            def on_iteration(record: IterationRecord, s: str = strategy, seed_: int = seed) -> None:
+                if progress is not None:
                     progress(s, seed_, record)
 
             with LockstepGraph(settings) as graph:
                 info.setdefault("scenario_name", graph.scenario.name)
                 footprint = float(graph.nodes["planner_node"].params["footprint_m"])
-                records = graph.run(updates * k, on_pair)[k - 1::k]
+                records = graph.run(iterations, on_iteration)
                 scene = graph.simulator.scene
             results.append(RunResult.from_records(strategy, seed, records, scene, walk, footprint,
                                                   time.perf_counter() - started))
@@ -275,21 +275,24 @@ def build_parser() -> argparse.ArgumentParser:
     """The command line of ``gaze-nav-experiment``."""
     parser = argparse.ArgumentParser(
         prog="gaze-nav-experiment",
-        description="Deterministic lockstep runs of the whole pipeline: path entropy per update per "
+        description="Deterministic lockstep runs of the whole pipeline: path entropy per iteration per "
                     "strategy (paper Fig. 9), collisions, goal reached.")
     parser.add_argument("--scenario", type=Path, default=None,
                         help="scenario file (default: the installed config/scenarios/paper.yaml)")
     parser.add_argument("--strategies", default=",".join(STRATEGIES),
                         help="comma-separated gaze strategies (default: active,target,random)")
     parser.add_argument("--seeds", type=int, default=10, help="seeds 0..N-1 per strategy (default 10)")
-    parser.add_argument("--updates", type=int, default=20, help="map updates per run (default 20)")
+    parser.add_argument("--iterations", type=int, default=20,
+                        help="iterations (map, plan, gaze) per run (default 20)")
     parser.add_argument("--walk", action="store_true", help="the simulated robot walks along the planned path")
     parser.add_argument("--out", type=Path, default=Path("experiment_output"),
                         help="output directory (default: experiment_output)")
-    parser.add_argument("--update-period", type=float, default=1.0, metavar="S",
-                        help="simulated time per update (the paper's iteration) [s] (default 1.0)")
-    parser.add_argument("--scans-per-update", type=int, default=5, metavar="K",
-                        help="stereo pairs integrated per update (default 5, i.e. a 5 Hz camera)")
+    parser.add_argument("--iteration-period", type=float, default=1.0, metavar="S",
+                        help="simulated camera time per iteration [s] (the occupancy node's "
+                             "iteration_period_s; default 1.0)")
+    parser.add_argument("--camera-rate", type=float, default=5.0, metavar="HZ",
+                        help="the mock's stereo rate [Hz]; rate x period pairs are integrated per iteration "
+                             "(default 5.0: 5 pairs)")
     parser.add_argument("--config", type=Path, default=None,
                         help="parameters file (default: the installed config/gaze_nav.yaml)")
     parser.add_argument("--set", action="append", default=[], metavar="NODE.PARAM=VALUE",
@@ -306,8 +309,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     unknown = [s for s in strategies if s not in STRATEGIES]
     if not strategies or unknown:
         parser.error(f"--strategies: unknown {unknown}; expected a comma-separated subset of {list(STRATEGIES)}")
-    if args.seeds < 1 or args.updates < 1:
-        parser.error("--seeds and --updates must be >= 1")
+    if args.seeds < 1 or args.iterations < 1:
+        parser.error("--seeds and --iterations must be >= 1")
+    try:
+        LockstepSettings(iteration_period_s=args.iteration_period, camera_rate_hz=args.camera_rate)
+    except ValueError as error:
+        parser.error(f"--iteration-period / --camera-rate: {error}")
     if args.scenario is not None and not args.scenario.is_file():
         parser.error(f"--scenario {args.scenario}: no such file")
     try:
@@ -317,18 +324,18 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     from tqdm import tqdm
 
-    total = len(strategies) * args.seeds * args.updates
-    bar = tqdm(total=total, unit="update", disable=args.no_progress, file=sys.stderr)
+    total = len(strategies) * args.seeds * args.iterations
+    bar = tqdm(total=total, unit="iteration", disable=args.no_progress, file=sys.stderr)
 
-    def progress(strategy: str, seed: int, record: UpdateRecord) -> None:
+    def progress(strategy: str, seed: int, record: IterationRecord) -> None:
         bar.set_postfix_str(f"{strategy} seed {seed} H={record.path_entropy_bits:.3f}")
         bar.update(1)
 
     started = time.perf_counter()
     try:
-        results, info = run_experiment(args.scenario, strategies, args.seeds, args.updates, args.walk,
-                                       args.update_period, args.config, overrides, progress,
-                                       args.scans_per_update)
+        results, info = run_experiment(args.scenario, strategies, args.seeds, args.iterations, args.walk,
+                                       args.iteration_period, args.camera_rate, args.config, overrides,
+                                       progress)
     except Exception as error:  # a stage timed out, a node rejected its configuration, ...
         bar.close()
         print(f"gaze-nav-experiment: error: {type(error).__name__}: {error}", file=sys.stderr)
@@ -336,7 +343,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     bar.close()
     wall = time.perf_counter() - started
     scenario_name = info.pop("scenario_name", "unknown")
-    summary = summarize(results, scenario_name, args.updates, args.seeds,
+    summary = summarize(results, scenario_name, args.iterations, args.seeds,
                         {**info, "wall_time_s": round(wall, 1)})
     args.out.mkdir(parents=True, exist_ok=True)
     with open(args.out / "summary.json", "w", encoding="utf-8") as stream:
@@ -348,21 +355,22 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def format_report(summary: Mapping[str, Any]) -> str:
-    """A few lines per strategy: entropy at the first updates, collisions, goal reached."""
-    lines = [f"scenario {summary['scenario']}, {summary['seeds']} seeds x {summary['updates']} updates"
+    """A few lines per strategy: entropy at the first iterations, collisions, goal reached."""
+    iterations = int(summary["iterations"])
+    lines = [f"scenario {summary['scenario']}, {summary['seeds']} seeds x {iterations} iterations"
              + (", walking" if summary.get("walk") else "")]
     for name, data in summary["strategies"].items():
-        def at(update: int, data: Mapping[str, Any] = data) -> str:
+        def at(iteration: int, data: Mapping[str, Any] = data) -> str:
             values = data["path_entropy_mean"]
-            if update > len(values) or values[update - 1] is None:
+            if iteration > len(values) or values[iteration - 1] is None:
                 return "-"
-            return f"{values[update - 1]:.3f}"
+            return f"{values[iteration - 1]:.3f}"
 
         lines.append(
-            f"  {name:7s} mean path entropy u1 {at(1)} u3 {at(3)} u7 {at(7)} u{summary['updates']} "
-            f"{at(int(summary['updates']))} | final path collides {data['final_path_collides']}"
+            f"  {name:7s} mean path entropy i1 {at(1)} i3 {at(3)} i7 {at(7)} i{iterations} "
+            f"{at(iterations)} | final path collides {data['final_path_collides']}"
             f" | walk collisions {data['walk_collisions']} | reached goal {data['reached_goal']}"
-            f" | updates without a path {sum(data['no_path_updates'])}")
+            f" | iterations without a path {sum(data['no_path_iterations'])}")
     return "\n".join(lines)
 
 

@@ -7,22 +7,30 @@ small probe node in one ``SingleThreadedExecutor`` of its own ``Context``, with 
 publishes the scenario's goal once on ``/goal_pose`` (latched) and listens to ``/planner/path``,
 ``/gaze/path_entropy`` and ``/gaze/target``.
 
-One :meth:`LockstepGraph.update` (one paper "iteration"):
+One :meth:`LockstepGraph.iteration` is one paper iteration, the occupancy node's (its
+``iteration_period_s`` is set to the run's ``iteration_period_s``, the bridge's ``camera_rate_hz`` to the
+run's ``camera_rate_hz``; their product, an integer, is the number of stereo pairs an iteration
+integrates):
 
-1. advances the simulation by ``update_period_s`` in substeps of ``substep_s`` (the neck moves at its
-   speed limit, the base walks along the current path, collision ground truth is kept); the camera
-   rate is set to one frame per update, so exactly **one** stereo pair is rendered, at the end;
-2. spins the executor until the chain has processed that pair, each stage on an explicit condition
-   (node counters and received messages with the pair's stamp, never a sleep): the stereo node
-   matched it, the occupancy node integrated it, the planner published the path planned on that grid
-   (possibly empty, with its reason), the gaze node evaluated the map update (``/gaze/path_entropy``
-   received) and, on decision updates, published ``/gaze/target`` and the bridge took it (with
-   ``walk``: the bridge also took the new path). Only then does the next update step the simulation.
+1. advances the simulation by one iteration, in substeps of at most ``substep_s`` (the neck moves at its
+   speed limit, the base walks along the current path, collision ground truth is kept); the bridge
+   renders a stereo pair every ``1 / camera_rate_hz``, and each pair is processed by the stereo node and
+   integrated by the occupancy node before the simulation goes on (explicit conditions, never a sleep).
+   The last pair of the iteration reaches the occupancy node's iteration boundary and closes the
+   iteration: the map (grid, entropy, voxels and its transform) is published, stamped with that pair's
+   stamp. The first iteration is a single step and a single pair: nothing moves before the first map
+   (no path, no target), and the occupancy node publishes its first cloud at once;
+2. spins the executor until the chain has processed that map, each stage on an explicit condition on
+   the messages (node counters only to know that a stage rejected its input): the planner's
+   ``/planner/path`` with ``header.stamp`` equal to the map's stamp (a new path, the previous one
+   restamped, or an empty one), the gaze node's evaluation of the iteration (``/gaze/path_entropy``
+   received) and, on decision iterations, ``/gaze/target`` and the bridge taking it (with ``walk``: the
+   bridge also took the new path). Only then does the next iteration step the simulation.
 
 Determinism: the simulator's image noise and the random-gaze baseline are seeded by ``seed``; the
 planner's wall-clock budget (``max_planning_time_s``) and its transform wait are raised to their
 maxima so that machine load cannot change a search (its ``max_expansions`` still bounds it). Two runs
-with the same settings give identical :class:`UpdateRecord` series.
+with the same settings give identical :class:`IterationRecord` series.
 
 A stage that does not complete within ``stage_timeout_s`` (wall time) raises :class:`LockstepError`
 naming the stage and the node counters, instead of hanging.
@@ -33,7 +41,7 @@ from __future__ import annotations
 import math
 import os
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -46,7 +54,7 @@ __all__ = [
     "LockstepError",
     "LockstepGraph",
     "LockstepSettings",
-    "UpdateRecord",
+    "IterationRecord",
     "path_poses_from_msg",
 ]
 
@@ -60,7 +68,7 @@ DETERMINISM_OVERRIDES: Mapping[str, Mapping[str, Any]] = {
 
 
 class LockstepError(RuntimeError):
-    """A stage of the chain did not complete for an update; the message names it and the counters."""
+    """A stage of the chain did not complete for an iteration; the message names it and the counters."""
 
 
 @dataclass(frozen=True)
@@ -72,8 +80,10 @@ class LockstepSettings:
         strategy: gaze strategy (``active``, ``target``, ``random``); None: the parameters file's.
         seed: seed of the simulator's image noise and of the random-gaze baseline.
         walk: the simulated robot walks along the planned path.
-        update_period_s: simulated time per update [s] (one stereo pair per update).
-        substep_s: simulation substep inside an update [s] (neck and base motion, collision checks).
+        iteration_period_s: simulated time per iteration [s] (the occupancy node's ``iteration_period_s``).
+        camera_rate_hz: the bridge's stereo rate [Hz]; ``iteration_period_s * camera_rate_hz`` pairs per
+            iteration (an integer).
+        substep_s: simulation substep [s] (neck and base motion, collision checks).
         config: the parameters file (None: ``config/gaze_nav.yaml``, installed or source tree).
         overrides: extra per-node parameter overrides ``{node: {name: value}}`` (applied last).
         domain_id: ROS domain of the run's context (None: ``ROS_DOMAIN_ID``, else 0).
@@ -84,7 +94,8 @@ class LockstepSettings:
     strategy: str | None = None
     seed: int = 0
     walk: bool = False
-    update_period_s: float = 0.5
+    iteration_period_s: float = 1.0
+    camera_rate_hz: float = 5.0
     substep_s: float = 0.05
     config: Path | None = None
     overrides: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
@@ -92,14 +103,23 @@ class LockstepSettings:
     stage_timeout_s: float = 60.0
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.update_period_s) and self.update_period_s > 0.0):
-            raise ValueError(f"update_period_s must be positive, got {self.update_period_s}")
-        if not (math.isfinite(self.substep_s) and 0.0 < self.substep_s <= self.update_period_s):
-            raise ValueError(f"substep_s must be in (0, update_period_s], got {self.substep_s}")
-        if not 1.0 / self.update_period_s >= 0.1:
-            raise ValueError("update_period_s must be at most 10 s (the bridge's camera rate is >= 0.1 Hz)")
+        if not (math.isfinite(self.iteration_period_s) and self.iteration_period_s > 0.0):
+            raise ValueError(f"iteration_period_s must be positive, got {self.iteration_period_s}")
+        if not (math.isfinite(self.camera_rate_hz) and 0.1 <= self.camera_rate_hz <= 120.0):
+            raise ValueError(f"camera_rate_hz must be in [0.1, 120] (the bridge's range), got {self.camera_rate_hz}")
+        pairs = self.iteration_period_s * self.camera_rate_hz
+        if round(pairs) < 1 or abs(pairs - round(pairs)) > 1e-6:
+            raise ValueError(f"iteration_period_s x camera_rate_hz must be a whole number of stereo pairs >= 1, "
+                             f"got {self.iteration_period_s:g} s x {self.camera_rate_hz:g} Hz = {pairs:g}")
+        if not (math.isfinite(self.substep_s) and 0.0 < self.substep_s <= 1.0 / self.camera_rate_hz):
+            raise ValueError(f"substep_s must be in (0, 1 / camera_rate_hz], got {self.substep_s}")
         if self.seed < 0:
             raise ValueError(f"seed must be >= 0, got {self.seed}")
+
+    @property
+    def pairs_per_iteration(self) -> int:
+        """Stereo pairs rendered and integrated per iteration (after the first, which has one)."""
+        return round(self.iteration_period_s * self.camera_rate_hz)
 
     def node_overrides(self, scenario: Path) -> dict[str, dict[str, Any]]:
         """Per-node parameter overrides of this run (on top of the parameters file)."""
@@ -110,8 +130,9 @@ class LockstepSettings:
             scenario=str(scenario),
             walk=bool(self.walk),
             noise_seed=int(self.seed),
-            camera_rate_hz=1.0 / self.update_period_s,
+            camera_rate_hz=float(self.camera_rate_hz),
         )
+        out["occupancy_node"]["iteration_period_s"] = float(self.iteration_period_s)
         out["gaze_node"]["random_seed"] = int(self.seed)
         if self.strategy is not None:
             out["gaze_node"]["strategy"] = self.strategy
@@ -122,18 +143,20 @@ class LockstepSettings:
 
 
 @dataclass(frozen=True, eq=False)
-class UpdateRecord:
-    """What one update produced (all poses in odom).
+class IterationRecord:
+    """What one iteration produced (all poses in odom).
 
     Attributes:
-        index: 1-based update number (= the gaze node's map update number when nothing was dropped).
-        stamp_ns: the stereo pair's (= map update's) stamp [ns].
-        path_entropy_bits: ``/gaze/path_entropy`` of this map update [bit per cell], NaN if none.
-        path_poses: (N, 3) x [m], y [m], yaw [rad] of the path planned on this map update (N = 0 for
+        index: 1-based iteration number (= the occupancy and gaze nodes' iteration numbers).
+        stamp_ns: the map's stamp [ns] = the stamp of the iteration's last stereo pair.
+        pairs: stereo pairs integrated into the map during this iteration.
+        path_entropy_bits: ``/gaze/path_entropy`` of this iteration [bit per cell], NaN if none.
+        path_poses: (N, 3) x [m], y [m], yaw [rad] of the path planned on this iteration's map (N = 0 for
             an empty path); None when the planner published nothing for it.
-        plan_status: the planner's status (``reached``, ``no_path``, ...) or a reason nothing came.
+        plan_status: the planner's status (``reached``, ``no_path``, ... from its diagnostics) or a reason
+            nothing came.
         plan_reason: the planner's reason text.
-        gaze_target: the ``/gaze/target`` decided on this update (x, y, z) [m], or None.
+        gaze_target: the ``/gaze/target`` decided on this iteration (x, y, z) [m], or None.
         gaze_source: what the target came from (``candidate``, ``goal``, ``random``, ...), or None.
         base_pose: ground-truth base (x, y, yaw) at the stamp.
         neck_angles: ground-truth neck (yaw, pitch) [rad] at the stamp.
@@ -143,6 +166,7 @@ class UpdateRecord:
 
     index: int
     stamp_ns: int
+    pairs: int
     path_entropy_bits: float
     path_poses: np.ndarray | None
     plan_status: str
@@ -154,14 +178,14 @@ class UpdateRecord:
     collided: bool
     reached_goal: bool
 
-    def same_numbers(self, other: UpdateRecord) -> bool:
+    def same_numbers(self, other: IterationRecord) -> bool:
         """True when both records hold identical values (NaN equal to NaN)."""
         def same(a: Any, b: Any) -> bool:
             if a is None or b is None:
                 return a is b
             return bool(np.array_equal(np.asarray(a, dtype=float), np.asarray(b, dtype=float), equal_nan=True))
 
-        return (self.index == other.index and self.stamp_ns == other.stamp_ns
+        return (self.index == other.index and self.stamp_ns == other.stamp_ns and self.pairs == other.pairs
                 and same(self.path_entropy_bits, other.path_entropy_bits)
                 and same(self.path_poses, other.path_poses) and self.plan_status == other.plan_status
                 and same(self.gaze_target, other.gaze_target) and self.gaze_source == other.gaze_source
@@ -219,7 +243,7 @@ class _Probe:
 
 
 class LockstepGraph:
-    """The five nodes and a probe in one executor, stepped update by update (see the module docstring).
+    """The five nodes and a probe in one executor, stepped iteration by iteration (see the module docstring).
 
     Use as a context manager (or call :meth:`close`)::
 
@@ -251,7 +275,7 @@ class LockstepGraph:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.nodes: dict[str, Any] = {}
         self._closed = False
-        self.records: list[UpdateRecord] = []
+        self.records: list[IterationRecord] = []
         try:
             overrides = settings.node_overrides(scenario_path)
             for name in NODE_ORDER:
@@ -294,7 +318,7 @@ class LockstepGraph:
         while not predicate():
             self._check_alone()
             if time.monotonic() > deadline:
-                raise LockstepError(f"update {len(self.records) + 1}: {stage} did not happen within "
+                raise LockstepError(f"iteration {len(self.records) + 1}: {stage} did not happen within "
                                     f"{self.settings.stage_timeout_s:g} s; {self._describe()}")
             self.executor.spin_once(timeout_sec=0.05)
 
@@ -303,17 +327,18 @@ class LockstepGraph:
         second graph in the same ROS domain is mixing its messages into this run."""
         frames = self._count("kobian_bridge", "frames")
         clouds = self._count("occupancy_node", "clouds_integrated") + self._count("occupancy_node", "clouds_dropped")
-        if self.nodes["gaze_node"].map_updates > clouds or clouds > frames:
+        maps, gazed = self._count("occupancy_node", "iterations"), self.nodes["gaze_node"].iterations
+        if gazed > maps or maps > clouds or clouds > frames:
             raise LockstepError(f"another gaze_nav graph runs in ROS domain {self.domain_id} ({frames} frames "
-                                f"rendered, {clouds} clouds, {self.nodes['gaze_node'].map_updates} gaze map "
-                                "updates): its messages mix into this run; use another domain")
+                                f"rendered, {clouds} clouds, {maps} maps, {gazed} gaze iterations): its "
+                                "messages mix into this run; use another domain")
 
     def _describe(self) -> str:
         keys = {
             "stereo_node": ("pairs_processed", "pairs_dropped", "rejected"),
-            "occupancy_node": ("clouds_integrated", "clouds_dropped", "rejected"),
+            "occupancy_node": ("clouds_integrated", "clouds_dropped", "clouds_pending", "iterations", "rejected"),
             "planner_node": ("grids", "plans", "plans_failed", "rejected", "last_reason"),
-            "gaze_node": ("map_updates", "evaluations", "path_entropy_published", "decisions", "rejected"),
+            "gaze_node": ("iterations", "evaluations", "path_entropy_published", "decisions", "rejected"),
             "kobian_bridge": ("frames", "gaze_targets", "paths", "rejected"),
         }
         parts = []
@@ -363,18 +388,13 @@ class LockstepGraph:
                          and self._count("gaze_node", "goals") >= 1, "goal received by planner and gaze")
 
     # ------------------------------------------------------------------------------ stepping
-    def _substeps(self, period_ns: int, sub_ns: int) -> list[int]:
-        """The substeps [ns] of one update: ``sub_ns`` each, except the last, which is long enough to
-        cross the bridge's early-frame tolerance (a tenth of the frame period) in one go, so that the
-        one frame of the update is rendered at its very end and not a substep before.
-
-        The first update is a single step: nothing moves before the first map (no path, no target).
-        """
-        if not self.records:
-            return [period_ns]
-        tolerance_ns = period_ns // 10
-        last = min(period_ns, (tolerance_ns // sub_ns + 1) * sub_ns)
-        steps, rest = [], period_ns - last
+    def _frame_substeps(self, frame_ns: int, sub_ns: int) -> list[int]:
+        """The substeps [ns] of one camera frame period: ``sub_ns`` each, except the last, which is long
+        enough to cross the bridge's early-frame tolerance (a tenth of the frame period) in one go, so
+        that the frame is rendered at the very end of the period and not a substep before."""
+        tolerance_ns = frame_ns // 10
+        last = min(frame_ns, (tolerance_ns // sub_ns + 1) * sub_ns)
+        steps, rest = [], frame_ns - last
         while rest > 0:
             steps.append(min(sub_ns, rest))
             rest -= steps[-1]
@@ -398,33 +418,68 @@ class LockstepGraph:
                     return False
         return True
 
-    def _advance(self) -> int:
-        """Advance the simulation by one update period; returns the stamp of the one pair rendered."""
-        bridge = self.bridge
-        frames = self._count("kobian_bridge", "frames")
-        period_ns = round(self.settings.update_period_s * 1e9)
-        sub_ns = round(self.settings.substep_s * 1e9)
-        start_ns = self.simulator.time_ns
-        for dt_ns in self._substeps(period_ns, sub_ns):
-            sets = self._count("kobian_bridge", "transform_sets")
-            stamp = bridge.step(dt_ns * 1e-9)
-            if self._count("kobian_bridge", "transform_sets") > sets:
-                self._spin_until(lambda s=stamp: self._transforms_delivered(s),
-                                 "the robot's transforms reaching occupancy, planner and gaze")
-        rendered = self._count("kobian_bridge", "frames") - frames
-        if rendered != 1 or stamp != start_ns + period_ns:
-            raise LockstepError(f"update {len(self.records) + 1}: the bridge rendered {rendered} stereo pairs "
-                                f"(expected 1, at the end of the update, stamp {start_ns + period_ns})")
-        return int(stamp)
+    def _pair_done(self, before: Mapping[str, int]) -> bool:
+        """The stereo node matched (or dropped) the pair, and the occupancy node integrated (or dropped)
+        its cloud."""
+        stereo = self._count("stereo_node", "pairs_processed") + self._count("stereo_node", "pairs_dropped")
+        if stereo <= before["stereo"]:
+            return False
+        if self._count("stereo_node", "pairs_processed") <= before["pairs"]:
+            return True  # rejected by the stereo node: no cloud
+        return (self._count("occupancy_node", "clouds_integrated") + self._count("occupancy_node", "clouds_dropped")
+                > before["clouds"])
 
-    def update(self) -> UpdateRecord:
-        """One update: advance the simulation, then wait for the whole chain (module docstring)."""
+    def _pair_counts(self) -> dict[str, int]:
+        return {"stereo": self._count("stereo_node", "pairs_processed") + self._count("stereo_node", "pairs_dropped"),
+                "pairs": self._count("stereo_node", "pairs_processed"),
+                "clouds": self._count("occupancy_node", "clouds_integrated")
+                + self._count("occupancy_node", "clouds_dropped")}
+
+    def _advance(self) -> tuple[int, int, bool]:
+        """Advance the simulation by one iteration, each rendered pair processed by stereo and occupancy
+        before the next substep; returns the last pair's stamp, the clouds integrated, and whether that
+        last pair closed the iteration (the occupancy node published a map stamped with it)."""
+        index = len(self.records) + 1
+        bridge = self.bridge
+        frame_ns = self.bridge.config.frame_period_ns
+        if self.records:
+            pairs = self.settings.pairs_per_iteration
+            frame_steps = self._frame_substeps(frame_ns, round(self.settings.substep_s * 1e9))
+        else:  # one step of an iteration period, one pair at its end
+            pairs, frame_steps = 1, [frame_ns * self.settings.pairs_per_iteration]
+        start_ns = self.simulator.time_ns
+        integrated0 = self._count("occupancy_node", "clouds_integrated")
+        maps0 = self._count("occupancy_node", "iterations")
+        stamp, rendered, closed_by = start_ns, 0, None
+        for _ in range(pairs):
+            for dt_ns in frame_steps:
+                sets, frames = self._count("kobian_bridge", "transform_sets"), self._count("kobian_bridge", "frames")
+                before = self._pair_counts()
+                stamp = bridge.step(dt_ns * 1e-9)
+                if self._count("kobian_bridge", "transform_sets") > sets:
+                    self._spin_until(lambda s=stamp: self._transforms_delivered(s),
+                                     "the robot's transforms reaching occupancy, planner and gaze")
+                if self._count("kobian_bridge", "frames") > frames:
+                    rendered += 1
+                    self._spin_until(lambda b=before: self._pair_done(b),
+                                     f"stereo and occupancy processing pair {rendered} (stamp {stamp})")
+                    if self._count("occupancy_node", "iterations") > maps0 and closed_by is None:
+                        closed_by = rendered
+        expected = start_ns + pairs * sum(frame_steps)
+        if rendered != pairs or stamp != expected:
+            raise LockstepError(f"iteration {index}: the bridge rendered {rendered} stereo pairs ending at {stamp} "
+                                f"(expected {pairs}, the last at {expected})")
+        maps = self._count("occupancy_node", "iterations") - maps0
+        if maps > 1 or (maps == 1 and closed_by != pairs):
+            raise LockstepError(f"iteration {index}: the occupancy node closed {maps} iterations, the first at "
+                                f"pair {closed_by} of {pairs}: its iteration_period_s does not match the run's "
+                                f"{self.settings.iteration_period_s:g} s")
+        return int(stamp), self._count("occupancy_node", "clouds_integrated") - integrated0, maps == 1
+
+    def iteration(self) -> IterationRecord:
+        """One iteration: advance the simulation, then wait for the whole chain (module docstring)."""
         index = len(self.records) + 1
         before = {
-            "stereo": self._count("stereo_node", "pairs_processed") + self._count("stereo_node", "pairs_dropped"),
-            "pairs": self._count("stereo_node", "pairs_processed"),
-            "clouds": self._count("occupancy_node", "clouds_integrated"),
-            "dropped": self._count("occupancy_node", "clouds_dropped"),
             "planner_rejected": self._count("planner_node", "rejected"),
             "evaluations": self._count("gaze_node", "evaluations"),
             "gaze_rejected_transform": self._count("gaze_node", "rejected.transform"),
@@ -434,36 +489,23 @@ class LockstepGraph:
             "entropies": len(self.probe.entropies),
             "targets": len(self.probe.targets),
         }
-        stamp_ns = self._advance()
-
-        def stereo_done() -> bool:
-            return (self._count("stereo_node", "pairs_processed")
-                    + self._count("stereo_node", "pairs_dropped")) > before["stereo"]
-
-        self._spin_until(stereo_done, "stereo_node matching the pair")
-        if self._count("stereo_node", "pairs_processed") > before["pairs"]:  # else: the pair was rejected
-            self._spin_until(lambda: self._count("occupancy_node", "clouds_integrated") > before["clouds"]
-                             or self._count("occupancy_node", "clouds_dropped") > before["dropped"],
-                             "occupancy_node integrating the cloud")
-        integrated = self._count("occupancy_node", "clouds_integrated") > before["clouds"]
-        path_poses, status, reason = None, "no_map", "the cloud was not integrated"
+        stamp_ns, pairs, mapped = self._advance()
+        path_poses, status, reason = None, "no_map", "the iteration's last cloud was not integrated"
         entropy, target, source = math.nan, None, None
-        if integrated:
+        if mapped:
             def planned() -> bool:
                 return self._path_for(stamp_ns, before["paths"]) is not None or (
                     self._count("planner_node", "rejected") > before["planner_rejected"])
 
             self._spin_until(planned, "planner_node publishing the path planned on the map")
             path_msg = self._path_for(stamp_ns, before["paths"])
-            planner = self.nodes["planner_node"]
             if path_msg is not None:
                 path_poses = path_poses_from_msg(path_msg)
-                result = planner.last_result
-                status = result.status.value if result is not None else "unknown"
-                reason = result.reason if result is not None else ""
+                snap = self.counters("planner_node")  # diagnostics only: the status of the last plan
+                status, reason = str(snap.get("last_status", "unknown")), str(snap.get("last_reason", ""))
                 self._spin_until(lambda: self._count("gaze_node", "evaluations") > before["evaluations"]
                                  or self._count("gaze_node", "rejected.transform")
-                                 > before["gaze_rejected_transform"], "gaze_node evaluating the map update")
+                                 > before["gaze_rejected_transform"], "gaze_node evaluating the iteration")
                 published = self._count("gaze_node", "path_entropy_published") - before["entropy_published"]
                 self._spin_until(lambda: len(self.probe.entropies) >= before["entropies"] + published,
                                  "/gaze/path_entropy arriving")
@@ -484,8 +526,8 @@ class LockstepGraph:
                 snap = self.counters("planner_node")
                 status, reason = "rejected", str(snap.get("last_reason", "the planner rejected the map"))
         sim = self.simulator
-        record = UpdateRecord(
-            index=index, stamp_ns=stamp_ns, path_entropy_bits=entropy, path_poses=path_poses,
+        record = IterationRecord(
+            index=index, stamp_ns=stamp_ns, pairs=pairs, path_entropy_bits=entropy, path_poses=path_poses,
             plan_status=status, plan_reason=reason, gaze_target=target, gaze_source=source,
             base_pose=sim.base_pose, neck_angles=sim.neck_angles, collided=bool(sim.collided),
             reached_goal=bool(sim.reached_goal()),
@@ -518,10 +560,11 @@ class LockstepGraph:
         taken = self._count("kobian_bridge", "paths") + self._count_prefix("kobian_bridge", "rejected.path_")
         return taken >= len(self.probe.paths)
 
-    def run(self, updates: int, progress: Callable[[UpdateRecord], None] | None = None) -> list[UpdateRecord]:
-        """Run ``updates`` more updates; returns all records so far. ``progress(record)`` after each."""
-        for _ in range(updates):
-            record = self.update()
+    def run(self, iterations: int,
+            progress: Callable[[IterationRecord], None] | None = None) -> list[IterationRecord]:
+        """Run ``iterations`` more iterations; returns all records so far. ``progress(record)`` after each."""
+        for _ in range(iterations):
+            record = self.iteration()
             if progress is not None:
                 progress(record)
         return list(self.records)
@@ -554,14 +597,10 @@ class LockstepGraph:
         self.close()
 
 
-def run_lockstep(settings: LockstepSettings, updates: int,
-                 progress: Callable[[UpdateRecord], None] | None = None) -> tuple[list[UpdateRecord], Any]:
-    """Build a graph, run ``updates`` updates, close it; returns the records and the scenario."""
+def run_lockstep(settings: LockstepSettings, iterations: int,
+                 progress: Callable[[IterationRecord], None] | None = None
+                 ) -> tuple[list[IterationRecord], Any]:
+    """Build a graph, run ``iterations`` iterations, close it; returns the records and the scenario."""
     with LockstepGraph(settings) as graph:
-        records = graph.run(updates, progress)
+        records = graph.run(iterations, progress)
         return records, graph.scenario
-
-
-def entropy_series(records: Sequence[UpdateRecord]) -> list[float]:
-    """The path-entropy series of a run [bit per cell] (NaN where an update had none)."""
-    return [r.path_entropy_bits for r in records]
