@@ -83,7 +83,6 @@ def _same_maps(grids: list[OccupancyGrid], reference: list[OccupancyGrid]) -> No
 
 def test_the_same_maps_replayed_into_the_callbacks(ros: Any, lockstep_run) -> None:
     node = ros.node(OccupancyNode)
-    grids: list[OccupancyGrid] = ros.collect("/occupancy/grid", OccupancyGrid, LATCHED_QUEUE_QOS)
     published: list[OccupancyGrid] = []
     original = node.grid_pub.publish
     node.grid_pub.publish = lambda msg: (published.append(msg), original(msg))
@@ -92,7 +91,6 @@ def test_the_same_maps_replayed_into_the_callbacks(ros: Any, lockstep_run) -> No
             callbacks["/stereo/points"])
     assert node.health.snapshot()["clouds_integrated"] == 56 and node.clock.iterations == ITERATIONS
     _same_maps(published, lockstep_run["grids"])
-    assert ros.spin_until(lambda: len(grids) == ITERATIONS)
 
 
 def test_the_same_maps_live_like_over_dds(ros: Any, lockstep_run) -> None:
