@@ -388,8 +388,8 @@ def test_clock_jump_backwards_resets_histories_and_the_graph_keeps_working(ros):
     # the newest, so two updates published between two of its callbacks count as one)
     def evaluated_all() -> bool:
         snapshot = gaze.health.snapshot()
-        return snapshot["map_updates"] > before["gaze"]["map_updates"] + 1 and (
-            snapshot["evaluations"] == snapshot["map_updates"])
+        return snapshot["iterations"] > before["gaze"]["iterations"] + 1 and (
+            snapshot["evaluations"] == snapshot["iterations"])
 
     assert ros.spin_until(evaluated_all, 10.0), gaze.health.snapshot()
     assert gaze.health.snapshot().get("rejected.transform", 0) == before["gaze"].get("rejected.transform", 0)

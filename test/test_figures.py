@@ -1,9 +1,9 @@
 """gaze-nav-figures and the bag reader on a small hand-built MCAP bag.
 
-The bag holds 8 map updates of a 21 x 21 x 5 grid (0.15 m x 0.15 m x 0.30 m cells, layers centred at
+The bag holds 8 iterations of a 21 x 21 x 5 grid (0.15 m x 0.15 m x 0.30 m cells, layers centred at
 z = 0.2, 0.5, 0.8, 1.1, 1.4 m) whose grid frame moves and turns in odom, a straight path planned on
-each update (10 poses, 1 cell/s along the grid's x axis from its origin), the goal, the camera
-transforms, gaze targets and candidates, path entropies and two camera images per update. The path
+each iteration (10 poses, 1 cell/s along the grid's x axis from its origin), the goal, the camera
+transforms, gaze targets and candidates, path entropies and two camera images per iteration. The path
 columns (iy = 10, ix = 10..19) carry hand-chosen column entropies H, so the figures' numbers can be
 checked against the paper's equations by hand:
 
@@ -14,7 +14,7 @@ checked against the paper's equations by hand:
 * Fig. 5 on column 14, h(z) = (0.9, 0.8, 0.1, 0.4, 1.0): argmax at z = 1.4 m; plain centre of mass
   (0.18 + 0.4 + 0.08 + 0.44 + 1.4) / 3.2 = 0.78125 m; regions of h >= 0.5 max h are layers {0, 1}
   (total 1.7) and {4} (1.0), so the gaze height is (0.9 * 0.2 + 0.8 * 0.5) / 1.7 = 0.341176 m.
-* Fig. 9: mean over the 10 path columns of H / 5 = 27.1 / 50 = 0.542 bit, times the update's scale.
+* Fig. 9: mean over the 10 path columns of H / 5 = 27.1 / 50 = 0.542 bit, times the iteration's scale.
 """
 
 from __future__ import annotations
@@ -56,7 +56,7 @@ CAMERA_IN_BASE = make_transform(np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.
 GOAL_IN_GRID_3 = (1.5, 0.3)
 
 
-def update_stamp_ns(k: int) -> int:
+def iteration_stamp_ns(k: int) -> int:
     return (10 + k) * 1_000_000_000
 
 
@@ -66,12 +66,12 @@ def odom_from_grid(k: int) -> np.ndarray:
 
 
 def scale(k: int) -> float:
-    """Entropies shrink after the third update (the map gets known)."""
+    """Entropies shrink after the third iteration (the map gets known)."""
     return 1.0 if k <= 3 else 1.0 / (1.0 + 0.25 * (k - 3))
 
 
 def entropy_bits(k: int) -> np.ndarray:
-    """h[iy, ix, iz] of update k: 0.5 bit everywhere, the designed path columns, all times scale(k)."""
+    """h[iy, ix, iz] of iteration k: 0.5 bit everywhere, the designed path columns, all times scale(k)."""
     h = np.full((NY, NX, NZ), 0.5)
     for i, column_h in enumerate(PATH_COLUMNS_H):
         h[10, 10 + i, :] = column_h / NZ
@@ -93,9 +93,9 @@ def header(stamp_ns: int, frame: str) -> Header:
     return Header(stamp=ns_to_stamp(stamp_ns), frame_id=frame)
 
 
-def write_bag(path: Path, with_gaze: bool = True, broken_voxels_update: int | None = None) -> None:
+def write_bag(path: Path, with_gaze: bool = True, broken_voxels_iteration: int | None = None) -> None:
     """The synthetic run (see the module docstring), written topic by topic (not in time order);
-    the voxels of ``broken_voxels_update`` are cut short (a malformed cloud)."""
+    the voxels of ``broken_voxels_iteration`` are cut short (a malformed cloud)."""
     typestore = get_typestore(Stores.ROS2_JAZZY)
     records: dict[tuple[str, str], list[tuple[int, object]]] = {}
 
@@ -111,9 +111,9 @@ def write_bag(path: Path, with_gaze: bool = True, broken_voxels_update: int | No
     goal = PoseStamped(header=header(0, "odom"))
     goal.pose.position = Point(x=float(goal_odom[0]), y=float(goal_odom[1]), z=0.0)
     goal.pose.orientation.w = 1.0
-    add("/goal_pose", "geometry_msgs/msg/PoseStamped", update_stamp_ns(1) - 500_000_000, goal)
+    add("/goal_pose", "geometry_msgs/msg/PoseStamped", iteration_stamp_ns(1) - 500_000_000, goal)
     for k in range(1, UPDATES + 1):
-        stamp = update_stamp_ns(k)
+        stamp = iteration_stamp_ns(k)
         T = odom_from_grid(k)
         h = entropy_bits(k)
         p = probability_of(h)
@@ -127,7 +127,7 @@ def write_bag(path: Path, with_gaze: bool = True, broken_voxels_update: int | No
         columns = {name: a.ravel().astype(np.float32)
                    for name, a in (("x", x), ("y", y), ("z", z), ("probability", p), ("entropy", h))}
         cloud = make_cloud(header(stamp, "gaze_grid"), columns)
-        if k == broken_voxels_update:
+        if k == broken_voxels_iteration:
             cloud.data = cloud.data[:-20]
         add("/occupancy/voxels", "sensor_msgs/msg/PointCloud2", stamp + 100_000_000, cloud)
         add("/occupancy_node/transforms", "geometry_msgs/msg/TransformStamped", stamp + 100_000_000,
@@ -209,15 +209,15 @@ def test_reader_returns_typed_messages_in_time_order(bag: Path) -> None:
         grids = reader.read(["/occupancy/grid", "/no/such/topic"])
         assert grids["/no/such/topic"] == []
         assert [stamp_to_ns(m.msg.header.stamp) for m in grids["/occupancy/grid"]] == [
-            update_stamp_ns(k) for k in range(1, UPDATES + 1)]
+            iteration_stamp_ns(k) for k in range(1, UPDATES + 1)]
         assert grids["/occupancy/grid"][0].msg.info.width == NX
         raw = reader.raw_messages({"/stereo/left/image_rect"})
         assert [header_stamp_ns(data) for *_, data in raw] == [
             stamp_to_ns(reader.deserialize(type_name, data).header.stamp) for _, type_name, _, data in raw]
-        wanted = [update_stamp_ns(2) + 10_000_000, update_stamp_ns(5) + 30_000_000, 0]
+        wanted = [iteration_stamp_ns(2) + 10_000_000, iteration_stamp_ns(5) + 30_000_000, 0]
         nearest = reader.nearest_by_header_stamp("/stereo/left/image_rect", wanted, max_offset_ns=100_000_000)
-        assert stamp_to_ns(nearest[0].msg.header.stamp) == update_stamp_ns(2)
-        assert stamp_to_ns(nearest[1].msg.header.stamp) == update_stamp_ns(5) + 33_000_000
+        assert stamp_to_ns(nearest[0].msg.header.stamp) == iteration_stamp_ns(2)
+        assert stamp_to_ns(nearest[1].msg.header.stamp) == iteration_stamp_ns(5) + 33_000_000
         assert nearest[2] is None
 
 
@@ -247,9 +247,9 @@ def test_every_figure_is_a_real_png(rendered: tuple[Path, int]) -> None:
 def test_fig3_4_5_numbers_match_the_hand_computation(rendered: tuple[Path, int]) -> None:
     out, _ = rendered
     result = json.loads((out / "figures.json").read_text())
-    assert result["map_updates"] == UPDATES
-    assert result["decision_updates"] == [3, 7]
-    assert result["update"] == 3  # the first gaze decision
+    assert result["iterations"] == UPDATES
+    assert result["decision_iterations"] == [3, 7]
+    assert result["iteration"] == 3  # the first gaze decision
     maxima = result["fig4"]["maxima"]
     assert [m["window"] for m in maxima] == [0, 1]
     assert [m["column"] for m in maxima] == [[14, 10], [18, 10]]
@@ -274,9 +274,9 @@ def test_fig3_4_5_numbers_match_the_hand_computation(rendered: tuple[Path, int])
 def test_fig7_and_fig9_numbers(rendered: tuple[Path, int]) -> None:
     out, _ = rendered
     result = json.loads((out / "figures.json").read_text())
-    shown = result["fig7"]["updates"]
+    shown = result["fig7"]["iterations"]
     assert len(shown) == 5 and shown[0] == 1 and shown[-1] == UPDATES and shown == sorted(set(shown))
-    assert result["fig7"]["image_stamps_ns"] == [update_stamp_ns(k) for k in shown]
+    assert result["fig7"]["image_stamps_ns"] == [iteration_stamp_ns(k) for k in shown]
     expected = [27.1 / 50 * scale(k) for k in range(1, UPDATES + 1)]
     assert [u for u, _ in result["fig9"]["recorded"]] == list(range(1, UPDATES + 1))  # by log time
     assert [v for _, v in result["fig9"]["recorded"]] == pytest.approx(expected, abs=1e-6)
@@ -284,17 +284,17 @@ def test_fig7_and_fig9_numbers(rendered: tuple[Path, int]) -> None:
     assert [v for _, v in result["fig9"]["recomputed"]] == pytest.approx(expected, abs=1e-6)
 
 
-def test_chosen_update_and_gaze_flags(bag: Path, tmp_path: Path) -> None:
-    """--update 7: entropies halved, nothing above TH = 2 bit → no chosen maximum, Fig. 5 shows the
+def test_chosen_iteration_and_gaze_flags(bag: Path, tmp_path: Path) -> None:
+    """--iteration 7: entropies halved, nothing above TH = 2 bit → no chosen maximum, Fig. 5 shows the
     largest one (the height rule is scale free); a lower TH from the command line chooses it again."""
-    result = figures.render_figures(bag, tmp_path / "u7", update=7, frames=2)
+    result = figures.render_figures(bag, tmp_path / "u7", iteration=7, frames=2)
     assert result["fig3"]["maxima_source"] == "recomputed"
     assert [m["column_bits"] for m in result["fig4"]["maxima"]] == pytest.approx([1.6, 1.3], abs=1e-5)
     assert result["fig4"]["chosen"] is None
     assert result["fig5"]["column"] == [14, 10]
     assert result["fig5"]["gaze_height_m"] == pytest.approx(0.58 / 1.7, abs=1e-6)
-    assert result["fig7"]["updates"] == [1, UPDATES]
-    assert figures.main([str(bag), "--out", str(tmp_path / "th"), "--update", "7",
+    assert result["fig7"]["iterations"] == [1, UPDATES]
+    assert figures.main([str(bag), "--out", str(tmp_path / "th"), "--iteration", "7",
                          "--uncertainty-threshold", "1.5", "--window-s", "6", "--frames", "1"]) == 0
     flagged = json.loads((tmp_path / "th" / "figures.json").read_text())
     assert flagged["parameters"]["uncertainty_threshold"] == 1.5
@@ -304,21 +304,21 @@ def test_chosen_update_and_gaze_flags(bag: Path, tmp_path: Path) -> None:
 
 
 def test_without_gaze_topics_the_first_gaze_update_is_shown(tmp_path: Path) -> None:
-    """No /gaze/target: Fig. 3-5 show first_gaze_update; a malformed voxels message (update 5) is
+    """No /gaze/target: Fig. 3-5 show first_gaze_update; a malformed voxels message (iteration 5) is
     left out of Fig. 9's recomputation with a note instead of failing the run."""
     bag = tmp_path / "no_gaze"
-    write_bag(bag, with_gaze=False, broken_voxels_update=5)
+    write_bag(bag, with_gaze=False, broken_voxels_iteration=5)
     result = figures.render_figures(bag, tmp_path / "out", frames=1,
                                     parameters=figures.gaze_parameters(overrides={"first_gaze_update": 2}))
-    assert result["decision_updates"] == []
-    assert result["update"] == 2
+    assert result["decision_iterations"] == []
+    assert result["iteration"] == 2
     assert [m["column"] for m in result["fig4"]["maxima"]] == [[14, 10], [18, 10]]
     assert [u for u, _ in result["fig9"]["recomputed"]] == [1, 2, 3, 4, 6, 7, 8]
-    assert len(result["problems"]) == 1 and "update 5: /occupancy/voxels" in result["problems"][0]
+    assert len(result["problems"]) == 1 and "iteration 5: /occupancy/voxels" in result["problems"][0]
 
 
 def test_bad_usage_is_reported(bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    assert figures.main([str(bag), "--out", str(tmp_path), "--update", "99"]) == 1
+    assert figures.main([str(bag), "--out", str(tmp_path), "--iteration", "99"]) == 1
     assert "out of range" in capsys.readouterr().err
     assert figures.main([str(tmp_path / "missing"), "--out", str(tmp_path)]) == 1
     with pytest.raises(SystemExit) as exit_info:

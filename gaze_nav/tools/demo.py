@@ -12,7 +12,7 @@ paper's target, gazing where its map is uncertain; then the paper's figures from
 3. writes the figures (:func:`gaze_nav.tools.figures.render_figures`) to ``OUT/figures``;
 4. prints a short summary: goal reached or not, any collision (the simulator's ground truth, and the
    walked ``/odom`` trajectory's footprint against the scenario's obstacles), the mean path entropy of
-   the first map updates, where the files are; also written as ``OUT/demo_summary.json``.
+   the first iterations, where the files are; also written as ``OUT/demo_summary.json``.
 
 Exit status 0 when the bringup stopped cleanly and the figures were written.
 """
@@ -34,7 +34,7 @@ from typing import Any
 __all__ = ["DemoMonitor", "build_parser", "main"]
 
 #: How many of the first path-entropy values the summary averages.
-FIRST_UPDATES = 8
+FIRST_ITERATIONS = 8
 #: Goal tolerance of "reached" [m] (the simulator's and the planner's).
 GOAL_TOLERANCE_M = 0.3
 
@@ -211,7 +211,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     scene = Scene.from_scenario(scenario)
     walked_into = trajectory_collides(scene, monitor.trajectory) if monitor.trajectory else False
-    first = monitor.entropies[:FIRST_UPDATES]
+    first = monitor.entropies[:FIRST_ITERATIONS]
     summary = {
         "scenario": scenario.name,
         "strategy": args.strategy,
@@ -220,7 +220,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "final_distance_to_goal_m": round(monitor.distance_to_goal(), 3),
         "collision_ground_truth": monitor.ground_truth.get("collided"),
         "collision_odom_footprint": walked_into,
-        "path_entropy_first_updates_mean": round(sum(first) / len(first), 4) if first else None,
+        "path_entropy_first_iterations_mean": round(sum(first) / len(first), 4) if first else None,
         "path_entropy_values": len(monitor.entropies),
         "path_entropy_last": round(monitor.entropies[-1], 4) if monitor.entropies else None,
         "bringup_exit_status": bringup_status,
@@ -247,8 +247,8 @@ def _print_summary(summary: dict[str, Any]) -> None:
         f"({summary['final_distance_to_goal_m']} m from the goal; {summary['stop_reason']})",
         f"collision:          simulator ground truth {collided if collided is not None else 'unknown'}, "
         f"walked footprint vs obstacles {'yes' if summary['collision_odom_footprint'] else 'no'}",
-        f"path entropy:       mean {summary['path_entropy_first_updates_mean']} bit over the first "
-        f"{min(FIRST_UPDATES, summary['path_entropy_values'])} map updates, last "
+        f"path entropy:       mean {summary['path_entropy_first_iterations_mean']} bit over the first "
+        f"{min(FIRST_ITERATIONS, summary['path_entropy_values'])} iterations, last "
         f"{summary['path_entropy_last']} ({summary['path_entropy_values']} values)",
         f"processes:          {'all exited cleanly' if summary['all_processes_clean'] else 'NOT all clean'}",
         f"bag:                {summary['bag']}",

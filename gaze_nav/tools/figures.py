@@ -2,14 +2,14 @@
 
 Usage::
 
-    gaze-nav-figures BAG --out DIR [--update N] [--frames 5] [--config config/gaze_nav.yaml]
+    gaze-nav-figures BAG --out DIR [--iteration N] [--frames 5] [--config config/gaze_nav.yaml]
 
 From a rosbag2 bag of the graph (see ``gaze_nav.tools.recording``) it writes, as PNG:
 
 - ``fig3_top_view.png``: left, the top view ``/occupancy/grid`` (black P = 0, white P = 1, grey never
   observed) with the planned trajectory (``/planner/path``, blue), the target (``/goal_pose``, big
   green square), the sensor (left camera, ``/kobian_bridge/transforms``, small green square with its
-  view direction) and the uncertainty maxima along the path (``/gaze/candidates`` of that update when
+  view direction) and the uncertainty maxima along the path (``/gaze/candidates`` of that iteration when
   recorded, else recomputed; squares, the chosen one filled); right, ``/occupancy/entropy``
   ``H(X, Y)`` (white = max. uncertainty).
 - ``fig4_path_entropy_profile.png``: ``H(c(t))`` along the timed path with the search windows of
@@ -17,15 +17,15 @@ From a rosbag2 bag of the graph (see ``gaze_nav.tools.recording``) it writes, as
   ``/occupancy/voxels``.
 - ``fig5_column_entropy.png``: ``h(z)`` of the chosen column with its argmax (triangle), plain centre
   of mass (star) and the chosen gaze height (square, :func:`gaze_nav.core.gaze.gaze_height`).
-- ``fig7_frames.png``: for several evenly spaced map updates, the left camera image, the occupancy
+- ``fig7_frames.png``: for several evenly spaced iterations, the left camera image, the occupancy
   map with trajectory and gaze target (``/gaze/target``, cyan) and the uncertainty map.
-- ``fig9_path_entropy.png``: ``/gaze/path_entropy`` over the map updates (recorded and recomputed).
+- ``fig9_path_entropy.png``: ``/gaze/path_entropy`` over the iterations (recorded and recomputed).
 
 and ``figures.json`` with the numbers behind them. Everything is drawn in the egocentric grid frame
-(``gaze_grid``) of the map update shown; poses in other frames are transformed with the recorded
-transforms (``/occupancy_node/transforms``, ``/kobian_bridge/transforms``) at the update's stamp.
+(``gaze_grid``) of the iteration shown; poses in other frames are transformed with the recorded
+transforms (``/occupancy_node/transforms``, ``/kobian_bridge/transforms``) at the iteration's stamp.
 
-The update of Fig. 3, 4 and 5 is, unless ``--update N`` (1-based) is given, the update of the first
+The iteration of Fig. 3, 4 and 5 is, unless ``--iteration N`` (1-based) is given, the iteration of the first
 recorded gaze decision (``/gaze/target`` stamped with it) that has window maxima to show, else of the first
 decision, or ``first_gaze_update`` without one.
 The gaze parameters are gaze_node's: its declared defaults, then ``--config`` (the ``/**`` and
@@ -67,8 +67,8 @@ from gaze_nav.core.gaze import (
     select_candidate,
     window_maxima,
 )
-from gaze_nav.nodes.gaze_node import PARAMETERS as GAZE_PARAMETERS
-from gaze_nav.nodes.gaze_node import config_from_params
+from gaze_nav.ros.gaze_parameters import PARAMETERS as GAZE_PARAMETERS
+from gaze_nav.ros.gaze_parameters import config_from_params
 from gaze_nav.tools.bag_reader import BagMessage, BagReader
 from gaze_nav.transform_history import TransformHistory, TransformLookupError
 
@@ -86,7 +86,7 @@ TRANSFORM_TOPICS = ("/occupancy_node/transforms", "/kobian_bridge/transforms")
 #: Markers of ``/gaze/candidates`` that are window maxima (gaze_node's namespace).
 CANDIDATE_MARKER_NS = "gaze_candidates"
 
-#: How far [s] a camera image's stamp may be from a map update's stamp and still illustrate it.
+#: How far [s] a camera image's stamp may be from an iteration's stamp and still illustrate it.
 IMAGE_MAX_OFFSET_S = 0.5
 
 #: Transform history kept for a whole recording (the nodes keep 10 s; a bag is read at once).
@@ -103,9 +103,9 @@ FILES = {
 
 # -- the recorded run ------------------------------------------------------------------------------
 @dataclass(frozen=True, eq=False)
-class MapUpdate:
-    """One map update of the run: 1-based ``index`` in stamp order (gaze_node's numbering when it
-    received every update the recorder did), ``stamp_ns`` (the integrated cloud's stamp),
+class MapIteration:
+    """One iteration of the run: 1-based ``index`` in stamp order (gaze_node's numbering when it
+    received every iteration the recorder did), ``stamp_ns`` (the integrated cloud's stamp),
     ``log_time_ns`` (when it was recorded) and its messages."""
 
     index: int
@@ -120,12 +120,12 @@ class MapUpdate:
 class Run:
     """The parts of a recorded run the figures use (messages time-ordered by log time).
 
-    ``path_entropy``: ``(update index, value [bit])`` of each ``/gaze/path_entropy`` message. It has no
-    stamp; gaze_node evaluates an update once the path planned on it arrives, so it belongs to the
-    update the last path recorded before it was planned on (else to the last update recorded before it).
+    ``path_entropy``: ``(iteration index, value [bit])`` of each ``/gaze/path_entropy`` message. It has no
+    stamp; gaze_node evaluates an iteration once the path planned on it arrives, so it belongs to the
+    iteration the last path recorded before it was planned on (else to the last iteration recorded before it).
     """
 
-    updates: list[MapUpdate]
+    iterations: list[MapIteration]
     paths: list[BagMessage]
     goals: list[BagMessage]
     targets: list[BagMessage]
@@ -146,8 +146,8 @@ def _by_stamp(messages: Sequence[BagMessage]) -> dict[int, BagMessage]:
 def load_run(reader: BagReader) -> Run:
     """Everything but the camera images, from an open bag.
 
-    Map updates are the distinct stamps of ``/occupancy/voxels`` and ``/occupancy/grid`` in stamp
-    order. Raises ``ValueError`` when the bag has no map update.
+    Iterations are the distinct stamps of ``/occupancy/voxels`` and ``/occupancy/grid`` in stamp
+    order. Raises ``ValueError`` when the bag has no iteration.
     """
     topics = [GRID_TOPIC, ENTROPY_TOPIC, VOXELS_TOPIC, PATH_TOPIC, GOAL_TOPIC, TARGET_TOPIC,
               CANDIDATES_TOPIC, PATH_ENTROPY_TOPIC, *TRANSFORM_TOPICS]
@@ -155,11 +155,11 @@ def load_run(reader: BagReader) -> Run:
     grids, entropies, voxels = (_by_stamp(data[t]) for t in (GRID_TOPIC, ENTROPY_TOPIC, VOXELS_TOPIC))
     stamps = sorted(set(grids) | set(voxels))
     if not stamps:
-        raise ValueError(f"{reader.path}: no map update ({GRID_TOPIC} or {VOXELS_TOPIC}) in the bag")
-    updates = []
+        raise ValueError(f"{reader.path}: no iteration ({GRID_TOPIC} or {VOXELS_TOPIC}) in the bag")
+    iterations = []
     for index, stamp in enumerate(stamps, start=1):
         first = min(m.log_time_ns for m in (grids.get(stamp), voxels.get(stamp)) if m is not None)
-        updates.append(MapUpdate(index, stamp, first, *(
+        iterations.append(MapIteration(index, stamp, first, *(
             m.msg if m is not None else None
             for m in (grids.get(stamp), entropies.get(stamp), voxels.get(stamp)))))
     history = TransformHistory(window_s=_HISTORY_WINDOW_S)
@@ -172,67 +172,67 @@ def load_run(reader: BagReader) -> Run:
                         stamp_to_ns(transform.header.stamp), transform_to_matrix(transform))
         except ValueError:
             rejected += 1
-    candidates: dict[int, Any] = {}  # a MarkerArray has no header: its markers carry the update's stamp
+    candidates: dict[int, Any] = {}  # a MarkerArray has no header: its markers carry the iteration's stamp
     for message in data[CANDIDATES_TOPIC]:
         if message.msg.markers:
             candidates.setdefault(stamp_to_ns(message.msg.markers[0].header.stamp), message.msg)
     return Run(
-        updates=updates,
+        iterations=iterations,
         paths=data[PATH_TOPIC],
         goals=data[GOAL_TOPIC],
         targets=data[TARGET_TOPIC],
         candidates=candidates,
-        path_entropy=[(_update_of_evaluation(updates, data[PATH_TOPIC], m.log_time_ns), float(m.msg.data))
+        path_entropy=[(_iteration_of_evaluation(iterations, data[PATH_TOPIC], m.log_time_ns), float(m.msg.data))
                       for m in data[PATH_ENTROPY_TOPIC]],
         history=history,
         rejected_transforms=rejected,
     )
 
 
-def _update_of_evaluation(updates: Sequence[MapUpdate], paths: Sequence[BagMessage], log_time_ns: int) -> int:
-    """The map update a gaze_node output recorded at ``log_time_ns`` was computed on: the one the last
-    path recorded before it was planned on, else the last update recorded before it (1 before all)."""
-    index_of = {u.stamp_ns: u.index for u in updates}
+def _iteration_of_evaluation(iterations: Sequence[MapIteration], paths: Sequence[BagMessage], log_time_ns: int) -> int:
+    """The iteration a gaze_node output recorded at ``log_time_ns`` was computed on: the one the last
+    path recorded before it was planned on, else the last iteration recorded before it (1 before all)."""
+    index_of = {u.stamp_ns: u.index for u in iterations}
     planned = [m for m in paths if m.log_time_ns <= log_time_ns]
     if planned and stamp_to_ns(planned[-1].msg.header.stamp) in index_of:
         return index_of[stamp_to_ns(planned[-1].msg.header.stamp)]
-    before = [u.index for u in updates if u.log_time_ns <= log_time_ns]
+    before = [u.index for u in iterations if u.log_time_ns <= log_time_ns]
     return max(before) if before else 1
 
 
 def _first_shown_decision(run: Run, decided: list[int], config: Any, odom_frame: str, head_frame: str
                           ) -> tuple[int | None, Any, Any]:
-    """The first gaze decision whose update has window maxima to show (a path and its profile), with its
+    """The first gaze decision whose iteration has window maxima to show (a path and its profile), with its
     frame and analysis; ``(None, None, None)`` when no decision has any (e.g. each fell back to the goal)."""
     for index in decided:
-        frame = build_frame(run, run.updates[index - 1], odom_frame, head_frame)
+        frame = build_frame(run, run.iterations[index - 1], odom_frame, head_frame)
         analysis = analyse(frame, config)
         if analysis.maxima:
             return index, frame, analysis
     return None, None, None
 
 
-def decision_updates(run: Run) -> list[int]:
-    """Indices of the map updates a ``/gaze/target`` was decided on (stamped with the update)."""
+def decision_iterations(run: Run) -> list[int]:
+    """Indices of the iterations a ``/gaze/target`` was decided on (stamped with the iteration)."""
     target_stamps = {stamp_to_ns(m.msg.header.stamp) for m in run.targets}
-    return [u.index for u in run.updates if u.stamp_ns in target_stamps]
+    return [u.index for u in run.iterations if u.stamp_ns in target_stamps]
 
 
-# -- one map update in its grid frame --------------------------------------------------------------
+# -- one iteration in its grid frame --------------------------------------------------------------
 @dataclass(frozen=True, eq=False)
 class Frame:
-    """One map update, everything in its grid frame ``frame_id`` [m].
+    """One iteration, everything in its grid frame ``frame_id`` [m].
 
     ``occupancy`` / ``entropy``: ``(values, GridInfo)`` of the top-view grids (probability with NaN
     for never observed; entropy as the fraction of the column maximum = mean bit per cell), or None.
-    ``path``: the timed path planned on this update (or the latest before it); ``goal_xy``,
+    ``path``: the timed path planned on this iteration (or the latest before it); ``goal_xy``,
     ``sensor_xy``, ``sensor_dir`` (unit view direction of the camera's optical axis on the floor),
-    ``target_xyz`` (the gaze target in force at this update): None when unknown.
-    ``recorded_maxima``: the window maxima of ``/gaze/candidates`` at this update (N, 3), if recorded.
+    ``target_xyz`` (the gaze target in force at this iteration): None when unknown.
+    ``recorded_maxima``: the window maxima of ``/gaze/candidates`` at this iteration (N, 3), if recorded.
     ``problems``: why a recorded part was left out (a malformed message is not fatal).
     """
 
-    update: MapUpdate
+    iteration: MapIteration
     frame_id: str
     occupancy: tuple[np.ndarray, GridInfo] | None
     entropy: tuple[np.ndarray, GridInfo] | None
@@ -254,13 +254,13 @@ def _latest_before(messages: Sequence[BagMessage], log_time_ns: int) -> BagMessa
     return messages[0] if messages else None
 
 
-def _path_for(run: Run, update: MapUpdate) -> BagMessage | None:
-    """The path planned on ``update`` (header stamp = update stamp; the last such), else the latest
-    one planned on an earlier update."""
-    same = [m for m in run.paths if stamp_to_ns(m.msg.header.stamp) == update.stamp_ns]
+def _path_for(run: Run, iteration: MapIteration) -> BagMessage | None:
+    """The path planned on ``iteration`` (header stamp = iteration stamp; the last such), else the latest
+    one planned on an earlier iteration."""
+    same = [m for m in run.paths if stamp_to_ns(m.msg.header.stamp) == iteration.stamp_ns]
     if same:
         return same[-1]
-    earlier = [m for m in run.paths if stamp_to_ns(m.msg.header.stamp) < update.stamp_ns]
+    earlier = [m for m in run.paths if stamp_to_ns(m.msg.header.stamp) < iteration.stamp_ns]
     return max(earlier, key=lambda m: (stamp_to_ns(m.msg.header.stamp), m.log_time_ns)) if earlier else None
 
 
@@ -287,23 +287,23 @@ def _top_view(msg: Any | None, as_probability: bool) -> tuple[np.ndarray, GridIn
             np.where(values >= 0, values / 100.0, np.nan)), info
 
 
-def build_frame(run: Run, update: MapUpdate, odom_frame: str = "odom",
+def build_frame(run: Run, iteration: MapIteration, odom_frame: str = "odom",
                 head_frame: str = "camera_left_optical_frame") -> Frame:
-    """The :class:`Frame` of ``update`` (see there); transforms missing from the bag give None parts."""
-    stamp = update.stamp_ns
-    first = next(m for m in (update.grid, update.voxels, update.entropy) if m is not None)
+    """The :class:`Frame` of ``iteration`` (see there); transforms missing from the bag give None parts."""
+    stamp = iteration.stamp_ns
+    first = next(m for m in (iteration.grid, iteration.voxels, iteration.entropy) if m is not None)
     frame_id = first.header.frame_id
     problems = []
     grid = None
-    if update.voxels is not None:
+    if iteration.voxels is not None:
         try:
-            fields = read_fields(update.voxels, ("x", "y", "z", "entropy"))
+            fields = read_fields(iteration.voxels, ("x", "y", "z", "entropy"))
             grid = entropy_grid_from_cells(fields["x"], fields["y"], fields["z"], fields["entropy"])
         except ValueError as error:
-            problems.append(f"update {update.index}: {VOXELS_TOPIC} left out: {error}")
+            problems.append(f"iteration {iteration.index}: {VOXELS_TOPIC} left out: {error}")
 
     path = None
-    path_msg = _path_for(run, update)
+    path_msg = _path_for(run, iteration)
     if path_msg is not None:
         msg = path_msg.msg
         plan_ns = stamp_to_ns(msg.header.stamp)
@@ -315,10 +315,10 @@ def build_frame(run: Run, update: MapUpdate, odom_frame: str = "odom",
             try:
                 path = TimedPath(xyz[:, :2], times)
             except ValueError as error:
-                problems.append(f"update {update.index}: {PATH_TOPIC} left out: {error}")
+                problems.append(f"iteration {iteration.index}: {PATH_TOPIC} left out: {error}")
 
     goal_xy = None
-    goal_msg = _latest_before(run.goals, update.log_time_ns)
+    goal_msg = _latest_before(run.goals, iteration.log_time_ns)
     if goal_msg is not None:
         goal = pose_to_matrix(goal_msg.msg.pose)[:3, 3]
         goal_frame = goal_msg.msg.header.frame_id or odom_frame
@@ -354,14 +354,14 @@ def build_frame(run: Run, update: MapUpdate, odom_frame: str = "odom",
             recorded = np.concatenate(parts)
 
     layers = []
-    top_views = ((GRID_TOPIC, update.grid, True), (ENTROPY_TOPIC, update.entropy, False))
+    top_views = ((GRID_TOPIC, iteration.grid, True), (ENTROPY_TOPIC, iteration.entropy, False))
     for topic, msg, as_probability in top_views:
         try:
             layers.append(_top_view(msg, as_probability))
         except ValueError as error:
             layers.append(None)
-            problems.append(f"update {update.index}: {topic} left out: {error}")
-    return Frame(update, frame_id, layers[0], layers[1], grid, path, goal_xy, sensor_xy, sensor_dir,
+            problems.append(f"iteration {iteration.index}: {topic} left out: {error}")
+    return Frame(iteration, frame_id, layers[0], layers[1], grid, path, goal_xy, sensor_xy, sensor_dir,
                  target_xyz, recorded, tuple(problems))
 
 
@@ -444,8 +444,8 @@ def _label_axes(ax: Any, frame_id: str) -> None:
     ax.set_ylabel(f"y [m] ({frame_id})")
 
 
-def _stamp_s(update: MapUpdate) -> float:
-    return update.stamp_ns * 1e-9
+def _stamp_s(iteration: MapIteration) -> float:
+    return iteration.stamp_ns * 1e-9
 
 
 def draw_fig3(frame: Frame, analysis: GazeAnalysis, path: Path) -> dict[str, Any]:
@@ -482,7 +482,7 @@ def draw_fig3(frame: Frame, analysis: GazeAnalysis, path: Path) -> dict[str, Any
     _draw_path(right, frame, color="tab:blue", lw=1.0, alpha=0.6)
     _label_axes(right, frame.frame_id)
     right.set_title("Fig. 3 (right): map uncertainty H(X, Y) (white = max.)")
-    fig.suptitle(f"Map update {frame.update.index} (stamp {_stamp_s(frame.update):.2f} s)")
+    fig.suptitle(f"Iteration {frame.iteration.index} (stamp {_stamp_s(frame.iteration):.2f} s)")
     fig.savefig(path, dpi=110)
     return {
         "maxima_source": source,
@@ -502,7 +502,7 @@ def draw_fig4(frame: Frame, analysis: GazeAnalysis, config: GazeConfig, path: Pa
     ax = fig.subplots()
     profile = analysis.profile
     if profile is None or profile.t_s.size == 0:
-        _no_data(ax, "no path or no voxels recorded for this map update")
+        _no_data(ax, "no path or no voxels recorded for this iteration")
     else:
         t_end = float(profile.t_s.max())
         ax.axvspan(0.0, min(config.window_start_s, t_end), color="0.85", zorder=0)
@@ -537,7 +537,7 @@ def draw_fig4(frame: Frame, analysis: GazeAnalysis, config: GazeConfig, path: Pa
             ax.set_ylim(0.0, n_z * 1.05)
     ax.set_xlabel("t along the planned path [s]")
     ax.set_ylabel("H(c(t)) = sum_z h [bit]")
-    ax.set_title(f"Fig. 4: uncertainty along the trajectory (map update {frame.update.index})")
+    ax.set_title(f"Fig. 4: uncertainty along the trajectory (iteration {frame.iteration.index})")
     fig.savefig(path, dpi=110)
 
 
@@ -547,7 +547,7 @@ def draw_fig5(frame: Frame, analysis: GazeAnalysis, config: GazeConfig, path: Pa
     ax = fig.subplots()
     h = analysis.column_h_bits
     if h is None or frame.grid is None:
-        _no_data(ax, "no window maximum on this map update")
+        _no_data(ax, "no window maximum on this iteration")
     else:
         z = frame.grid.z_centres_m
         ax.plot(h, z, "-o", color="0.2", label="h(z)")
@@ -570,7 +570,7 @@ def draw_fig5(frame: Frame, analysis: GazeAnalysis, config: GazeConfig, path: Pa
         ax.legend(fontsize=8, loc="best")
         ix, iy = analysis.column
         which = "chosen" if analysis.chosen is not None else "largest (none above TH)"
-        ax.set_title(f"Fig. 5: h(z) of the {which} column ({ix}, {iy}), update {frame.update.index}",
+        ax.set_title(f"Fig. 5: h(z) of the {which} column ({ix}, {iy}), iteration {frame.iteration.index}",
                      fontsize=10)
     ax.set_xlabel("h(z) [bit]")
     ax.set_ylabel("z [m]")
@@ -601,7 +601,7 @@ def draw_fig7(frames: Sequence[Frame], images: Sequence[Any | None], path: Path)
                        vmax=255 if array.dtype == np.uint8 else None)
             top.set_xticks([])
             top.set_yticks([])
-        top.set_title(f"update {frame.update.index}\nt = {_stamp_s(frame.update):.2f} s", fontsize=9)
+        top.set_title(f"iteration {frame.iteration.index}\nt = {_stamp_s(frame.iteration):.2f} s", fontsize=9)
         last = column == count - 1
         _draw_map(fig, middle, frame.occupancy, "occupancy P", colorbar=last)
         _draw_path(middle, frame, lw=1.5)
@@ -625,7 +625,7 @@ def draw_fig7(frames: Sequence[Frame], images: Sequence[Any | None], path: Path)
 
 def draw_fig9(run: Run, recomputed: Sequence[tuple[int, float]], config_values: dict[str, Any],
               path: Path) -> None:
-    """Fig. 9-like: mean cell entropy along the planned path over the map updates, with the gaze
+    """Fig. 9-like: mean cell entropy along the planned path over the iterations, with the gaze
     decisions (the recorded ones, else gaze_node's schedule)."""
     fig = Figure(figsize=(8.0, 4.4), layout="constrained")
     ax = fig.subplots()
@@ -635,22 +635,22 @@ def draw_fig9(run: Run, recomputed: Sequence[tuple[int, float]], config_values: 
                                  (recomputed, {"marker": "x", "ls": "--", "color": "tab:red", "ms": 8},
                                   "recomputed from voxels and path")):
         if series:
-            updates, values = zip(*series)
-            ax.plot(updates, values, label=label, **style)
+            iterations, values = zip(*series)
+            ax.plot(iterations, values, label=label, **style)
             peak = max(peak, *values)
     if not run.path_entropy and not recomputed:
         _no_data(ax, "no path entropy recorded")
-    decided = decision_updates(run)
+    decided = decision_iterations(run)
     if decided:
         label = "gaze decision (recorded /gaze/target)"
     else:
         first, period = int(config_values["first_gaze_update"]), int(config_values["gaze_period"])
-        decided, label = list(range(first, len(run.updates) + 1, period)), "gaze decision (schedule)"
+        decided, label = list(range(first, len(run.iterations) + 1, period)), "gaze decision (schedule)"
     for k, t in enumerate(decided):
         ax.axvline(t, color="0.6", ls=":", label=label if k == 0 else None)
-    ax.set_xlabel("map update (algorithm iteration t)")
+    ax.set_xlabel("iteration t")
     ax.set_ylabel("mean cell entropy along the path [bit]")
-    ax.set_xlim(0.5, len(run.updates) + 0.5)
+    ax.set_xlim(0.5, len(run.iterations) + 0.5)
     ax.set_ylim(0.0, max(1.0, 1.05 * peak))
     ax.legend(fontsize=8)
     ax.set_title("Fig. 9 (this run): average entropy of the cells along the planned path")
@@ -685,18 +685,18 @@ def _candidate_dict(c: GazeCandidate) -> dict[str, Any]:
             "point_m": list(c.point_m)}
 
 
-def render_figures(bag: str | Path, out_dir: str | Path, update: int | None = None, frames: int = 5,
+def render_figures(bag: str | Path, out_dir: str | Path, iteration: int | None = None, frames: int = 5,
                    parameters: dict[str, Any] | None = None) -> dict[str, Any]:
     """Write the figures of the run in ``bag`` to ``out_dir`` and return the numbers behind them.
 
-    ``update``: 1-based map update of Fig. 3, 4, 5 (default: the first gaze decision's);
-    ``frames``: how many map updates Fig. 7 shows; ``parameters``: gaze_node parameter values
-    (default :func:`gaze_parameters`). Raises ``ValueError`` for a bag without map updates or an
-    update out of range. The result (also written as ``figures.json``) holds ``update``,
+    ``iteration``: 1-based iteration of Fig. 3, 4, 5 (default: the first gaze decision's);
+    ``frames``: how many iterations Fig. 7 shows; ``parameters``: gaze_node parameter values
+    (default :func:`gaze_parameters`). Raises ``ValueError`` for a bag without iterations or an
+    iteration out of range. The result (also written as ``figures.json``) holds ``iteration``,
     ``stamp_ns``, ``files``, and per figure: ``fig3`` (maxima drawn, goal, sensor), ``fig4``
     (``maxima`` with window, t_s, column, column_bits, point_m; ``chosen``), ``fig5`` (column, h,
-    z, argmax / centre of mass / gaze height [m]), ``fig7`` (updates, image stamps), ``fig9``
-    (recorded and recomputed path entropy as ``[update, bit]`` pairs), and ``problems`` (recorded
+    z, argmax / centre of mass / gaze height [m]), ``fig7`` (iterations, image stamps), ``fig9``
+    (recorded and recomputed path entropy as ``[iteration, bit]`` pairs), and ``problems`` (recorded
     messages left out as malformed).
     """
     values = parameters if parameters is not None else gaze_parameters()
@@ -707,30 +707,30 @@ def render_figures(bag: str | Path, out_dir: str | Path, update: int | None = No
     frame = analysis = None
     with BagReader(bag) as reader:
         run = load_run(reader)
-        decided = decision_updates(run)
-        if update is None:
-            update, frame, analysis = _first_shown_decision(run, decided, config, odom_frame, head_frame)
-            if update is None:
-                update = decided[0] if decided else min(int(values["first_gaze_update"]), len(run.updates))
-        if not 1 <= update <= len(run.updates):
-            raise ValueError(f"--update {update} is out of range: the run has {len(run.updates)} map updates")
-        if frame is None or frame.update.index != update:
-            frame = build_frame(run, run.updates[update - 1], odom_frame, head_frame)
+        decided = decision_iterations(run)
+        if iteration is None:
+            iteration, frame, analysis = _first_shown_decision(run, decided, config, odom_frame, head_frame)
+            if iteration is None:
+                iteration = decided[0] if decided else min(int(values["first_gaze_update"]), len(run.iterations))
+        if not 1 <= iteration <= len(run.iterations):
+            raise ValueError(f"--iteration {iteration} is out of range: the run has {len(run.iterations)} iterations")
+        if frame is None or frame.iteration.index != iteration:
+            frame = build_frame(run, run.iterations[iteration - 1], odom_frame, head_frame)
             analysis = analyse(frame, config)
         files = {name: out / filename for name, filename in FILES.items()}
         fig3 = draw_fig3(frame, analysis, files["fig3"])
         draw_fig4(frame, analysis, config, files["fig4"])
         draw_fig5(frame, analysis, config, files["fig5"])
 
-        shown = [build_frame(run, run.updates[i - 1], odom_frame, head_frame)
-                 for i in _evenly_spaced(frames, len(run.updates))]
-        images = reader.nearest_by_header_stamp(IMAGE_TOPIC, [f.update.stamp_ns for f in shown],
+        shown = [build_frame(run, run.iterations[i - 1], odom_frame, head_frame)
+                 for i in _evenly_spaced(frames, len(run.iterations))]
+        images = reader.nearest_by_header_stamp(IMAGE_TOPIC, [f.iteration.stamp_ns for f in shown],
                                                 max_offset_ns=int(IMAGE_MAX_OFFSET_S * 1e9))
         draw_fig7(shown, [None if m is None else m.msg for m in images], files["fig7"])
 
     recomputed, problems = [], []
-    for u in run.updates:
-        f = frame if u.index == update else build_frame(run, u, odom_frame, head_frame)
+    for u in run.iterations:
+        f = frame if u.index == iteration else build_frame(run, u, odom_frame, head_frame)
         problems.extend(f.problems)
         if f.grid is not None and f.path is not None and len(f.path) > 0:
             value = path_entropy_bits(f.grid, f.path)
@@ -740,10 +740,10 @@ def render_figures(bag: str | Path, out_dir: str | Path, update: int | None = No
 
     result = {
         "bag": str(bag),
-        "update": update,
-        "stamp_ns": frame.update.stamp_ns,
-        "map_updates": len(run.updates),
-        "decision_updates": decided,
+        "iteration": iteration,
+        "stamp_ns": frame.iteration.stamp_ns,
+        "iterations": len(run.iterations),
+        "decision_iterations": decided,
         "parameters": {k: values[k] for k in ("window_start_s", "window_s", "uncertainty_threshold",
                                               "region_level", "first_gaze_update", "gaze_period")},
         "files": {name: str(p) for name, p in files.items()},
@@ -758,7 +758,7 @@ def render_figures(bag: str | Path, out_dir: str | Path, update: int | None = No
             "gaze_height_m": analysis.gaze_height_m,
         },
         "fig7": {
-            "updates": [f.update.index for f in shown],
+            "iterations": [f.iteration.index for f in shown],
             "image_stamps_ns": [None if m is None else stamp_to_ns(m.msg.header.stamp) for m in images],
         },
         "fig9": {"recorded": [list(item) for item in run.path_entropy],
@@ -778,9 +778,10 @@ def build_parser() -> argparse.ArgumentParser:
         description="The paper's figures (Fig. 3, 4, 5, 7, 9) as PNG from a recorded gaze_nav run.")
     parser.add_argument("bag", help="rosbag2 bag directory (MCAP or SQLite3)")
     parser.add_argument("--out", required=True, help="output directory (created if missing)")
-    parser.add_argument("--update", type=int, default=None,
-                        help="1-based map update of Fig. 3/4/5 (default: the first gaze decision's)")
-    parser.add_argument("--frames", type=int, default=5, help="map updates shown in Fig. 7 (default 5)")
+    parser.add_argument("--iteration", "--update", type=int, default=None, dest="iteration",
+                        help="1-based iteration of Fig. 3/4/5 (default: the first gaze decision's; --update: the "
+                             "former name)")
+    parser.add_argument("--frames", type=int, default=5, help="iterations shown in Fig. 7 (default 5)")
     parser.add_argument("--config", default=None,
                         help="parameters YAML (its /** and gaze_node blocks; default: gaze_node's defaults)")
     group = parser.add_argument_group("gaze_node parameters (override the config)")
@@ -789,7 +790,8 @@ def build_parser() -> argparse.ArgumentParser:
     group.add_argument("--uncertainty-threshold", type=float, dest="uncertainty_threshold",
                        help="TH_uncertain [bit]")
     group.add_argument("--region-level", type=float, dest="region_level")
-    group.add_argument("--first-gaze-update", type=int, dest="first_gaze_update")
+    group.add_argument("--first-gaze-update", type=int, dest="first_gaze_update",
+                       help="iteration of the first gaze decision")
     group.add_argument("--gaze-period", type=int, dest="gaze_period")
     return parser
 
@@ -808,12 +810,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (OSError, yaml.YAMLError, ValueError, TypeError) as error:
         parser.error(f"bad gaze parameters: {error}")
     try:
-        result = render_figures(args.bag, args.out, args.update, args.frames, values)
+        result = render_figures(args.bag, args.out, args.iteration, args.frames, values)
     except ValueError as error:
         print(f"gaze-nav-figures: {error}", file=sys.stderr)
         return 1
-    print(f"gaze-nav-figures: {result['map_updates']} map updates; Fig. 3/4/5 at update {result['update']}; "
-          f"Fig. 7 at updates {result['fig7']['updates']}")
+    print(f"gaze-nav-figures: {result['iterations']} iterations; Fig. 3/4/5 at iteration {result['iteration']}; "
+          f"Fig. 7 at iterations {result['fig7']['iterations']}")
     for name, file in result["files"].items():
         print(f"  {name}: {file}")
     print(f"  numbers: {Path(args.out) / 'figures.json'}")
