@@ -83,7 +83,8 @@ class LockstepSettings:
         iteration_period_s: simulated time per iteration [s] (the occupancy node's ``iteration_period_s``).
         camera_rate_hz: the bridge's stereo rate [Hz]; ``iteration_period_s * camera_rate_hz`` pairs per
             iteration (an integer).
-        substep_s: simulation substep [s] (neck and base motion, collision checks).
+        substep_s: longest simulation substep [s] (neck and base motion, collision checks); a camera frame
+            period is never exceeded.
         config: the parameters file (None: ``config/gaze_nav.yaml``, installed or source tree).
         overrides: extra per-node parameter overrides ``{node: {name: value}}`` (applied last).
         domain_id: ROS domain of the run's context (None: ``ROS_DOMAIN_ID``, else 0).
@@ -111,8 +112,8 @@ class LockstepSettings:
         if round(pairs) < 1 or abs(pairs - round(pairs)) > 1e-6:
             raise ValueError(f"iteration_period_s x camera_rate_hz must be a whole number of stereo pairs >= 1, "
                              f"got {self.iteration_period_s:g} s x {self.camera_rate_hz:g} Hz = {pairs:g}")
-        if not (math.isfinite(self.substep_s) and 0.0 < self.substep_s <= 1.0 / self.camera_rate_hz):
-            raise ValueError(f"substep_s must be in (0, 1 / camera_rate_hz], got {self.substep_s}")
+        if not (math.isfinite(self.substep_s) and self.substep_s > 0.0):
+            raise ValueError(f"substep_s must be positive, got {self.substep_s}")
         if self.seed < 0:
             raise ValueError(f"seed must be >= 0, got {self.seed}")
 
