@@ -566,8 +566,8 @@ ITERATION_TOLERANCE_NS = 1_000_000
 
 @dataclass
 class IterationClock:
-    """The map's iteration clock: which integrated scans close an iteration (the paper's "map update,
-    plan, gaze" cycle), measured in message time (the scans' stamps), so that a live run, a bag replay
+    """The map's iteration clock: which integrated scans close an iteration (the paper's cycle: map, plan,
+    gaze), measured in message time (the scans' stamps), so that a live run, a bag replay
     and a lockstep experiment count iterations alike.
 
     Rule, for the stamp ``s`` of each *integrated* scan, with period ``P = period_ns`` and tolerance
