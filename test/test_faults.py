@@ -333,6 +333,7 @@ def _feed(ros: Any, io: dict[str, Any], stamp_ns: int, robot_x_m: float) -> None
     from gaze_nav.geometry import OPTICAL_FROM_BODY, invert, make_transform, transform_points
 
     stamp = ns_to_stamp(stamp_ns)
+    received = io["occupancy"].listener.received
     t_odom_base = make_transform(np.eye(3), (robot_x_m, 0.0, 0.0))
     t_base_camera = make_transform(OPTICAL_FROM_BODY, (0.0, 0.0, CAMERA_HEIGHT_M))
     io["transforms"].publish(matrix_to_transform(t_odom_base, "odom", "base_footprint", stamp))
@@ -344,7 +345,7 @@ def _feed(ros: Any, io: dict[str, Any], stamp_ns: int, robot_x_m: float) -> None
     occupancy = io["occupancy"]
     seen = occupancy.health.snapshot().get("clouds_integrated", 0) + occupancy.health.snapshot().get(
         "clouds_dropped", 0)
-    ros.spin_for(0.05)  # transforms first (same callback group, in order)
+    assert ros.spin_until(lambda: occupancy.listener.received >= received + 2)  # the transforms first
     io["clouds"].publish(make_xyz_cloud(Header(stamp=stamp, frame_id="camera_left_optical_frame"), points))
     assert ros.spin_until(lambda: occupancy.health.snapshot().get("clouds_integrated", 0)
                           + occupancy.health.snapshot().get("clouds_dropped", 0) > seen, timeout_s=10.0)
@@ -357,7 +358,7 @@ def test_clock_jump_backwards_resets_histories_and_the_graph_keeps_working(ros):
 
     io = _clock_jump_graph(ros)
     occupancy, planner, gaze = io["occupancy"], io["planner"], io["gaze"]
-    first = [20 * S + k * S // 10 for k in range(6)]
+    first = [20 * S + k * S for k in range(6)]  # 1 s apart: each cloud closes an iteration (1 s)
     for stamp in first:
         _feed(ros, io, stamp, robot_x_m=0.0)
     assert ros.spin_until(lambda: any(stamp_to_ns(p.header.stamp) == first[-1] for p in io["paths"]), 10.0)
