@@ -37,7 +37,7 @@ from typing import Any, Generic, TypeVar
 
 import numpy as np
 
-from gaze_nav.transform_history import TransformHistory
+from gaze_nav.transform_history import TransformHistory, TransformLookupError
 
 M = TypeVar("M")
 
@@ -241,8 +241,6 @@ class MessageFilter(Generic[M]):
 
     def _resolvable(self, entry: _Waiting[M]) -> str:
         """'' when every lookup of ``entry`` succeeds now, else why not."""
-        from gaze_nav.transform_history import TransformLookupError
-
         for target, source in entry.frames:
             try:
                 self.history.lookup(target, source, entry.stamp_ns)
