@@ -184,8 +184,8 @@ def test_target_strategy_empty_path_and_bad_input(ros: Any) -> None:
     assert harness.node.iterations == iterations and len(harness.targets) == 2
     # voxels in a frame that cannot be related to odom: hold, warn
     harness.voxels_pub.publish(voxels(h, START_NS + 3 * ITERATION_NS, frame="elsewhere"))
-    assert ros.spin_until(lambda: harness.counter("held.frames") == 1)
-    assert harness.counter("rejected.transform") >= 1 and len(harness.targets) == 2
+    assert ros.spin_until(lambda: harness.counter("held.frames") == 1)  # after the wait for the frame
+    assert harness.counter("rejected.map_transform") == 1 and len(harness.targets) == 2
 
     # a path in a frame that cannot be related to the grid: hold, warn; a goal there: rejected
     harness.plan(path_msg(START_NS + 4 * ITERATION_NS, frame="map"))

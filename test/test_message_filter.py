@@ -147,3 +147,27 @@ def test_invalid_settings_are_refused() -> None:
         MessageFilter(PoseHistory(), lambda m: [], lambda m: 0, lambda m, w: None, wait_s=-1.0)
     with pytest.raises(ValueError):
         MessageFilter(PoseHistory(), lambda m: [], lambda m: 0, lambda m, w: None, max_pending=0)
+
+
+def test_a_consumer_of_once_per_iteration_transforms_waits_for_any_lead_and_for_unknown_frames() -> None:
+    history = PoseHistory()
+    clock = FakeClock()
+    released: list[int] = []
+    drops: list[str] = []
+    mf: MessageFilter[int] = MessageFilter(history, lambda s: [("odom", "gaze_grid")], lambda s: s,
+                                           lambda s, w: released.append(s), on_drop=lambda s, r, t: drops.append(r),
+                                           wait_s=1.0, clock=clock, max_lead_s=None, wait_for_unknown=True)
+    assert mf.add(T0) == "waiting"  # the first map before the first grid pose
+    history.add("odom", "gaze_grid", T0, np.eye(4))
+    assert released == [T0]
+    assert mf.add(T0 + 1_033 * MS) == "waiting"  # a whole iteration (and a frame) ahead of the last pose
+    history.add("odom", "gaze_grid", T0 + 1_033 * MS, np.eye(4))
+    assert released == [T0, T0 + 1_033 * MS] and drops == []
+
+
+def test_a_ready_message_whose_stamp_left_the_history_is_dropped() -> None:
+    rec = Recorder()
+    rec.transform(T0)
+    rec.transform(T0 + 20_000 * MS)  # the window (10 s) moved on: T0 is gone
+    assert rec.filter.add(T0 + 1_000 * MS) == "dropped"
+    assert [reason for _, reason, _ in rec.drops] == ["no_transform"] and rec.released == []

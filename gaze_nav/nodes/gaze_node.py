@@ -15,11 +15,12 @@ Subscribes:
 ``/occupancy/entropy`` is not needed: the voxels carry the per-cell entropy at full precision.
 
 An iteration's voxels wait (:class:`~gaze_nav.ros.message_filter.MessageFilter`, up to
-``transform_wait_s``) for odom → grid at their stamp. The iteration is then *evaluated* once the path
-planned on it (``path.header.stamp >=`` its stamp) is there, so the decision uses the plan of the same
-iteration (paper: map → plan → gaze); if the next iteration comes first, the waiting one is evaluated
-with the latest path then. With ``wait_for_plan: false`` it is evaluated at once with the latest path.
-Evaluating:
+``transform_wait_s``) for odom → grid at their stamp (published once per iteration, so however far
+ahead of the previous one; without it they are dropped: ``rejected.map_transform``). The iteration is
+then *evaluated* once the path planned on it (``path.header.stamp >=`` its stamp) is there, so the
+decision uses the plan of the same iteration (paper: map → plan → gaze); if the next iteration comes
+first, the waiting one is evaluated with the latest path then. With ``wait_for_plan: false`` it is
+evaluated at once with the latest path. Evaluating:
 
 - ``/gaze/path_entropy`` (std_msgs/Float32): mean cell entropy along the path [bit] (Fig. 9), every
   iteration that has a path crossing the grid.
@@ -115,7 +116,7 @@ class GazeNode(Node):
             self.history, lambda it: [(self.params["odom_frame"], it.frame_id)], lambda it: it.stamp_ns,
             self._on_transform_ready, on_drop=self._on_no_transform,
             wait_s=float(self.params["transform_wait_s"]), max_pending=MAX_PENDING_ITERATIONS,
-            health=self.health, name="iterations")
+            health=self.health, name="iterations", max_lead_s=None, wait_for_unknown=True)
         self.maps.attach_timer(self)
 
         self.iterations = 0
@@ -174,7 +175,7 @@ class GazeNode(Node):
             self._evaluate(iteration)
 
     def _on_no_transform(self, iteration: _Iteration, _reason: str, text: str) -> None:
-        self.health.reject("transform", f"voxels of iteration {iteration.index}: {text}")
+        self.health.reject("map_transform", f"voxels of iteration {iteration.index}: {text}")
         if self.is_decision_iteration(iteration.index):
             self.health.count("held.frames")
 

@@ -33,9 +33,8 @@ PARAMETERS = (
               "view direction [m].", minimum=0.1, maximum=50.0),
     ParamSpec("wait_for_plan", True, "Evaluate an iteration once the path planned on its map arrives (else "
               "at once with the latest path)."),
-    ParamSpec("transform_wait_s", 1.0, "An iteration's voxels wait up to this long [s] (wall clock; and at "
-              "most this far ahead in message time) for odom -> grid at their stamp.", minimum=0.0,
-              maximum=10.0, read_only=True),
+    ParamSpec("transform_wait_s", 1.0, "An iteration's voxels wait up to this long [s] (wall clock) for "
+              "odom -> grid at their stamp.", minimum=0.0, maximum=10.0, read_only=True),
     ParamSpec("neck_yaw_limits_deg", [-60.0, 60.0], "Neck yaw (pan) joint limits [deg], left positive "
               "(shared with the bridge).", minimum=-180.0, maximum=180.0, validate=check_limit_pair),
     ParamSpec("neck_pitch_limits_deg", [-20.0, 50.0], "Neck pitch (tilt) joint limits [deg], positive = "

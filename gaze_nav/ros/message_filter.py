@@ -9,12 +9,18 @@ Lifecycle of a message given to :meth:`MessageFilter.add`:
 
 - **ready** (every needed transform has a sample at or after the stamp, so the lookup interpolates):
   released at once, unless older messages are waiting (then it queues behind them, to keep stamp order);
-- **ahead** of the transforms by at most ``wait_s`` (message time): it waits, at most ``wait_s`` of
-  wall time, in a queue of at most ``max_pending`` messages; it is released as soon as its transforms
-  arrive (checked on every added transform);
+- **ahead** of the transforms (by at most ``max_lead_s`` of message time, default ``wait_s``; with
+  ``wait_for_unknown``, also when a frame is not known yet): it waits, at most ``wait_s`` of wall time,
+  in a queue of at most ``max_pending`` messages; it is released as soon as its transforms arrive
+  (checked on every added transform);
 - **timed out** (waited ``wait_s``), **pushed out** of a full queue (the oldest goes), or **not worth
-  waiting for** (a frame the history does not know, or a stamp further ahead than ``wait_s``): it is
-  released if every lookup succeeds within the history's tolerance (the nearest sample), else dropped.
+  waiting for** (a frame the history does not know, or a stamp further ahead than ``max_lead_s``): it
+  is released if every lookup succeeds within the history's tolerance (the nearest sample), else
+  dropped; so is a message whose stamp the history no longer covers (older than its window).
+
+A producer that sends its transform once per message (the occupancy node's grid pose, once per
+iteration) leaves its consumers' newest sample a whole period behind the next message: such a consumer
+sets ``max_lead_s=None`` (any lead waits, for at most ``wait_s``).
 
 Each drop is counted in ``health`` (if given) as ``<name>_dropped.<reason>``, reason ``no_transform``
 (not worth waiting for), ``timeout`` or ``overflow``, and reported to ``on_drop``; ``<name>_waited``
@@ -120,8 +126,10 @@ class MessageFilter(Generic[M]):
         on_release: ``on_release(message, waited)``, called once per released message, in stamp order
             (``waited``: it was queued first).
         on_drop: ``on_drop(message, reason, text)`` for each dropped message (reason in ``DROP_REASONS``).
-        wait_s: longest wait [s], wall time, and how far ahead of its transforms [s] (message time) a
-            message may be to wait; 0: never wait.
+        wait_s: longest wait [s], wall time; 0: never wait.
+        max_lead_s: how far ahead of its transforms [s] (message time) a message may be to wait; None: no
+            limit; default: ``wait_s``.
+        wait_for_unknown: a message needing a frame the history does not know yet waits for it too.
         max_pending: at most this many waiting messages; one more pushes the oldest out.
         health: counters ``<name>_pending``, ``<name>_waited``, ``<name>_dropped.<reason>`` (optional).
         name: the counters' prefix.
@@ -143,11 +151,15 @@ class MessageFilter(Generic[M]):
                  stamp_ns: Callable[[M], int], on_release: Callable[[M, bool], Any],
                  on_drop: Callable[[M, str, str], Any] | None = None, wait_s: float = 0.2,
                  max_pending: int = 5, health: Any | None = None, name: str = "messages",
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic, max_lead_s: float | None | str = "wait_s",
+                 wait_for_unknown: bool = False) -> None:
         if not wait_s >= 0.0 or max_pending < 1:
             raise ValueError(f"wait_s must be >= 0 and max_pending >= 1, got {wait_s}, {max_pending}")
         self.history = history
         self.wait_s = float(wait_s)
+        self.max_lead_ns = (None if max_lead_s is None
+                            else round((self.wait_s if max_lead_s == "wait_s" else float(max_lead_s)) * 1e9))
+        self.wait_for_unknown = bool(wait_for_unknown)
         self.max_pending = int(max_pending)
         self.name = name
         self._transforms, self._stamp_ns = transforms, stamp_ns
@@ -193,8 +205,8 @@ class MessageFilter(Generic[M]):
             behind = bool(self._queue) and stamp > self._queue[0].stamp_ns
             lag = self._lag_ns(entry)
             if not behind and lag is not None and lag <= 0:
-                self._release(entry, waited=False)
-            elif behind or (lag is not None and 0 < lag <= self.wait_s * 1e9):
+                self._resolve(entry, "no_transform", "", waited=False)  # ready, unless no longer covered
+            elif behind or self._worth_waiting(lag):
                 bisect.insort(self._queue, entry)
                 if len(self._queue) > self.max_pending:
                     self._resolve(self._queue.pop(0), "overflow", "the queue of messages waiting for "
@@ -213,7 +225,7 @@ class MessageFilter(Generic[M]):
             while queue:
                 lag = self._lag_ns(queue[0])
                 if lag is not None and lag <= 0:
-                    self._release(queue.pop(0), waited=True)
+                    self._resolve(queue.pop(0), "no_transform", "its stamp is no longer in the history")
                     continue
                 now = self._clock()
                 expired = [i for i, entry in enumerate(queue) if entry.deadline_s <= now]
@@ -234,6 +246,13 @@ class MessageFilter(Generic[M]):
     def _on_transform(self) -> None:
         if self._queue:
             self.poll()
+
+    def _worth_waiting(self, lag: int | None) -> bool:
+        if self.wait_s <= 0.0:
+            return False
+        if lag is None:
+            return self.wait_for_unknown
+        return lag > 0 and (self.max_lead_ns is None or lag <= self.max_lead_ns)
 
     def _lag_ns(self, entry: _Waiting[M]) -> int | None:
         frames = {frame for pair in entry.frames for frame in pair}

@@ -483,7 +483,7 @@ class LockstepGraph:
         before = {
             "planner_rejected": self._count("planner_node", "rejected"),
             "evaluations": self._count("gaze_node", "evaluations"),
-            "gaze_rejected_transform": self._count("gaze_node", "rejected.transform"),
+            "gaze_dropped": self._count("gaze_node", "rejected.map_transform"),
             "entropy_published": self._count("gaze_node", "path_entropy_published"),
             "decisions": self._count("gaze_node", "decisions"),
             "paths": len(self.probe.paths),
@@ -505,8 +505,8 @@ class LockstepGraph:
                 snap = self.counters("planner_node")  # diagnostics only: the status of the last plan
                 status, reason = str(snap.get("last_status", "unknown")), str(snap.get("last_reason", ""))
                 self._spin_until(lambda: self._count("gaze_node", "evaluations") > before["evaluations"]
-                                 or self._count("gaze_node", "rejected.transform")
-                                 > before["gaze_rejected_transform"], "gaze_node evaluating the iteration")
+                                 or self._count("gaze_node", "rejected.map_transform") > before["gaze_dropped"],
+                                 "gaze_node evaluating the iteration")
                 published = self._count("gaze_node", "path_entropy_published") - before["entropy_published"]
                 self._spin_until(lambda: len(self.probe.entropies) >= before["entropies"] + published,
                                  "/gaze/path_entropy arriving")
