@@ -14,13 +14,14 @@ import pytest
 from gaze_nav.core.occupancy import (
     EgocentricOccupancyGrid,
     GridPose,
+    IterationClock,
     OccupancyConfig,
     binary_entropy_bits,
     grid_pose_from_head,
     logodds,
     probability_of,
 )
-from gaze_nav.core.raycast import clip_segments_to_box, traverse_cells, traverse_flat
+from gaze_nav.core.raycast import traverse_flat
 from gaze_nav.geometry import OPTICAL_FROM_BODY, invert, make_transform, rot_y, rot_z, transform_points
 
 RES = 0.15
@@ -351,30 +352,36 @@ def test_sensor_model_can_change_live_but_not_the_geometry(wall_grid):
 # ---------------------------------------------------------------- ray casting
 
 
+def _segments_touch_cell(start: np.ndarray, ends: np.ndarray, cell: tuple[int, int, int]) -> bool:
+    """True when one of the segments ``start -> ends[:, i]`` meets the unit cube of ``cell`` (Liang-Barsky
+    clipping of each segment to the cube)."""
+    low = np.asarray(cell, dtype=float)
+    t_enter, t_exit = np.zeros(ends.shape[1]), np.ones(ends.shape[1])
+    for axis in range(3):
+        d = ends[axis] - start[axis]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t_low, t_high = (low[axis] - start[axis]) / d, (low[axis] + 1.0 - start[axis]) / d
+        near, far = np.where(d > 0.0, t_low, t_high), np.where(d > 0.0, t_high, t_low)
+        inside = low[axis] <= start[axis] < low[axis] + 1.0
+        near[d == 0.0], far[d == 0.0] = (-np.inf, np.inf) if inside else (np.inf, -np.inf)
+        np.maximum(t_enter, near, out=t_enter)
+        np.minimum(t_exit, far, out=t_exit)
+    return bool(np.any(t_enter <= t_exit + 1e-9))
+
+
 def test_dda_matches_dense_sampling():
     rng = np.random.default_rng(3)
     start = np.array([10.3, 9.7, 2.4])
     ends = start[:, None] + rng.uniform(-8.0, 8.0, size=(3, 200))
-    cells = traverse_cells(start, ends)
-    dda = {tuple(c) for c in cells.T}
+    flat = traverse_flat(start, ends, np.array([-20, -20, -20]), np.array([1, 60, 3600]))
+    dda = {(int(f % 60) - 20, int(f // 60 % 60) - 20, int(f // 3600) - 20) for f in flat}
     t = np.linspace(0.0, 1.0, 5001)
     points = start[:, None, None] + (ends - start[:, None])[:, :, None] * t  # (3, rays, samples)
     sampled = {tuple(c) for c in np.unique(np.floor(points).astype(np.int64).reshape(3, -1), axis=1).T}
     assert sampled <= dda  # no cell missed
     # and nothing extra: every DDA cell is touched by a segment (checked by clipping to that cell).
     for cell in sorted(dda)[::7]:
-        t0, t1 = clip_segments_to_box(start - np.array(cell), ends - np.array(cell)[:, None], np.ones(3))
-        assert np.any(t0 <= t1 + 1e-9)
-    flat = traverse_flat(start, ends, np.array([-20, -20, -20]), np.array([1, 60, 3600]))
-    expected = (cells[0] + 20) + (cells[1] + 20) * 60 + (cells[2] + 20) * 3600
-    np.testing.assert_array_equal(np.sort(flat), np.sort(expected))
-
-
-def test_clip_segments_to_box():
-    t0, t1 = clip_segments_to_box(np.array([0.5, 0.5, 0.5]), np.array([[0.5, 4.5], [0.5, 0.5], [-0.5, 0.5]]),
-                                  np.array([2, 2, 2]))
-    np.testing.assert_allclose(t0, [0.0, 0.0])
-    np.testing.assert_allclose(t1, [0.5, 0.375])
+        assert _segments_touch_cell(start, ends, cell), cell
 
 
 def test_point_threshold_turns_sparse_hits_into_ray_ends() -> None:
@@ -409,3 +416,44 @@ def test_floor_rays_end_at_the_floor_not_at_the_centre_of_the_cell_below_the_gri
     assert column[round(1.35 / 0.15) - origin_x, 0] == 0.0  # [1.275, 1.425] m: not crossed, the prior
     assert column[round(1.35 / 0.15) - origin_x, 1] < 0.0  # the ray passes there at 0.45 m
     assert column[round(1.65 / 0.15) - origin_x, 0] < 0.0  # and reaches the first layer here
+
+
+# ---------------------------------------------------------------- the iteration clock
+
+
+def _closing(clock: IterationClock, stamps: list[int]) -> list[int]:
+    return [i for i, stamp in enumerate(stamps) if clock.tick(stamp)]
+
+
+def test_thirty_frames_of_a_rounded_30_hz_period_close_a_one_second_iteration():
+    frame_ns = round(1e9 / 30)  # 33333333 ns: 30 frames are 10 ns short of 1 s
+    stamps = [7_000_000_000 + k * frame_ns for k in range(91)]
+    clock = IterationClock(1_000_000_000)
+    assert _closing(clock, stamps) == [0, 30, 60, 90]  # the first at once, then every 30th frame
+    assert clock.iterations == 4 and clock.boundary_ns == 7_000_000_000 + 4_000_000_000
+
+
+def test_clouds_spanning_k_periods_make_k_maps_after_the_first():
+    clock = IterationClock(1_000_000_000)
+    stamps = [k * 200_000_000 for k in range(1, 27)]  # 5 Hz for 5 s after the first
+    assert _closing(clock, stamps) == [0, 5, 10, 15, 20, 25]
+
+
+def test_gaps_skip_boundaries_on_the_same_lattice_and_a_jump_back_restarts():
+    clock = IterationClock(1_000_000_000)
+    s = 1_000_000_000
+    assert clock.tick(10 * s) and clock.boundary_ns == 11 * s
+    assert not clock.tick(10 * s + s // 2)
+    assert not clock.tick(10 * s + s // 4)  # a little older than the newest: nothing
+    assert clock.tick(13 * s + s // 2) and clock.boundary_ns == 14 * s  # the gap: 11, 12, 13 passed
+    assert not clock.tick(14 * s - 2_000_000)  # 2 ms short of the boundary: more than the tolerance
+    assert clock.tick(14 * s - 999_999) and clock.boundary_ns == 15 * s  # within 1 ms: reaches it
+    assert clock.tick(2 * s) and clock.restarts == 1 and clock.boundary_ns == 3 * s  # a looping bag
+    assert clock.iterations == 4
+
+
+def test_a_zero_period_closes_every_scan():
+    clock = IterationClock(0)
+    assert _closing(clock, [5, 5, 7, 3, 9]) == [0, 1, 2, 3, 4]
+    with pytest.raises(ValueError):
+        IterationClock(-1)
