@@ -26,8 +26,8 @@ Cost (documented formula)
     ``cost(motion) = sum over the cells i crossed by the step of  l_i * exp(cost_gain * p_i)
     + turn_cost_per_rad * |turn|``
     where ``l_i`` [m] is the length of the step inside cell i (computed once per heading for the step
-    started at the cell's centre, so ``sum l_i = step_m``) and ``p_i`` the dilated probability. Turning
-    in place takes no time; its small cost (default 0.05 per radian, about 1 % of a step on free
+    started at the cell's centre, so ``sum l_i = step_m``) and ``p_i`` the dilated probability. The
+    turn's small cost (default 0.05 per radian, about 1 % of a step on free
     space per 15 deg) only breaks ties between paths of equal length in favour of fewer and smaller
     turns instead of an arbitrary zigzag. With the defaults (cost_gain 5, p_walkable 0.65) a
     never-observed cell (0.5) costs e^2.5 ~ 12.2 per metre and is walkable, a free cell (0.05) ~ 1.3,
@@ -45,9 +45,17 @@ Heuristic (admissible for that cost)
     - :meth:`Planner.cell_lower_bound`: Dijkstra over cells with the motion table as edge costs,
       so it knows the obstacles (a wall makes the search go round it, not flood the space before it).
 
+    Both are implemented once, in :mod:`gaze_nav.core.search` (:func:`~gaze_nav.core.search.radial_bound`,
+    :func:`~gaze_nav.core.search.turn_bound`), and used by the search kernel and from Python alike.
+
 Timing
     The trajectory has the constant speed ``velocity_mps`` (paper: 1 cell/s): pose i (after i
-    motions) is reached at ``t_i = i * step_m / velocity_mps``.
+    motions) is reached at ``t_i = i * step_m / velocity_mps``. A motion's turn of at most
+    ``max_turn_deg`` happens while the robot walks its step (a humanoid turns its stance foot as it
+    steps), so it adds no time. A turn *in place* does: the first motion of the turn-in-place fallback
+    (any heading change, the robot turns on the spot before it steps) and the heading change of the
+    start's escape step each take ``|turn| / turn_rate_dps``, and every later pose is reached that
+    much later, so pose stamps stay true.
 
 Goals that cannot be reached as given
     - Outside the grid: the target becomes the cell connected to the start (8-connected walkable
@@ -59,17 +67,23 @@ Goals that cannot be reached as given
     - Not connected to the start (8-connected walkable cells, or no sequence of motions), budget
       exhausted or cancelled: no path, with the reason.
 
-The search inner loop is list lookups and heap operations only: per map, a numpy table
-``cost[cell, heading]`` (``inf`` where the step is not walkable) is built with one shifted-array
-operation per precomputed cell offset, and both heuristics are tabulated (per radial bin, per cell).
+Speed and budget
+    Per map, a numpy table ``cost[cell, heading]`` (``inf`` where the step is not walkable) is built
+    with one shifted-array operation per precomputed cell offset, and both heuristics are tabulated
+    (per radial bin, per cell, the latter by Dijkstra in ``scipy.sparse.csgraph``); the tables of the
+    last map are reused for another request on the same :class:`Costmap`. The A* loop itself runs
+    compiled (:mod:`gaze_nav.core.search`, numba, without the GIL) in chunks of a few thousand
+    expansions; between chunks the ``cancel`` callable is polled and the CPU-time budget
+    ``max_planning_time_s`` is checked against ``time.thread_time`` (the planning thread's CPU time, so
+    waiting for the CPU or the GIL never counts). The expansion order is a pure function of the inputs
+    (the open list is ordered by ``(f, h, bin)``): the same request always gives the same path.
 
-Pure numpy/scipy/stdlib, no ROS.
+Pure numpy/scipy/numba/stdlib, no ROS.
 """
 
 from __future__ import annotations
 
 import enum
-import heapq
 import math
 import time
 from collections.abc import Callable
@@ -79,6 +93,7 @@ import numpy as np
 from scipy import ndimage, sparse
 from scipy.sparse import csgraph
 
+from gaze_nav.core import search
 from gaze_nav.core.costmap import Costmap
 from gaze_nav.core.motions import MotionSet
 
@@ -97,8 +112,9 @@ _EPS = 1e-9
 _BIN_SUBDIVISION = 2
 #: Radial bin width of the heuristic's lower-bound integral [cells].
 _HEURISTIC_BIN_CELLS = 0.5
-#: Expansions between two checks of the time budget and the cancel callable.
-_CHECK_EVERY = 64
+#: Expansions of the first kernel chunk, then between two checks of the CPU budget and the cancel callable.
+_FIRST_CHUNK = 64
+_CHUNK = 4096
 
 
 class PlanStatus(str, enum.Enum):
@@ -127,11 +143,14 @@ class PlannerConfig:
         cost_gain: exponent gain of the cost per metre ``exp(cost_gain * p)`` [1].
         goal_tolerance_m: the path ends within this distance of the goal [m].
         velocity_mps: constant trajectory speed [m/s] (paper: 1 cell/s).
-        max_planning_time_s: wall-clock budget of one search [s].
+        max_planning_time_s: CPU-time budget of one request [s]: ``time.thread_time`` of the thread that
+            plans, so time spent waiting for the CPU or the GIL is not counted.
         max_expansions: expansion budget of one search.
         turn_cost_per_rad: cost of turning in place, per radian [cost units = metres at p = 0]; small,
             it only makes the search prefer, among paths of (nearly) equal cost, the one with the
             fewest and smallest turns instead of an arbitrary zigzag.
+        turn_rate_dps: how fast the robot turns on the spot [deg/s]: the time a turn in place takes in
+            the timed path (the start's turn-in-place fallback and the escape step's heading change).
     """
 
     motions: MotionSet
@@ -142,6 +161,7 @@ class PlannerConfig:
     max_planning_time_s: float = 2.0
     max_expansions: int = 200_000
     turn_cost_per_rad: float = 0.05
+    turn_rate_dps: float = 45.0
 
     def __post_init__(self) -> None:
         checks = (
@@ -152,6 +172,7 @@ class PlannerConfig:
             ("max_planning_time_s", self.max_planning_time_s > 0.0),
             ("max_expansions", self.max_expansions > 0),
             ("turn_cost_per_rad", math.isfinite(self.turn_cost_per_rad) and self.turn_cost_per_rad >= 0.0),
+            ("turn_rate_dps", math.isfinite(self.turn_rate_dps) and self.turn_rate_dps > 0.0),
         )
         for name, ok in checks:
             if not ok:
@@ -161,6 +182,10 @@ class PlannerConfig:
     def step_time_s(self) -> float:
         """Time [s] to walk one motion: ``step_m / velocity_mps``."""
         return self.motions.step_m / self.velocity_mps
+
+    def turn_time_s(self, angle_rad: float) -> float:
+        """Time [s] to turn on the spot by ``angle_rad`` (wrapped to [-pi, pi]) at ``turn_rate_dps``."""
+        return abs(math.remainder(angle_rad, 2.0 * math.pi)) / math.radians(self.turn_rate_dps)
 
 
 @dataclass(frozen=True)
@@ -277,12 +302,21 @@ def _end_cells(dx: float, dy: float) -> tuple[tuple[int, int], ...]:
 class Planner:
     """A* planner over :class:`~gaze_nav.core.motions.MotionSet` motions on a :class:`Costmap`.
 
-    Knows nothing of ROS. Geometry per heading is computed once per resolution and cached.
+    Knows nothing of ROS. Geometry per heading is computed once per resolution and cached; the search
+    arrays and the last map's tables are reused, so one Planner plans one request at a time (use one
+    Planner per thread).
     """
 
     def __init__(self, config: PlannerConfig) -> None:
         self.config = config
         self._geometry_cache: dict[float, tuple[_HeadingGeometry, ...]] = {}
+        self._steps_cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self._tables_cache: tuple[Costmap, _Tables] | None = None
+        self._state_cache: search.SearchState | None = None
+        motions = config.motions
+        self._headings = np.array([motions.heading_rad(k) for k in range(motions.num_headings)])
+        self._turn_dk = np.array([m.turn_steps for m in motions.motions], dtype=np.int64)
+        self._turn_cost = np.array([config.turn_cost_per_rad * abs(m.turn_rad) for m in motions.motions])
 
     # ------------------------------------------------------------------ precomputation
     def heading_geometry(self, resolution_m: float) -> tuple[_HeadingGeometry, ...]:
@@ -404,12 +438,19 @@ class Planner:
             costmap: the dilated map.
             start: robot pose [m, m, rad] in the grid's corner frame.
             goal: goal position [m, m] in the same frame (its heading is not planned).
-            cancel: optional callable polled every few expansions; True aborts (status CANCELLED).
+            cancel: optional callable polled every few thousand expansions (first after 64); True
+                aborts (status CANCELLED).
 
         Returns:
             A :class:`PlanResult`; never raises for a bad request (status INVALID / NO_PATH instead).
+            The CPU budget ``max_planning_time_s`` counts this thread's CPU time from the call on.
         """
-        t0 = time.perf_counter()
+        return self._plan(costmap, start, goal, cancel, time.perf_counter(),
+                          time.thread_time() + self.config.max_planning_time_s)
+
+    def _plan(self, costmap: Costmap, start: tuple[float, float, float], goal: tuple[float, float],
+              cancel: Callable[[], bool] | None, t0: float, cpu_deadline: float) -> PlanResult:
+        """:meth:`plan` with its start time ``t0`` [s, perf_counter] and CPU deadline [s, thread_time]."""
         values = [float(v) for v in (*start, *goal)]
         if len(values) != 5 or not all(math.isfinite(v) for v in values):
             return _no_path(
@@ -418,16 +459,19 @@ class Planner:
         escape = self._escape(costmap, (values[0], values[1], values[2]))
         if escape is not None:
             return self._plan_from_escape(costmap, (values[0], values[1], values[2]), escape,
-                                          (values[3], values[4]), cancel, t0)
+                                          (values[3], values[4]), cancel, t0, cpu_deadline)
         request = self._prepare(costmap, (values[0], values[1], values[2]), (values[3], values[4]), t0)
         if isinstance(request, PlanResult):
             return request
-        result = self._search(costmap, request, cancel, t0)
+        tables = self._tables(costmap)
+        request, heuristics = self._heuristics(costmap, tables, request)
+        result = self._search(costmap, tables, heuristics, request, cancel, t0, cpu_deadline)
         if result.status is PlanStatus.NO_PATH:
             # A humanoid turns on the spot: facing a dead end (an obstacle seen late ahead), the path may
             # start with a turn in place. Tried only when the motions alone find nothing, so a path that
             # exists never takes a turn sharper than max_turn_deg.
-            turned = self._search(costmap, request, cancel, t0, turn_in_place=True)
+            turned = self._search(costmap, tables, heuristics, request, cancel, t0, cpu_deadline,
+                                  turn_in_place=True)
             if turned.status.ok:
                 return replace(turned, reason=f"turns in place at the start; {turned.reason}")
         return result
@@ -462,10 +506,13 @@ class Planner:
 
     def _plan_from_escape(self, costmap: Costmap, start: tuple[float, float, float],
                           escape: tuple[float, float], goal: tuple[float, float],
-                          cancel: Callable[[], bool] | None, t0: float) -> PlanResult:
-        """Plan from the escape cell and prepend the start: one straight step out of the blocked cell."""
+                          cancel: Callable[[], bool] | None, t0: float, cpu_deadline: float) -> PlanResult:
+        """Plan from the escape cell and prepend the start: one straight step out of the blocked cell.
+
+        The robot first turns on the spot towards the escape cell (``turn_time_s``), then steps.
+        """
         heading = math.atan2(escape[1] - start[1], escape[0] - start[0])
-        rest = self.plan(costmap, (escape[0], escape[1], heading), goal, cancel)
+        rest = self._plan(costmap, (escape[0], escape[1], heading), goal, cancel, t0, cpu_deadline)
         res = costmap.resolution_m
         p_start = float(costmap.probability[math.floor(start[1] / res), math.floor(start[0] / res)])
         note = (f"start cell is blocked (p = {p_start:.2f} >= {self.config.p_walkable}): stepped out to "
@@ -477,7 +524,9 @@ class Planner:
             rest,
             reason=f"{note}; {rest.reason}",
             poses=np.vstack([np.array([start]), rest.poses]),
-            times_s=np.concatenate([[0.0], rest.times_s + step_m / self.config.velocity_mps]),
+            times_s=np.concatenate(
+                [[0.0], rest.times_s + self.config.turn_time_s(heading - start[2]) + step_m / self.config.velocity_mps]
+            ),
             cost=rest.cost + step_m * math.exp(self.config.cost_gain * p_start),
             planning_time_s=time.perf_counter() - t0,
         )
@@ -560,14 +609,43 @@ class Planner:
             **common,
         )
 
-    def _search(
-        self, costmap: Costmap, req: _Request, cancel: Callable[[], bool] | None, t0: float,
-        turn_in_place: bool = False,
-    ) -> PlanResult:
-        """The A* loop, in cell units; only list/dict lookups and heap operations per successor.
+    def _tables(self, costmap: Costmap) -> _Tables:
+        """The per-map tables (motion costs, cell graph, walkable cells); the last map's are reused."""
+        cached = self._tables_cache
+        if cached is not None and cached[0] is costmap:
+            return cached[1]
+        table = self.motion_table(costmap)
+        tables = _Tables(
+            table=table,
+            graph=self.cell_graph(costmap, table),
+            walk=np.ascontiguousarray((costmap.probability < self.config.p_walkable).ravel()),
+        )
+        self._tables_cache = (costmap, tables)
+        return tables
 
-        ``turn_in_place``: the first step may take any heading (the robot turns on the spot before it),
-        not only those within ``max_turn_deg`` of the start heading.
+    def _heuristics(self, costmap: Costmap, tables: _Tables, req: _Request) -> tuple[_Request, _Heuristics]:
+        """The target (for a goal outside the grid: the reachable cell closest to it) and both bounds."""
+        if req.partial:
+            req = self._reachable_target(costmap, tables.graph, req)
+        res = costmap.resolution_m
+        cfg = self.config
+        radial = radial_heuristic(costmap.probability, req.connected, req.target, cfg.cost_gain, res,
+                                  step_cells=cfg.motions.step_m / res)
+        params = np.array([radial.bin_cells, radial.tol_cells, radial.step_cells, radial.step_cost,
+                           cfg.turn_cost_per_rad])
+        cell = self.cell_lower_bound(costmap, tables.table, req.target, tables.graph)
+        return req, _Heuristics(radial=radial, params=params, cell=np.ascontiguousarray(cell))
+
+    def _search(
+        self, costmap: Costmap, tables: _Tables, heur: _Heuristics, req: _Request,
+        cancel: Callable[[], bool] | None, t0: float, cpu_deadline: float, turn_in_place: bool = False,
+    ) -> PlanResult:
+        """The A* loop (:func:`gaze_nav.core.search.astar_run`, in chunks), in cell units.
+
+        Between chunks: ``cancel()`` (status CANCELLED) and the thread's CPU time against
+        ``cpu_deadline`` [s of ``time.thread_time``] (BUDGET_EXCEEDED). ``turn_in_place``: the first step
+        may take any heading (the robot turns on the spot before it), not only those within
+        ``max_turn_deg`` of the start heading.
         """
         cfg = self.config
         motions = cfg.motions
@@ -575,173 +653,107 @@ class Planner:
         res = costmap.resolution_m
         width, height = costmap.width, costmap.height
         geometry = self.heading_geometry(res)
-        table = self.motion_table(costmap)
-        graph = self.cell_graph(costmap, table)
-        if req.partial:
-            req = self._reachable_target(costmap, graph, req)
-        walk_flat = (costmap.probability < cfg.p_walkable).ravel().tolist()
-        heuristic = radial_heuristic(
-            costmap.probability,
-            req.connected,
-            req.target,
-            cfg.cost_gain,
-            res,
-            step_cells=motions.step_m / res,
-        )
-        h_base = heuristic.base.tolist()
-        h_slope = heuristic.slope.tolist()
-        inv_bin = 1.0 / heuristic.bin_cells
-        inv_step = 1.0 / heuristic.step_cells
-        step_cost = heuristic.step_cost
-        h_tol = heuristic.tol_cells
-        ceil, remainder, atan2, asin, two_pi = math.ceil, math.remainder, math.atan2, math.asin, 2.0 * math.pi
-        turn_rate = cfg.turn_cost_per_rad
-        headings = [motions.heading_rad(k) for k in range(n)]
-        step_dx = [g.dx_cells for g in geometry]
-        step_dy = [g.dy_cells for g in geometry]
-        turns = [(m.turn_steps, cfg.turn_cost_per_rad * abs(m.turn_rad)) for m in motions.motions]
         sx, sy, syaw = req.start
         tx, ty, ttol = req.target
         ttol += _EPS  # a pose exactly at goal_tolerance_m counts as reached despite rounding
         gx, gy = req.goal
-        inf = math.inf
-        hypot = math.hypot
-        heappush, heappop = heapq.heappush, heapq.heappop
-        deadline = t0 + cfg.max_planning_time_s
-        max_expansions = cfg.max_expansions
-
-        sub = _BIN_SUBDIVISION
-        sub_width = width * sub
-        closed = bytearray(width * height * sub * sub * n)
-        # bin -> (g, x, y, parent bin or -1 for the start, cell)
-        nodes: dict[int, tuple[float, float, float, int, int]] = {}
         start_cell = math.floor(sy) * width + math.floor(sx)
-        expanded = [start_cell]  # cells of the expanded states
-        heap: list[tuple[float, float, int]] = []
-        closest = (hypot(sx - gx, sy - gy), -1)
+        state = self._search_state(width * height, width * height * _BIN_SUBDIVISION**2 * n, start_cell,
+                                   math.hypot(sx - gx, sy - gy))
 
         def finish(status: PlanStatus, reason: str, last: int | None) -> PlanResult:
-            return self._result(costmap, req, status, reason, last, nodes, expanded, t0)
+            return self._result(costmap, req, status, reason, last, state, t0, turn_in_place)
 
-        if hypot(sx - tx, sy - ty) <= ttol:
+        if math.hypot(sx - tx, sy - ty) <= ttol:
             return finish(PlanStatus.REACHED, "", -1)
-        lower = self.cell_lower_bound(costmap, table, req.target, graph)
-        hcell = lower.tolist()
         probability = costmap.probability
-
-        def first_step_cost(k: int) -> float:
+        first_k = np.array(range(n) if turn_in_place else motions.headings_within_turn(syaw), dtype=np.int64)
+        first = np.empty((3, len(first_k)))
+        for j, k in enumerate(first_k.tolist()):
             # The table is conservative (a step from anywhere in its cell); the first step starts from the
             # robot's known position, so it is costed on exactly the cells it crosses. A robot one cell
             # from a blocked cell is not boxed in.
+            x2, y2 = sx + geometry[k].dx_cells, sy + geometry[k].dy_cells
             total = 0.0
-            for ix, iy, length in _segment_cells(sx, sy, sx + step_dx[k], sy + step_dy[k]):
+            for ix, iy, length in _segment_cells(sx, sy, x2, y2):
                 if not (0 <= ix < width and 0 <= iy < height) or probability[iy, ix] >= cfg.p_walkable:
-                    return inf
+                    total = math.inf
+                    break
                 total += length * res * math.exp(cfg.cost_gain * float(probability[iy, ix]))
-            return total
-
-        first_headings = range(n) if turn_in_place else motions.headings_within_turn(syaw)
-        for k in first_headings:
             turn = abs(math.remainder(motions.heading_rad(k) - syaw, 2.0 * math.pi))
-            c = first_step_cost(k) + cfg.turn_cost_per_rad * turn
-            x2, y2 = sx + step_dx[k], sy + step_dy[k]
-            ix2, iy2 = math.floor(x2), math.floor(y2)
-            if c == inf or not (0 <= ix2 < width and 0 <= iy2 < height) or not walk_flat[iy2 * width + ix2]:
-                continue
-            cell2 = iy2 * width + ix2
-            if hcell[cell2] == inf:
-                continue
-            b2 = (int(y2 * sub) * sub_width + int(x2 * sub)) * n + k
-            old = nodes.get(b2)
-            if old is None or c < old[0]:
-                nodes[b2] = (c, x2, y2, -1, cell2)
-                h2 = max(heuristic(hypot(x2 - tx, y2 - ty)), hcell[cell2])
-                h2 += turn_lower_bound(headings[k], tx - x2, ty - y2, h_tol, turn_rate)
-                heappush(heap, (c + h2, h2, b2))
-        if not heap:
+            first[:, j] = (total + cfg.turn_cost_per_rad * turn, x2, y2)
+        radial = heur.radial
+        search.astar_init(first_k, first[0], first[1], first[2], tables.walk, heur.cell, radial.base,
+                          radial.slope, heur.params, self._headings, width, height, _BIN_SUBDIVISION, tx, ty,
+                          state.bin_state, state.bins, state.heap, state.ints)
+        if state.ints[search.I_HEAP] == 0:
             return finish(
                 PlanStatus.NO_PATH,
                 "no sequence of motions reaches the goal from the start (every way needs a step "
                 "that touches a blocked cell or leaves the grid)",
                 None,
             )
-
-        count = 0
-        while heap:
-            _, _, b = heappop(heap)
-            if closed[b]:
-                continue
-            closed[b] = 1
-            g, x, y, _, cell = nodes[b]
-            expanded.append(cell)
-            if hypot(x - tx, y - ty) <= ttol:
-                return finish(PlanStatus.REACHED, "", b)
-            if req.partial:
-                d_goal = hypot(x - gx, y - gy)
-                if d_goal < closest[0]:
-                    closest = (d_goal, b)
-            count += 1
-            if count >= max_expansions:
-                return finish(PlanStatus.BUDGET_EXCEEDED, f"max_expansions = {max_expansions} reached", None)
-            if count % _CHECK_EVERY == 0:
-                if time.perf_counter() > deadline:
-                    return finish(
-                        PlanStatus.BUDGET_EXCEEDED,
-                        f"max_planning_time_s = {cfg.max_planning_time_s} s over after {count} expansions",
-                        None,
-                    )
+        stop_at = _FIRST_CHUNK
+        while True:
+            code = search.astar_run(
+                tables.table, tables.walk, heur.cell, radial.base, radial.slope, heur.params, self._headings,
+                self._step_dx(res), self._step_dy(res), self._turn_dk, self._turn_cost, width, height,
+                _BIN_SUBDIVISION, tx, ty, ttol, gx, gy, req.partial, cfg.max_expansions, stop_at,
+                state.bin_state, state.bins, state.cell_expanded, state.heap, state.ints, state.floats)
+            count = int(state.ints[search.I_COUNT])
+            if code == search.HEAP_FULL:
+                state.grow()
+            elif code == search.RUNNING:
                 if cancel is not None and cancel():
                     return finish(PlanStatus.CANCELLED, f"cancelled after {count} expansions", None)
-            k = b % n
-            row = table[cell].tolist()
-            for dk, turn_cost in turns:
-                k2 = (k + dk) % n
-                c = row[k2]
-                if c == inf:
-                    continue
-                c += turn_cost
-                x2 = x + step_dx[k2]
-                y2 = y + step_dy[k2]
-                ix2 = int(x2)
-                iy2 = int(y2)
-                if ix2 >= width or iy2 >= height:
-                    continue
-                cell2 = iy2 * width + ix2
-                if not walk_flat[cell2]:
-                    continue
-                hc = hcell[cell2]
-                if hc == inf:
-                    continue
-                b2 = (int(y2 * sub) * sub_width + int(x2 * sub)) * n + k2
-                if closed[b2]:
-                    continue
-                g2 = g + c
-                old = nodes.get(b2)
-                if old is None or g2 < old[0]:
-                    nodes[b2] = (g2, x2, y2, b, cell2)
-                    d = hypot(x2 - tx, y2 - ty)  # inline RadialHeuristic.__call__
-                    q = d * inv_bin
-                    i = int(q)
-                    h2 = h_base[i] + h_slope[i] * (q - i)
-                    q = (d - h_tol) * inv_step - 1e-6
-                    if q > 0.0:
-                        h2 += step_cost * (ceil(q) - q)
-                    if hc > h2:
-                        h2 = hc
-                    if turn_rate and d > h_tol:  # inline turn_lower_bound
-                        q = abs(remainder(atan2(ty - y2, tx - x2) - headings[k2], two_pi)) - asin(h_tol / d)
-                        if q > 0.0:
-                            h2 += turn_rate * q
-                    heappush(heap, (g2 + h2, h2, b2))
-        if req.partial:
-            return finish(
-                PlanStatus.REACHED,
-                "the motions cannot reach that cell: ending at the explored state closest to the goal",
-                closest[1],
-            )
-        return finish(
-            PlanStatus.NO_PATH, f"search exhausted after {count} expansions: no path to the goal", None
-        )
+                if time.thread_time() > cpu_deadline:
+                    return finish(
+                        PlanStatus.BUDGET_EXCEEDED,
+                        f"max_planning_time_s = {cfg.max_planning_time_s} s of CPU time over after {count} "
+                        "expansions",
+                        None,
+                    )
+                stop_at = count + _CHUNK
+            elif code == search.REACHED:
+                return finish(PlanStatus.REACHED, "", int(state.ints[search.I_LAST]))
+            elif code == search.BUDGET:
+                return finish(PlanStatus.BUDGET_EXCEEDED, f"max_expansions = {cfg.max_expansions} reached", None)
+            elif req.partial:
+                return finish(
+                    PlanStatus.REACHED,
+                    "the motions cannot reach that cell: ending at the explored state closest to the goal",
+                    int(state.ints[search.I_CLOSEST]),
+                )
+            else:
+                return finish(
+                    PlanStatus.NO_PATH, f"search exhausted after {count} expansions: no path to the goal", None
+                )
+
+    def _search_state(self, num_cells: int, num_bins: int, start_cell: int, closest_d: float) -> search.SearchState:
+        """The (reused) search arrays for this grid size, reset for a new search."""
+        state = self._state_cache
+        if state is None or len(state.cell_expanded) != num_cells or len(state.bin_state) != num_bins:
+            state = search.SearchState.create(num_cells, num_bins, start_cell, closest_d)
+            self._state_cache = state
+        else:
+            state.reset(start_cell, closest_d)
+        return state
+
+    def _step_dx(self, resolution_m: float) -> np.ndarray:
+        """(headings,) x of one step along each heading [cells]."""
+        return self._steps(resolution_m)[0]
+
+    def _step_dy(self, resolution_m: float) -> np.ndarray:
+        """(headings,) y of one step along each heading [cells]."""
+        return self._steps(resolution_m)[1]
+
+    def _steps(self, resolution_m: float) -> tuple[np.ndarray, np.ndarray]:
+        cached = self._steps_cache.get(resolution_m)
+        if cached is None:
+            geometry = self.heading_geometry(resolution_m)
+            cached = (np.array([g.dx_cells for g in geometry]), np.array([g.dy_cells for g in geometry]))
+            self._steps_cache[resolution_m] = cached
+        return cached
 
     def _reachable_target(self, costmap: Costmap, graph: sparse.csr_matrix, req: _Request) -> _Request:
         """Goal outside the grid: aim at the cell closest to it that a sequence of motions can reach."""
@@ -768,18 +780,23 @@ class Planner:
         status: PlanStatus,
         reason: str,
         last: int | None,
-        nodes: dict[int, tuple[float, float, float, int, int]],
-        expanded: list[int],
+        state: search.SearchState,
         t0: float,
+        turn_in_place: bool,
     ) -> PlanResult:
-        """Assemble the :class:`PlanResult` (path by following parents back from ``last``; -1 = start)."""
+        """Assemble the :class:`PlanResult` (path by following parents back from ``last``; -1 = start).
+
+        With ``turn_in_place`` the first motion's turn happens on the spot before its step and takes
+        ``|turn| / turn_rate_dps``: every pose after the start is reached that much later.
+        """
         cfg = self.config
         res = costmap.resolution_m
         width = costmap.width
         n = cfg.motions.num_headings
-        cells = np.unique(np.asarray(expanded, dtype=np.int64))
+        cells = np.flatnonzero(state.cell_expanded)
         closed_cells = np.stack([cells % width, cells // width], axis=1)
         target_m = (req.target[0] * res, req.target[1] * res)
+        expansions = int(state.ints[search.I_EXPANDED])
         if last is None:
             return _no_path(
                 t0,
@@ -788,30 +805,51 @@ class Planner:
                 target=target_m,
                 adjusted=req.adjusted,
                 closed=closed_cells,
-                n=len(expanded),
+                n=expansions,
             )
         chain = []
         b = last
         while b != -1:
-            _, x, y, parent, _ = nodes[b]
+            _, x, y, parent = state.bins[b].tolist()
             chain.append((x * res, y * res, cfg.motions.heading_rad(b % n)))
-            b = parent
+            b = int(parent)
         chain.append((req.start[0] * res, req.start[1] * res, req.start[2]))
         poses = np.array(chain[::-1], dtype=np.float64)
+        times = np.arange(len(poses), dtype=np.float64) * cfg.step_time_s
+        if turn_in_place and len(poses) > 1:
+            times[1:] += cfg.turn_time_s(poses[1, 2] - poses[0, 2])
         if req.partial:
             status = PlanStatus.APPROACHED
         return PlanResult(
             status=status,
             reason=req.note if not reason else f"{req.note}; {reason}",
             poses=poses,
-            times_s=np.arange(len(poses), dtype=np.float64) * cfg.step_time_s,
-            cost=0.0 if last == -1 else float(nodes[last][0]),
+            times_s=times,
+            cost=0.0 if last == -1 else float(state.bins[last, 0]),
             closed_cells=closed_cells,
-            expansions=len(expanded),
+            expansions=expansions,
             target_m=target_m,
             goal_adjusted=req.adjusted,
             planning_time_s=time.perf_counter() - t0,
         )
+
+
+@dataclass(frozen=True, eq=False)
+class _Tables:
+    """Per-map search tables (built once per costmap)."""
+
+    table: np.ndarray  # (cells, headings) step cost, inf where not walkable (Planner.motion_table)
+    graph: sparse.csr_matrix  # Planner.cell_graph (reversed)
+    walk: np.ndarray  # (cells,) bool, p < p_walkable
+
+
+@dataclass(frozen=True, eq=False)
+class _Heuristics:
+    """Per-request heuristic tables."""
+
+    radial: RadialHeuristic
+    params: np.ndarray  # (bin_cells, tol_cells, step_cells, step_cost, turn_cost_per_rad) for the kernel
+    cell: np.ndarray  # (cells,) the cell Dijkstra bound
 
 
 @dataclass(frozen=True)
@@ -834,11 +872,7 @@ def turn_lower_bound(heading_rad: float, dx: float, dy: float, tol: float, turn_
     ``asin(tol / d)``), or their sum could not point into it, and headings change continuously, so
     the robot turns at least from its heading to the nearest edge of that cone.
     """
-    d = math.hypot(dx, dy)
-    if turn_cost_per_rad == 0.0 or d <= tol:
-        return 0.0
-    off = abs(math.remainder(math.atan2(dy, dx) - heading_rad, 2.0 * math.pi)) - math.asin(tol / d)
-    return turn_cost_per_rad * off if off > 0.0 else 0.0
+    return float(search.turn_bound(float(heading_rad), float(dx), float(dy), float(tol), float(turn_cost_per_rad)))
 
 
 def _outside_note(goal_m: tuple[float, float], ix: int, iy: int, distance_m: float) -> str:
@@ -900,13 +934,8 @@ class RadialHeuristic:
 
     def __call__(self, distance_cells: float) -> float:
         """``h`` at ``distance_cells`` from the target (clamped to the last bin)."""
-        q = distance_cells / self.bin_cells
-        i = min(int(q), len(self.base) - 1)
-        h = float(self.base[i] + self.slope[i] * (q - i))
-        s = (distance_cells - self.tol_cells) / self.step_cells - 1e-6
-        if s > 0.0:
-            h += self.step_cost * (math.ceil(s) - s)
-        return h
+        return float(search.radial_bound(self.base, self.slope, self.bin_cells, self.tol_cells, self.step_cells,
+                                         self.step_cost, float(distance_cells)))
 
 
 def radial_heuristic(

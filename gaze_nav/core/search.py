@@ -1,0 +1,374 @@
+"""The planner's compiled search kernel: hybrid A* over the motion lattice, and its heuristics, once.
+
+:mod:`gaze_nav.core.planner` prepares per map a motion-cost table and two admissible heuristic tables
+(numpy/scipy); this module runs the A* loop on them in compiled code (numba, ``nopython``,
+``cache=True``, ``nogil=True``), so one expansion costs about a hundred nanoseconds instead of a few
+microseconds of interpreter time, and a search running in a worker thread does not hold the GIL.
+
+The search state lives in numpy arrays owned by the caller (:class:`SearchState`), so the kernel runs
+in *chunks*: :func:`astar_run` expands states until a given expansion count, returns, and is called
+again to continue where it stopped. Between chunks the caller polls its cancel callable and its CPU
+time budget (a compiled function cannot read a thread's CPU clock or call Python). A chunk also
+returns when the open list's arrays are full; the caller doubles them and goes on.
+
+Semantics are those documented in :mod:`gaze_nav.core.planner` (bins of half a cell and one heading,
+the exact position kept per bin, cost ``table[cell, heading] + turn_cost``, f = g + h with
+``h = max(radial bound, cell bound) + turn bound``). The open list is a binary heap ordered by
+``(f, h, bin)`` lexicographically, so the expansion order is a pure function of the inputs: the same
+inputs always give the same path.
+
+Heuristic functions (:func:`radial_bound`, :func:`turn_bound`) are compiled too and are the single
+implementation: the kernel calls them, and so do :class:`gaze_nav.core.planner.RadialHeuristic` and
+:func:`gaze_nav.core.planner.turn_lower_bound` from Python.
+
+Units: cells of the grid's corner frame (x along the width), radians, cost in metre-weighted units.
+Pure numpy + numba, no ROS.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+__all__ = [
+    "BUDGET",
+    "EXHAUSTED",
+    "HEAP_FULL",
+    "REACHED",
+    "RUNNING",
+    "SearchState",
+    "astar_init",
+    "astar_run",
+    "radial_bound",
+    "remainder_2pi",
+    "turn_bound",
+    "warm_up",
+]
+
+#: Return codes of :func:`astar_run`.
+RUNNING = 0  # the chunk's expansion count was reached: call again to continue
+REACHED = 1  # a state within the target's tolerance was expanded (``ints[I_LAST]``)
+EXHAUSTED = 2  # the open list is empty
+BUDGET = 3  # max_expansions reached
+HEAP_FULL = 4  # the open list's arrays are full: grow them (:meth:`SearchState.grow`) and call again
+
+# Slots of SearchState.ints / floats.
+I_HEAP, I_COUNT, I_EXPANDED, I_CLOSEST, I_LAST = 0, 1, 2, 3, 4
+F_CLOSEST = 0
+
+_TWO_PI = 2.0 * math.pi
+
+
+@numba.njit(cache=True, nogil=True)
+def remainder_2pi(x: float) -> float:
+    """IEEE remainder of ``x`` by 2 pi, in [-pi, pi] (exactly ``math.remainder(x, 2 * math.pi)``)."""
+    y = _TWO_PI
+    absx = abs(x)
+    if absx <= 0.5 * y:  # already in range (at exactly half of y the half-way rule keeps it too)
+        return x
+    m = np.fmod(absx, y)
+    c = y - m
+    if m < c:
+        r = m
+    elif m > c:
+        r = -c
+    else:  # half-way: round to the even multiple
+        r = m - 2.0 * np.fmod(0.5 * (absx - m), y)
+    return math.copysign(1.0, x) * r
+
+
+@numba.njit(cache=True, nogil=True)
+def radial_bound(base: np.ndarray, slope: np.ndarray, bin_cells: float, tol_cells: float, step_cells: float,
+                 step_cost: float, distance_cells: float) -> float:
+    """The radial lower bound ``h(D)`` at ``distance_cells`` from the target (see ``RadialHeuristic``).
+
+    ``base[i] + slope[i] * (D / bin_cells - i)`` with ``i = floor(D / bin_cells)`` clamped to the last
+    bin, plus ``step_cost * (ceil(s) - s)`` with ``s = (D - tol_cells) / step_cells`` when ``s > 0``.
+    """
+    q = distance_cells / bin_cells
+    i = min(int(q), base.shape[0] - 1)
+    h = base[i] + slope[i] * (q - i)
+    s = (distance_cells - tol_cells) / step_cells - 1e-6
+    if s > 0.0:
+        h += step_cost * (math.ceil(s) - s)
+    return h
+
+
+@numba.njit(cache=True, nogil=True)
+def turn_bound(heading_rad: float, dx: float, dy: float, tol: float, turn_cost_per_rad: float) -> float:
+    """Least turning cost from ``heading_rad`` towards a disc at (dx, dy), radius ``tol`` [cells].
+
+    The steps' directions must span the cone under which the disc is seen (half-angle
+    ``asin(tol / d)``), so the robot turns at least from its heading to the nearest edge of that cone.
+    """
+    return _turn_bound(heading_rad, dx, dy, math.hypot(dx, dy), tol, turn_cost_per_rad)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _turn_bound(heading_rad: float, dx: float, dy: float, d: float, tol: float, turn_cost_per_rad: float) -> float:
+    """:func:`turn_bound` with the distance ``d = hypot(dx, dy)`` already known."""
+    if turn_cost_per_rad == 0.0 or d <= tol:
+        return 0.0
+    off = abs(remainder_2pi(math.atan2(dy, dx) - heading_rad)) - math.asin(tol / d)
+    return turn_cost_per_rad * off if off > 0.0 else 0.0
+
+
+@dataclass(eq=False)
+class SearchState:
+    """The arrays of one search (caller-owned, so the kernel can stop and resume).
+
+    Reused from one search to the next (:meth:`reset`): allocating the per-bin arrays afresh costs more
+    than a whole search (the operating system's first-touch page faults on ~10 MB).
+
+    Bins are ``(sub_iy * sub_width + sub_ix) * num_headings + k`` with ``sub = 2`` sub-cells per cell.
+
+    Attributes:
+        bin_state: (bins,) uint8, 0 unseen, 1 open, 2 closed.
+        bins: (bins, 4) float64 per bin its best state: cost so far g, exact position x, y [cells] and
+            the parent bin (-1: the start; integers are exact in float64). One row per bin, so a lookup
+            touches one cache line.
+        cell_expanded: (cells,) uint8, 1 for the cells of expanded states (and the start cell).
+        heap: (capacity, 3) float64 the open list, a binary heap of rows ``(f, h, bin)``.
+        ints: (5,) int64 heap size, expansion count, expanded states (incl. the start), closest bin, last bin.
+        floats: (1,) float64 distance of the closest expanded state to the goal [cells].
+    """
+
+    bin_state: np.ndarray
+    bins: np.ndarray
+    cell_expanded: np.ndarray
+    heap: np.ndarray
+    ints: np.ndarray
+    floats: np.ndarray
+
+    @classmethod
+    def create(cls, num_cells: int, num_bins: int, start_cell: int, closest_d: float,
+               capacity: int = 1 << 14) -> SearchState:
+        """Empty state for a grid of ``num_cells`` cells and ``num_bins`` bins; the start cell counts as
+        expanded (as the closed list's cells include it)."""
+        cell_expanded = np.zeros(num_cells, dtype=np.uint8)
+        cell_expanded[start_cell] = 1
+        return cls(
+            bin_state=np.zeros(num_bins, dtype=np.uint8),
+            bins=np.empty((num_bins, 4)),
+            cell_expanded=cell_expanded,
+            heap=np.empty((capacity, 3)),
+            ints=np.array([0, 0, 1, -1, -1], dtype=np.int64), floats=np.array([closest_d]),
+        )
+
+    def reset(self, start_cell: int, closest_d: float) -> None:
+        """Empty the state for a new search on a grid of the same size (see :meth:`create`)."""
+        self.bin_state.fill(0)
+        self.cell_expanded.fill(0)
+        self.cell_expanded[start_cell] = 1
+        self.ints[:] = (0, 0, 1, -1, -1)
+        self.floats[0] = closest_d
+
+    def grow(self) -> None:
+        """Double the open list's capacity (entries kept)."""
+        size = int(self.ints[I_HEAP])
+        heap = np.empty((2 * len(self.heap), 3))
+        heap[:size] = self.heap[:size]
+        self.heap = heap
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _less(heap: np.ndarray, i: int, f: float, h: float, b: float) -> bool:
+    """Lexicographic ``heap[i] < (f, h, b)``."""
+    if heap[i, 0] != f:
+        return heap[i, 0] < f
+    if heap[i, 1] != h:
+        return heap[i, 1] < h
+    return heap[i, 2] < b
+
+
+@numba.njit(cache=True, nogil=True)
+def _push(heap: np.ndarray, size: int, f: float, h: float, b: float) -> int:
+    """Push ``(f, h, b)`` (capacity checked by the caller); returns the new size."""
+    i = size
+    while i > 0:
+        parent = (i - 1) >> 1
+        if _less(heap, parent, f, h, b):
+            break
+        heap[i, 0], heap[i, 1], heap[i, 2] = heap[parent, 0], heap[parent, 1], heap[parent, 2]
+        i = parent
+    heap[i, 0], heap[i, 1], heap[i, 2] = f, h, b
+    return size + 1
+
+
+@numba.njit(cache=True, nogil=True)
+def _pop(heap: np.ndarray, size: int) -> int:
+    """Remove the smallest entry (read row 0 before calling); returns the new size."""
+    size -= 1
+    f, h, b = heap[size, 0], heap[size, 1], heap[size, 2]
+    i = 0
+    while True:
+        child = 2 * i + 1
+        if child >= size:
+            break
+        if child + 1 < size and _less(heap, child + 1, heap[child, 0], heap[child, 1], heap[child, 2]):
+            child += 1
+        if not _less(heap, child, f, h, b):
+            break
+        heap[i, 0], heap[i, 1], heap[i, 2] = heap[child, 0], heap[child, 1], heap[child, 2]
+        i = child
+    if size > 0:
+        heap[i, 0], heap[i, 1], heap[i, 2] = f, h, b
+    return size
+
+
+@numba.njit(cache=True, nogil=True)
+def _heuristic(hcell: float, h_base: np.ndarray, h_slope: np.ndarray, h_params: np.ndarray,
+               heading: float, x: float, y: float, tx: float, ty: float) -> float:
+    """``max(radial bound, cell bound) + turn bound`` of a state at (x, y) with ``heading``.
+
+    ``h_params`` = (bin_cells, tol_cells, step_cells, step_cost, turn_cost_per_rad).
+    """
+    dx, dy = tx - x, ty - y
+    d = math.hypot(dx, dy)
+    h = radial_bound(h_base, h_slope, h_params[0], h_params[1], h_params[2], h_params[3], d)
+    if hcell > h:
+        h = hcell
+    return h + _turn_bound(heading, dx, dy, d, h_params[1], h_params[4])
+
+
+@numba.njit(cache=True, nogil=True)
+def astar_init(first_k: np.ndarray, first_c: np.ndarray, first_x: np.ndarray, first_y: np.ndarray,
+               walk: np.ndarray, hcell: np.ndarray, h_base: np.ndarray, h_slope: np.ndarray,
+               h_params: np.ndarray, headings: np.ndarray, width: int, height: int, sub: int, tx: float,
+               ty: float, bin_state: np.ndarray, bins: np.ndarray, heap: np.ndarray, ints: np.ndarray) -> None:
+    """Open the start's successors: first motion along ``first_k[j]`` to ``(first_x[j], first_y[j])``
+    [cells] at cost ``first_c[j]`` (inf: not allowed); parent -1 (the start). Capacity >= len(first_k)."""
+    n = headings.shape[0]
+    sub_width = width * sub
+    size = ints[I_HEAP]
+    for j in range(first_k.shape[0]):
+        c = first_c[j]
+        x2, y2 = first_x[j], first_y[j]
+        ix2, iy2 = math.floor(x2), math.floor(y2)
+        if c == np.inf or not (0 <= ix2 < width and 0 <= iy2 < height):
+            continue
+        cell2 = iy2 * width + ix2
+        if not walk[cell2] or hcell[cell2] == np.inf:
+            continue
+        k = first_k[j]
+        b2 = (int(y2 * sub) * sub_width + int(x2 * sub)) * n + k
+        if bin_state[b2] == 0 or c < bins[b2, 0]:
+            bin_state[b2] = 1
+            bins[b2, 0], bins[b2, 1], bins[b2, 2], bins[b2, 3] = c, x2, y2, -1.0
+            h2 = _heuristic(hcell[cell2], h_base, h_slope, h_params, headings[k], x2, y2, tx, ty)
+            size = _push(heap, size, c + h2, h2, b2)
+    ints[I_HEAP] = size
+
+
+@numba.njit(cache=True, nogil=True)
+def astar_run(table: np.ndarray, walk: np.ndarray, hcell: np.ndarray, h_base: np.ndarray, h_slope: np.ndarray,
+              h_params: np.ndarray, headings: np.ndarray, step_dx: np.ndarray, step_dy: np.ndarray,
+              turn_dk: np.ndarray, turn_cost: np.ndarray, width: int, height: int, sub: int, tx: float,
+              ty: float, ttol: float, gx: float, gy: float, partial: bool, max_expansions: int, stop_at: int,
+              bin_state: np.ndarray, bins: np.ndarray, cell_expanded: np.ndarray, heap: np.ndarray,
+              ints: np.ndarray, floats: np.ndarray) -> int:
+    """Expand states until one reaches the target disc (tx, ty, ttol), the open list empties, the count
+    reaches ``max_expansions`` (BUDGET) or ``stop_at`` (RUNNING), or the open list is full (HEAP_FULL).
+
+    ``table``: (cells, headings) step cost (inf: not walkable); ``walk``: (cells,) bool; ``hcell``:
+    (cells,) the cell bound; ``turn_dk`` / ``turn_cost``: heading change and turning cost per motion.
+    ``partial``: track the expanded state closest to the goal (gx, gy). Returns the code.
+    """
+    n = headings.shape[0]
+    sub_width = width * sub
+    n_turns = turn_dk.shape[0]
+    capacity = heap.shape[0]
+    size = ints[I_HEAP]
+    count = ints[I_COUNT]
+    expanded = ints[I_EXPANDED]
+    closest_b = ints[I_CLOSEST]
+    closest_d = floats[F_CLOSEST]
+    code = EXHAUSTED
+    while size > 0:
+        if count >= stop_at:
+            code = RUNNING
+            break
+        if size + n_turns > capacity:
+            code = HEAP_FULL
+            break
+        b = int(heap[0, 2])
+        size = _pop(heap, size)
+        if bin_state[b] == 2:
+            continue
+        bin_state[b] = 2
+        g, x, y = bins[b, 0], bins[b, 1], bins[b, 2]
+        cell = int(y) * width + int(x)
+        cell_expanded[cell] = 1
+        expanded += 1
+        if math.hypot(x - tx, y - ty) <= ttol:
+            ints[I_LAST] = b
+            code = REACHED
+            break
+        if partial:
+            d_goal = math.hypot(x - gx, y - gy)
+            if d_goal < closest_d:
+                closest_d = d_goal
+                closest_b = b
+        count += 1
+        if count >= max_expansions:
+            code = BUDGET
+            break
+        k = b % n
+        for j in range(n_turns):
+            k2 = (k + turn_dk[j]) % n
+            c = table[cell, k2]
+            if c == np.inf:
+                continue
+            c += turn_cost[j]
+            x2 = x + step_dx[k2]
+            y2 = y + step_dy[k2]
+            ix2 = int(x2)
+            iy2 = int(y2)
+            if ix2 >= width or iy2 >= height:
+                continue
+            cell2 = iy2 * width + ix2
+            if not walk[cell2]:
+                continue
+            hc = hcell[cell2]
+            if hc == np.inf:
+                continue
+            b2 = (int(y2 * sub) * sub_width + int(x2 * sub)) * n + k2
+            state = bin_state[b2]
+            if state == 2:
+                continue
+            g2 = g + c
+            if state == 0 or g2 < bins[b2, 0]:
+                bin_state[b2] = 1
+                bins[b2, 0], bins[b2, 1], bins[b2, 2], bins[b2, 3] = g2, x2, y2, b
+                h2 = _heuristic(hc, h_base, h_slope, h_params, headings[k2], x2, y2, tx, ty)
+                size = _push(heap, size, g2 + h2, h2, b2)
+    ints[I_HEAP] = size
+    ints[I_COUNT] = count
+    ints[I_EXPANDED] = expanded
+    ints[I_CLOSEST] = closest_b
+    floats[F_CLOSEST] = closest_d
+    return code
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) every kernel, on a 3 x 3 grid: call once at start-up."""
+    remainder_2pi(1.0)
+    base, slope = np.zeros(4), np.ones(4)
+    radial_bound(base, slope, 0.5, 0.0, 1.0, 0.1, 1.0)
+    turn_bound(0.0, 1.0, 1.0, 0.5, 0.05)
+    n = 4
+    headings = np.arange(n) * (_TWO_PI / n)
+    table = np.full((9, n), 0.15)
+    walk = np.ones(9, dtype=np.bool_)
+    hcell = np.zeros(9)
+    h_params = np.array([0.5, 0.0, 1.0, 0.15, 0.05])
+    state = SearchState.create(9, 9 * 4 * n, 4, 1.0)
+    astar_init(np.array([0], dtype=np.int64), np.array([0.15]), np.array([2.5]), np.array([1.5]), walk, hcell,
+               base, slope, h_params, headings, 3, 3, 2, 2.5, 2.5, state.bin_state, state.bins, state.heap,
+               state.ints)
+    astar_run(table, walk, hcell, base, slope, h_params, headings, np.cos(headings), np.sin(headings),
+              np.array([-1, 0, 1], dtype=np.int64), np.zeros(3), 3, 3, 2, 2.5, 2.5, 0.5, 2.5, 2.5, True, 100,
+              100, state.bin_state, state.bins, state.cell_expanded, state.heap, state.ints, state.floats)
