@@ -54,8 +54,9 @@ planner_node:
     turn_step_deg: 15.0       # also the heading resolution; must divide 360
     step_m: 0.15              # one cell
     velocity_mps: 0.15        # paper: 1 cell/s
+    turn_rate_dps: 30.0       # turning on the spot: one max_turn_deg per 1 s step
     goal_tolerance_m: 0.3
-    max_planning_time_s: 2.0     # a detour around the room through unknown space takes ~0.5 s
+    max_planning_time_s: 2.0  # CPU-time budget of one plan (mapped rooms take ~10 ms)
     max_expansions: 200000
     turn_cost_per_rad: 0.05   # small: prefers fewer/smaller turns among equally long paths
     replan_rate_hz: 0.0       # 0: replan on every new grid

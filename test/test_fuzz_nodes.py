@@ -190,6 +190,8 @@ class NodeCase:
         probe: stamp [ns] -> a valid input for one output.
         probe_output: the topic the probe's output comes on.
         signature: probe output message -> what must be identical before and after the campaign.
+        settled: node -> True when no work of an earlier message is still under way (a node that
+            computes off the executor thread publishes its result later); None: always settled.
     """
 
     name: str
@@ -200,6 +202,7 @@ class NodeCase:
     probe: Callable[[int], Delivery]
     probe_output: str
     signature: Callable[[Any], Any]
+    settled: Callable[[Any], bool] | None = None
 
 
 def _counter(key: str) -> Callable[[Any], int]:
@@ -496,6 +499,7 @@ def planner_case() -> NodeCase:
         probe=iteration,
         probe_output="/planner/path",
         signature=signature,
+        settled=lambda node: node.worker.idle,  # the search runs in a worker thread
     )
 
 
@@ -596,6 +600,8 @@ class FuzzHarness:
         node = self.node
         for i in range(count):
             msg = generate(rng, topic_case.template())
+            if via_dds and self.case.settled is not None:  # results of earlier messages first
+                assert self.ros.spin_until(lambda: self.case.settled(node), timeout_s=5.0)
             sent = [*(topic_case.companions(msg) if topic_case.companions else []), (topic_case.topic, msg)]
             before_state, before_outputs = self.state(), len(self.outputs)
             accepted0, rejected0 = topic_case.accepted(node), topic_case.rejected(node)

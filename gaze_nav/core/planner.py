@@ -99,6 +99,7 @@ from gaze_nav.core.motions import MotionSet
 
 __all__ = [
     "PlanResult",
+    "walkable_remainder",
     "PlanStatus",
     "Planner",
     "PlannerConfig",
@@ -161,7 +162,7 @@ class PlannerConfig:
     max_planning_time_s: float = 2.0
     max_expansions: int = 200_000
     turn_cost_per_rad: float = 0.05
-    turn_rate_dps: float = 45.0
+    turn_rate_dps: float = 30.0
 
     def __post_init__(self) -> None:
         checks = (
@@ -863,6 +864,25 @@ class _Request:
     adjusted: bool
     note: str
     connected: np.ndarray  # (height, width) bool: walkable cells 8-connected to the start cell
+
+
+def walkable_remainder(path_xy_m: np.ndarray, robot_xy_m: tuple[float, float], costmap: Costmap,
+                       p_walkable: float) -> int | None:
+    """Index of the path pose nearest the robot if every pose from it on is walkable, else None.
+
+    ``path_xy_m`` (N, 2) and ``robot_xy_m`` are in the costmap's corner frame [m]. A pose is walkable
+    when its cell has ``p < p_walkable``; poses outside the grid count as walkable (unknown, the prior).
+    The test a previous path must pass to be kept while a new search fails (``planner_node``).
+    """
+    xy = np.asarray(path_xy_m, dtype=np.float64).reshape(-1, 2)
+    if not len(xy):
+        return None
+    first = int(np.argmin(np.hypot(xy[:, 0] - robot_xy_m[0], xy[:, 1] - robot_xy_m[1])))
+    cells = np.floor(xy[first:] / costmap.resolution_m).astype(np.int64)
+    inside = (cells[:, 0] >= 0) & (cells[:, 0] < costmap.width) & (cells[:, 1] >= 0) & (cells[:, 1] < costmap.height)
+    if np.any(costmap.probability[cells[inside, 1], cells[inside, 0]] >= p_walkable):
+        return None
+    return first
 
 
 def turn_lower_bound(heading_rad: float, dx: float, dy: float, tol: float, turn_cost_per_rad: float) -> float:

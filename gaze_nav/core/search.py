@@ -21,6 +21,9 @@ Heuristic functions (:func:`radial_bound`, :func:`turn_bound`) are compiled too 
 implementation: the kernel calls them, and so do :class:`gaze_nav.core.planner.RadialHeuristic` and
 :func:`gaze_nav.core.planner.turn_lower_bound` from Python.
 
+:class:`LatestOnlyWorker` runs searches off the caller's thread, latest only (a newer request cancels
+the running one).
+
 Units: cells of the grid's corner frame (x along the width), radians, cost in metre-weighted units.
 Pure numpy + numba, no ROS.
 """
@@ -28,7 +31,10 @@ Pure numpy + numba, no ROS.
 from __future__ import annotations
 
 import math
+import threading
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numba
 import numpy as np
@@ -38,6 +44,7 @@ __all__ = [
     "EXHAUSTED",
     "HEAP_FULL",
     "REACHED",
+    "LatestOnlyWorker",
     "RUNNING",
     "SearchState",
     "astar_init",
@@ -372,3 +379,83 @@ def warm_up() -> None:
     astar_run(table, walk, hcell, base, slope, h_params, headings, np.cos(headings), np.sin(headings),
               np.array([-1, 0, 1], dtype=np.int64), np.zeros(3), 3, 3, 2, 2.5, 2.5, 0.5, 2.5, 2.5, True, 100,
               100, state.bin_state, state.bins, state.cell_expanded, state.heap, state.ints, state.floats)
+
+
+class LatestOnlyWorker:
+    """Runs searches one at a time in a daemon thread, latest only (pure threading, no ROS).
+
+    :meth:`submit` queues a task and cancels the one running or waiting (its cancel callable starts
+    returning True; the compiled kernel releases the GIL, so the submitting thread keeps running while a
+    search runs). A finished task's result is kept for :meth:`take` only if no newer task was submitted
+    meanwhile; ``notify`` (thread-safe, e.g. a guard condition's ``trigger``) is called from the worker
+    thread whenever a task finishes.
+
+    Args:
+        notify: called (in the worker thread) after each finished task.
+        name: the thread's name.
+    """
+
+    def __init__(self, notify: Callable[[], None], name: str = "search") -> None:
+        self._notify = notify
+        self._lock = threading.Condition()
+        self._seq = 0
+        self._pending: tuple[int, Callable[[Callable[[], bool]], Any], threading.Event] | None = None
+        self._running: threading.Event | None = None
+        self._done: list[tuple[int, Any, threading.Event]] = []
+        self._stopping = False
+        self.superseded = 0  # tasks cancelled or dropped because a newer one was submitted
+        self._thread = threading.Thread(target=self._work, name=name, daemon=True)
+        self._thread.start()
+
+    @property
+    def idle(self) -> bool:
+        """True when no task is waiting, running or finished but not yet taken."""
+        with self._lock:
+            return self._pending is None and self._running is None and not self._done
+
+    def submit(self, task: Callable[[Callable[[], bool]], Any]) -> None:
+        """Queue ``task(cancelled) -> result``; cancels the task running or waiting."""
+        with self._lock:
+            self._seq += 1
+            for event in (self._pending[2] if self._pending else None, self._running):
+                if event is not None:
+                    event.set()
+            if self._pending is not None:
+                self.superseded += 1
+            self._pending = (self._seq, task, threading.Event())
+            self._lock.notify_all()
+
+    def take(self) -> list[Any]:
+        """Results of the finished tasks that no newer submission superseded (at most one), oldest first."""
+        with self._lock:
+            done, self._done = self._done, []
+            latest = self._seq
+        kept = [result for seq, result, cancel in done if seq == latest and not cancel.is_set()]
+        with self._lock:
+            self.superseded += len(done) - len(kept)
+        return kept
+
+    def stop(self, timeout_s: float = 5.0) -> None:
+        """Cancel everything and end the thread (waits up to ``timeout_s``)."""
+        with self._lock:
+            self._stopping = True
+            for event in (self._pending[2] if self._pending else None, self._running):
+                if event is not None:
+                    event.set()
+            self._lock.notify_all()
+        self._thread.join(timeout=timeout_s)
+
+    def _work(self) -> None:
+        while True:
+            with self._lock:
+                while self._pending is None and not self._stopping:
+                    self._lock.wait()
+                if self._stopping:
+                    return
+                (seq, task, cancel), self._pending = self._pending, None
+                self._running = cancel
+            result = task(cancel.is_set)
+            with self._lock:
+                self._running = None
+                self._done.append((seq, result, cancel))
+            self._notify()
