@@ -1,0 +1,107 @@
+"""planner_node's parameters (declarations with description and range, the core config) and messages.
+
+Parameter names follow :class:`gaze_nav.core.planner.PlannerConfig`, :func:`gaze_nav.core.motions.generate_motions`
+and :func:`gaze_nav.core.costmap.build_costmap`; defaults are also in ``config/gaze_nav.yaml``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from geometry_msgs.msg import Point, PoseStamped
+from nav_msgs.msg import GridCells, Path
+from std_msgs.msg import Header
+
+from gaze_nav.conversions.occupancy_grid import GridInfo
+from gaze_nav.conversions.time import ns_to_stamp
+from gaze_nav.conversions.transforms import matrix_to_pose
+from gaze_nav.core.motions import generate_motions
+from gaze_nav.core.planner import PlannerConfig, PlanResult
+from gaze_nav.geometry import rot_z
+from gaze_nav.ros.params import ParamSpec, check_frame_name
+
+__all__ = ["PARAMETERS", "check_all", "explored_msg", "path_msg", "planner_config_from"]
+
+
+def _check_turn_step(value: float) -> str | None:
+    """turn_step_deg must divide 360 (it is also the heading resolution)."""
+    ratio = 360.0 / value
+    return f"turn_step_deg: {value} does not divide 360" if abs(ratio - round(ratio)) > 1e-6 else None
+
+
+#: The node's parameters; names = :class:`PlannerConfig` / :func:`generate_motions` / costmap arguments.
+PARAMETERS = (
+    ParamSpec("odom_frame", "odom", "World frame of the path and the goal (REP-105).", validate=check_frame_name),
+    ParamSpec("base_frame", "base_footprint", "Robot base frame: the path starts at its pose.",
+              validate=check_frame_name),
+    ParamSpec("grid_frame", "gaze_grid", "Egocentric grid frame expected on /occupancy/grid.",
+              validate=check_frame_name),
+    ParamSpec("footprint_m", 0.60, "Side of the robot's square footprint [m]; the map is dilated by the max over "
+              "it (paper: about 60 x 60 cm).", minimum=0.01, maximum=5.0),
+    ParamSpec("p_walkable", 0.65, "Cells with dilated occupancy probability >= this are never crossed (paper "
+              "P_walkable). Keep it above 0.5 so that unknown space stays walkable.", minimum=0.01, maximum=1.0),
+    ParamSpec("cost_gain", 5.0, "Gain g of the motion cost sum_cells length * exp(g p) [1].", minimum=0.0,
+              maximum=50.0),
+    ParamSpec("max_turn_deg", 30.0, "Maximum turn per motion [deg] (robot limit).", minimum=0.0, maximum=179.0),
+    ParamSpec("turn_step_deg", 15.0, "Turn increment and heading resolution [deg]; must divide 360.", minimum=1.0,
+              maximum=180.0, validate=_check_turn_step),
+    ParamSpec("step_m", 0.15, "Step length of every motion [m] (one cell by default).", minimum=0.01, maximum=2.0),
+    ParamSpec("velocity_mps", 0.15, "Constant trajectory speed [m/s] (paper: 1 cell/s).", minimum=0.001,
+              maximum=5.0),
+    ParamSpec("turn_rate_dps", 30.0, "Turn rate on the spot [deg/s]: a turn in place takes |angle| / rate in the "
+              "timed path (30: one max_turn_deg per 1 s step).", minimum=1.0, maximum=720.0),
+    ParamSpec("goal_tolerance_m", 0.3, "The path's last pose lies within this distance of the goal [m].",
+              minimum=0.0, maximum=5.0),
+    ParamSpec("max_planning_time_s", 2.0, "CPU-time budget of one plan [s] (the search thread's CPU time, never "
+              "time spent waiting).", minimum=0.001, maximum=10.0),
+    ParamSpec("max_expansions", 200000, "Expansion budget of one search.", minimum=1, maximum=100000000),
+    ParamSpec("turn_cost_per_rad", 0.05, "Cost of turning in place per radian (metres of free walking); small: "
+              "it prefers straight paths among equally long ones.", minimum=0.0, maximum=10.0),
+    ParamSpec("replan_rate_hz", 0.0, "Replan rate on the latest grid [Hz]; 0 = on every new grid.", minimum=0.0,
+              maximum=100.0, read_only=True),
+    ParamSpec("transform_wait_s", 1.0, "How long a grid waits for its odom -> grid transform [s].", minimum=0.0,
+              maximum=10.0),
+)
+
+
+def planner_config_from(values: Any) -> PlannerConfig:
+    """The :class:`PlannerConfig` of a parameter mapping (raises ValueError for an invalid one)."""
+    motions = generate_motions(float(values["max_turn_deg"]), float(values["turn_step_deg"]), float(values["step_m"]))
+    names = ("p_walkable", "cost_gain", "goal_tolerance_m", "velocity_mps", "max_planning_time_s",
+             "turn_cost_per_rad", "turn_rate_dps")
+    return PlannerConfig(motions=motions, max_expansions=int(values["max_expansions"]),
+                         **{name: float(values[name]) for name in names})
+
+
+def check_all(values: dict[str, Any]) -> str | None:
+    """Reason the combination of parameter values is not a valid planner configuration, or None."""
+    try:
+        planner_config_from(values)
+    except (ValueError, TypeError) as error:
+        return str(error)
+    return None
+
+
+def path_msg(result: PlanResult, odom_from_corner: np.ndarray, stamp_ns: int, odom: str) -> Path:
+    """The timed path in ``odom``: ``header.stamp`` = ``stamp_ns``, pose ``i`` stamped ``stamp_ns + t_i``."""
+    path = Path(header=Header(stamp=ns_to_stamp(stamp_ns), frame_id=odom))
+    for (x, y, yaw), t_s in zip(result.poses, result.times_s, strict=True):
+        local = np.eye(4)
+        local[:3, :3] = rot_z(float(yaw))
+        local[:2, 3] = (x, y)
+        stamped = PoseStamped(header=Header(stamp=ns_to_stamp(stamp_ns + round(t_s * 1e9)), frame_id=odom))
+        stamped.pose = matrix_to_pose(odom_from_corner @ local)
+        path.poses.append(stamped)
+    return path
+
+
+def explored_msg(result: PlanResult, info: GridInfo, stamp_ns: int) -> GridCells:
+    """The closed list's cell centres in the grid's frame."""
+    msg = GridCells(header=Header(stamp=ns_to_stamp(stamp_ns), frame_id=info.frame_id))
+    msg.cell_width = msg.cell_height = float(info.resolution_m)
+    if len(result.closed_cells):
+        local = (result.closed_cells.astype(np.float64) + 0.5) * info.resolution_m
+        xy = local @ info.origin[:2, :2].T + info.origin[:2, 3]
+        msg.cells = [Point(x=float(x), y=float(y), z=0.0) for x, y in xy]
+    return msg
