@@ -478,3 +478,146 @@ def test_a_dead_end_ahead_is_left_by_turning_in_place():
     headings = np.unwrap(result.poses[1:, 2])
     assert np.all(np.abs(np.diff(headings)) <= math.radians(30.0) + 1e-9)  # after the first step: the motions
     assert abs(wrap(np.array([result.poses[1, 2] - start[2]]))[0]) > math.radians(90.0)
+
+
+# ---------------------------------------------------------------------------------------------- timing of turns
+def test_a_turn_in_place_takes_its_time_in_the_timed_path():
+    # The dead end of test_a_dead_end_ahead_is_left_by_turning_in_place: the first motion turns on the spot
+    # (more than max_turn_deg), which takes |turn| / turn_rate_dps before its step; later steps turn while
+    # they walk (no extra time).
+    p = np.full((41, 41), 0.95)
+    p[19:22, 5:30] = 0.05
+    start = (*cell_centre(25, 20), 0.0)
+    planner = make_planner(turn_rate_dps=30.0, velocity_mps=0.15)
+    result = planner.plan(costmap_of(p), start, cell_centre(8, 20))
+    assert result.status.ok and "turns in place" in result.reason
+    turn = abs(wrap(np.array([result.poses[1, 2] - start[2]]))[0])
+    step_s = RES / 0.15
+    assert result.times_s[0] == 0.0
+    assert result.times_s[1] == pytest.approx(turn / math.radians(30.0) + step_s)
+    np.testing.assert_allclose(np.diff(result.times_s[1:]), step_s)
+    # Twice the turn rate: the turn takes half as long, the rest of the path is the same.
+    faster = make_planner(turn_rate_dps=60.0, velocity_mps=0.15).plan(costmap_of(p), start, cell_centre(8, 20))
+    np.testing.assert_array_equal(faster.poses, result.poses)
+    assert faster.times_s[1] == pytest.approx(turn / math.radians(60.0) + step_s)
+
+
+def test_the_escape_step_turns_in_place_first():
+    radius = footprint_radius_cells(0.60, RES)
+    raw = np.full((41, 41), 0.05)
+    raw[20, 22] = 0.9
+    costmap = Costmap(probability=dilate(raw, radius), resolution_m=RES, footprint_radius_cells=radius)
+    start = (*cell_centre(20, 20), 0.0)
+    result = make_planner(turn_rate_dps=30.0).plan(costmap, start, cell_centre(20, 35))
+    assert "stepped out" in result.reason
+    d = result.poses[1, :2] - result.poses[0, :2]
+    heading = math.atan2(d[1], d[0])  # the escape step's direction: the robot first turns to it
+    expected = abs(heading - start[2]) / math.radians(30.0) + math.hypot(*d) / 0.15
+    assert result.times_s[1] == pytest.approx(expected)
+    assert np.all(np.diff(result.times_s) > 0)
+
+
+def test_config_rejects_a_non_positive_turn_rate():
+    with pytest.raises(ValueError, match="turn_rate_dps"):
+        PlannerConfig(motions=generate_motions(30, 15, 0.15), turn_rate_dps=0.0)
+    config = PlannerConfig(motions=generate_motions(30, 15, 0.15), turn_rate_dps=45.0)
+    assert config.turn_time_s(math.radians(90.0)) == pytest.approx(2.0)
+    assert config.turn_time_s(math.radians(350.0)) == pytest.approx(10.0 / 45.0)  # the short way round
+
+
+# ---------------------------------------------------------------------------------------------- the kernel
+def _random_case(seed: int) -> tuple[Costmap, tuple[float, float, float], tuple[float, float]]:
+    rng = np.random.default_rng(seed)
+    raw = rng.choice([0, 5, 30, 50, 70, 100], size=(41, 41), p=[0.5, 0.25, 0.15, 0.08, 0.015, 0.005])
+    raw[18:23, 3:8] = 0
+    raw[8:12, 33:37] = 5
+    return build_costmap(raw.astype(np.int8), RES, 0.3), (*cell_centre(5, 20), 0.4), cell_centre(35, 10)
+
+
+def test_same_inputs_give_the_same_path_whatever_the_chunks_and_the_heap_capacity(monkeypatch):
+    import gaze_nav.core.planner as planner_module
+
+    planner = make_planner()
+    results = [planner.plan(*_random_case(seed)) for seed in range(4)]
+    assert sum(r.status.ok for r in results) >= 3
+    again = make_planner()
+    # Tiny chunks (the kernel stops and resumes after every expansion) and a tiny open list (grown often).
+    monkeypatch.setattr(planner_module, "_FIRST_CHUNK", 1)
+    monkeypatch.setattr(planner_module, "_CHUNK", 1)
+    for seed, expected in enumerate(results):
+        again.plan(*_random_case(seed))  # allocates the reused search state
+        again._state_cache.heap = np.empty((4, 3))
+        result = again.plan(*_random_case(seed))
+        assert result.status is expected.status and result.reason == expected.reason
+        np.testing.assert_array_equal(result.poses, expected.poses)
+        np.testing.assert_array_equal(result.times_s, expected.times_s)
+        np.testing.assert_array_equal(result.closed_cells, expected.closed_cells)
+        assert (result.cost, result.expansions) == (expected.cost, expected.expansions)
+
+
+def test_the_cpu_budget_counts_the_planning_thread_only():
+    p = np.full((61, 61), 0.1)
+    start, goal = (*cell_centre(5, 5), 0.0), cell_centre(55, 55)
+    result = make_planner(max_planning_time_s=1e-9).plan(costmap_of(p), start, goal)
+    assert result.status is PlanStatus.BUDGET_EXCEEDED and "CPU time" in result.reason
+    assert len(result.poses) == 0
+
+
+def test_the_heuristics_live_once_and_remainder_is_ieee():
+    from gaze_nav.core import search
+
+    for x in (0.0, -0.0, 1.0, math.pi, -math.pi, 2 * math.pi, 3 * math.pi, -5.5, 7.9, 100.25, -3 * math.pi):
+        assert search.remainder_2pi(x) == math.remainder(x, 2 * math.pi)
+    h = radial_heuristic(np.full((20, 20), 0.3), np.ones((20, 20), bool), (10.0, 10.0, 2.0), 5.0, RES,
+                         step_cells=1.0)
+    for d in (0.0, 1.9, 2.0, 2.5, 7.25, 13.0, 100.0):  # 100: beyond the last bin (clamped)
+        assert h(d) == search.radial_bound(h.base, h.slope, h.bin_cells, h.tol_cells, h.step_cells, h.step_cost, d)
+    assert turn_lower_bound(2.0, 3.0, -1.0, 0.5, 0.05) == search.turn_bound(2.0, 3.0, -1.0, 0.5, 0.05)
+
+
+def test_walkable_remainder_starts_at_the_pose_nearest_the_robot():
+    from gaze_nav.core.planner import walkable_remainder
+
+    p = np.full((11, 11), 0.1)
+    cm = costmap_of(p.copy())
+    path = np.array([cell_centre(i, 5) for i in range(1, 10)])
+    assert walkable_remainder(path, cell_centre(4.2, 5.3), cm, 0.65) == 3
+    p[5, 2] = 0.9  # behind the robot: does not matter
+    assert walkable_remainder(path, cell_centre(4.2, 5.3), costmap_of(p), 0.65) == 3
+    p[5, 7] = 0.65  # ahead: the path is no longer walkable
+    assert walkable_remainder(path, cell_centre(4.2, 5.3), costmap_of(p), 0.65) is None
+    outside = np.vstack([path[:4], [[-1.0, 0.5], [20.0, 0.5]]])  # outside the grid: unknown, walkable
+    assert walkable_remainder(outside, cell_centre(1, 5), cm, 0.65) == 0
+    assert walkable_remainder(np.zeros((0, 2)), (0.0, 0.0), cm, 0.65) is None
+
+
+def test_latest_only_worker_cancels_the_running_task_and_keeps_the_newest_result():
+    import threading
+    import time
+
+    from gaze_nav.core.search import LatestOnlyWorker
+
+    notified = threading.Semaphore(0)
+    worker = LatestOnlyWorker(notified.release)
+    started = threading.Event()
+
+    def slow(cancelled):
+        started.set()
+        while not cancelled():
+            time.sleep(0.001)
+        return "slow"
+
+    try:
+        worker.submit(slow)
+        assert started.wait(5.0)
+        worker.submit(lambda cancelled: "newest")  # cancels the running one
+        assert notified.acquire(timeout=5.0) and notified.acquire(timeout=5.0)
+        assert worker.take() == ["newest"]
+        assert worker.superseded == 1 and worker.idle and not worker.running
+        worker.submit(lambda cancelled: "pending 1")
+        worker.submit(lambda cancelled: "pending 2")
+        assert notified.acquire(timeout=5.0)
+        while not worker.idle and not worker.take():
+            notified.acquire(timeout=5.0)
+    finally:
+        worker.stop()

@@ -413,6 +413,12 @@ class LatestOnlyWorker:
         with self._lock:
             return self._pending is None and self._running is None and not self._done
 
+    @property
+    def running(self) -> bool:
+        """True while a task runs."""
+        with self._lock:
+            return self._running is not None
+
     def submit(self, task: Callable[[Callable[[], bool]], Any]) -> None:
         """Queue ``task(cancelled) -> result``; cancels the task running or waiting."""
         with self._lock:
