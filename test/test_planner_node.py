@@ -283,3 +283,96 @@ def test_parameters_match_the_yaml_defaults_and_the_core() -> None:
     for name, default in specs.items():
         assert (block[name] if name in block else shared[name]) == default, name
     assert set(block) <= set(specs)
+
+
+def _maze() -> np.ndarray:
+    """Walls everywhere but a hall around the robot and a 1-cell corridor out of it with a sharp corner:
+    connected cell by cell, but no sequence of motions (turns <= 30 deg) takes the corner, so the search
+    floods the whole hall in every heading before it gives up (twice: then with a turn in place)."""
+    values = np.full((N, N), 100, dtype=np.int8)
+    values[5:56, 5:40] = 0
+    values[30, 40:50] = 0
+    values[30:50, 50] = 0
+    return values
+
+
+def _slow_harness(ros: Any) -> Harness:
+    # No dilation (the corridor stays open), 5 deg headings (72): a slow exhaustive search on the maze.
+    return Harness(ros, footprint_m=0.1, turn_step_deg=5.0, max_expansions=100_000_000, max_planning_time_s=10.0)
+
+
+def test_a_newer_grid_cancels_the_running_search_and_transforms_keep_coming_in(ros: Any) -> None:
+    harness = _slow_harness(ros)
+    node = harness.node
+    goal = grid_point(3.0, 2.7)  # the corridor's end, cell (50, 48)
+    harness.send_goal(goal_msg(goal), expect_path=False)
+    harness.send_transforms(STAMP_NS)
+    harness.grids.publish(make_grid(_maze(), STAMP_NS))
+    assert ros.spin_until(lambda: node.worker.running, timeout_s=5.0)
+    received = node.listener.received
+    later = STAMP_NS + 1_000_000_000
+    harness.grid_tf.publish(matrix_to_transform(ODOM_FROM_GRID, "odom", "gaze_grid", ns_to_stamp(later)))
+    harness.robot_tf.publish(matrix_to_transform(ODOM_FROM_BASE, "odom", "base_footprint", ns_to_stamp(later)))
+    assert ros.spin_until(lambda: node.listener.received >= received + 2, timeout_s=2.0)
+    assert node.worker.running, "the transforms arrived while the search ran"
+    assert node.history.latest_stamp_ns("odom", "base_footprint") == later
+    paths_before = len(harness.paths)
+    open_grid = np.zeros((N, N), dtype=np.int8)
+    harness.grids.publish(make_grid(open_grid, later))  # cancels the maze's search
+    assert ros.spin_until(lambda: len(harness.paths) > paths_before, timeout_s=10.0)
+    ros.spin_for(0.3)
+    stamps = [stamp_to_ns(p.header.stamp) for p in harness.paths[paths_before:]]
+    assert stamps == [later], "one path, planned on the newer grid; none for the cancelled one"
+    assert np.linalg.norm(xy(harness.paths[-1].poses[-1]) - goal[:2]) <= 0.3 + 1e-6
+    snapshot = node.health.snapshot()
+    assert snapshot["plans_cancelled"] == 1 and snapshot["plans"] == 1 and snapshot["plans_failed"] == 0
+    assert node.last_result.status.value == "reached" and node.worker.idle
+
+
+def test_a_failed_search_keeps_the_previous_path_while_it_is_walkable(harness: Harness) -> None:
+    from rclpy.parameter import Parameter
+
+    node = harness.node
+    goal = (ODOM_FROM_BASE @ np.array([3.0, 2.0, 0.0, 1.0]))[:3]
+    harness.send_goal(goal_msg(goal), expect_path=False)
+    unknown = -np.ones((N, N), dtype=np.int8)
+    first = harness.send_grid(unknown, STAMP_NS)
+    assert len(first.poses) > 15
+    # The robot walked to pose 5; the search now fails (a budget of one expansion).
+    assert node.set_parameters([Parameter("max_expansions", value=1)])[0].successful
+    at_pose_5 = first.poses[5].pose
+    odom_from_robot = planar_transform(at_pose_5.position.x, at_pose_5.position.y, 0.3)
+    later = STAMP_NS + 6_000_000_000
+    received = node.listener.received
+    harness.grid_tf.publish(matrix_to_transform(ODOM_FROM_GRID, "odom", "gaze_grid", ns_to_stamp(later)))
+    harness.robot_tf.publish(matrix_to_transform(odom_from_robot, "odom", "base_footprint", ns_to_stamp(later)))
+    assert harness.ros.spin_until(lambda: node.listener.received >= received + 2)
+    paths_before = len(harness.paths)
+    harness.grids.publish(make_grid(unknown, later))
+    assert harness.ros.spin_until(lambda: len(harness.paths) > paths_before)
+    kept = harness.paths[-1]
+    assert stamp_to_ns(kept.header.stamp) == later and kept.header.frame_id == "odom"
+    assert len(kept.poses) == len(first.poses) - 5
+    for old, new in zip(first.poses[5:], kept.poses, strict=True):  # the same poses, stamps kept (absolute)
+        assert new.header.stamp == old.header.stamp and new.pose == old.pose
+    snapshot = node.health.snapshot()
+    assert snapshot["kept_previous_path"] == 1 and snapshot["path_source"] == "kept_previous"
+    assert snapshot["last_status"] == "budget_exceeded" and snapshot["plans_failed"] == 1
+    assert harness.planner_status(lambda s: s.level == DiagnosticStatus.WARN and "keeping the previous" in s.message)
+
+    # An obstacle on the rest of the path: no longer walkable, the robot stops (an empty path).
+    blocked = unknown.copy()
+    ahead = np.linalg.solve(ODOM_FROM_GRID, np.array([*xy(first.poses[10]), 0.0, 1.0]))
+    iy, ix = cell(ahead[0], ahead[1])
+    blocked[iy - 1 : iy + 2, ix - 1 : ix + 2] = 100
+    latest = later + 1_000_000_000
+    received = node.listener.received
+    harness.grid_tf.publish(matrix_to_transform(ODOM_FROM_GRID, "odom", "gaze_grid", ns_to_stamp(latest)))
+    harness.robot_tf.publish(matrix_to_transform(odom_from_robot, "odom", "base_footprint", ns_to_stamp(latest)))
+    assert harness.ros.spin_until(lambda: node.listener.received >= received + 2)
+    paths_before = len(harness.paths)
+    harness.grids.publish(make_grid(blocked, latest))
+    assert harness.ros.spin_until(lambda: len(harness.paths) > paths_before)
+    assert stamp_to_ns(harness.paths[-1].header.stamp) == latest and len(harness.paths[-1].poses) == 0
+    snapshot = node.health.snapshot()
+    assert snapshot["kept_previous_path"] == 1 and snapshot["path_source"] == "stop"
