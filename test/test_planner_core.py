@@ -621,3 +621,21 @@ def test_latest_only_worker_cancels_the_running_task_and_keeps_the_newest_result
             notified.acquire(timeout=5.0)
     finally:
         worker.stop()
+
+
+def test_latest_only_worker_survives_a_task_that_raises():
+    import threading
+
+    from gaze_nav.core.search import LatestOnlyWorker
+
+    notified = threading.Semaphore(0)
+    worker = LatestOnlyWorker(notified.release)
+    try:
+        worker.submit(lambda cancelled: 1 / 0)
+        assert notified.acquire(timeout=5.0)
+        (error,) = worker.take()
+        assert isinstance(error, ZeroDivisionError)
+        worker.submit(lambda cancelled: "next")
+        assert notified.acquire(timeout=5.0) and worker.take() == ["next"]
+    finally:
+        worker.stop()

@@ -388,7 +388,7 @@ class LatestOnlyWorker:
     returning True; the compiled kernel releases the GIL, so the submitting thread keeps running while a
     search runs). A finished task's result is kept for :meth:`take` only if no newer task was submitted
     meanwhile; ``notify`` (thread-safe, e.g. a guard condition's ``trigger``) is called from the worker
-    thread whenever a task finishes.
+    thread whenever a task finishes. A task that raises gives its exception as its result.
 
     Args:
         notify: called (in the worker thread) after each finished task.
@@ -460,7 +460,10 @@ class LatestOnlyWorker:
                     return
                 (seq, task, cancel), self._pending = self._pending, None
                 self._running = cancel
-            result = task(cancel.is_set)
+            try:
+                result = task(cancel.is_set)
+            except Exception as error:  # handed to the caller (take); the thread goes on
+                result = error
             with self._lock:
                 self._running = None
                 self._done.append((seq, result, cancel))

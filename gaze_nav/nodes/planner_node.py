@@ -1,8 +1,7 @@
 """planner_node: A* over the robot's motions on the probabilistic map → a timed path (paper Fig. 2).
 
-In: ``/occupancy/grid``, ``/goal_pose`` (any frame the transforms resolve), ``/occupancy_node/transforms``
-(odom → gaze_grid), ``/kobian_bridge/transforms`` (odom → base_footprint). Out: ``/planner/path`` (odom,
-latched), ``/planner/explored`` (closed list, paper Fig. 2 cyan), ``/planner/costmap`` (dilated, latched).
+In: ``/occupancy/grid``, ``/goal_pose``, ``/occupancy_node/transforms``, ``/kobian_bridge/transforms``. Out:
+``/planner/path`` (odom, latched), ``/planner/explored`` (closed list, Fig. 2 cyan), ``/planner/costmap``.
 
 Per grid planned on (each new grid or at ``replan_rate_hz``, and on a new goal), from the robot's pose at its
 stamp: one Path, ``header.stamp`` = the grid's stamp, pose ``i`` at ``header.stamp + t_i``, pose 0 at the
@@ -109,10 +108,8 @@ class PlannerNode(Node):
         warm_up()  # the kernel's JIT (or numba's cache load) happens here, not in the first plan
         self.health.timing("kernel_warm_up", time.perf_counter() - started)
         self.worker = LatestOnlyWorker(self._result_guard.trigger, name="planner_search")
-        p = self.params
-        self.get_logger().info(f"planner_node: footprint {p['footprint_m']} m, p_walkable {p['p_walkable']}, cost "
-                               f"exp({p['cost_gain']} p), turns <= {p['max_turn_deg']} deg in {p['turn_step_deg']} "
-                               f"deg steps of {p['step_m']} m (kernel ready in {time.perf_counter() - started:.2f} s)")
+        self.get_logger().info(f"planner_node: footprint {self.params['footprint_m']} m, p_walkable "
+                               f"{self.params['p_walkable']}, kernel ready in {time.perf_counter() - started:.2f} s")
 
     def _on_params_changed(self, changed: dict[str, Any]) -> None:
         """Accepted changes: a new planner for the next plan (a running search finishes with the old one)."""
@@ -120,8 +117,7 @@ class PlannerNode(Node):
         self.get_logger().info(f"planner parameters changed: {changed}")
 
     def destroy_node(self) -> None:
-        """Cancel a running search, stop the worker, then destroy."""
-        self.worker.stop()
+        self.worker.stop()  # cancels a running search, ends the thread
         super().destroy_node()
 
     def on_grid(self, msg: OccupancyGrid) -> None:
@@ -237,7 +233,11 @@ class PlannerNode(Node):
 
     def _on_results(self) -> None:
         """Executor thread: publish the finished search that no newer request superseded."""
-        for job, result in self.worker.take():
+        for item in self.worker.take():
+            if isinstance(item, Exception):  # a defect in the planner: reported, the node keeps running
+                self.health.error(f"the search raised {item!r}")
+                continue
+            job, result = item
             self.last_result = result
             self._publish(job, result)
             self.health.timing("plan", time.perf_counter() - job.submitted_s)
