@@ -312,6 +312,7 @@ class Planner:
         self.config = config
         self._geometry_cache: dict[float, tuple[_HeadingGeometry, ...]] = {}
         self._steps_cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self._end_cache: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._tables_cache: tuple[Costmap, _Tables] | None = None
         self._state_cache: search.SearchState | None = None
         motions = config.motions
@@ -335,6 +336,23 @@ class Planner:
         geometry = tuple(result)
         self._geometry_cache[resolution_m] = geometry
         return geometry
+
+    def _end_offsets(self, resolution_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Distinct end-cell offsets ``(J, 2)``, and per offset the headings that can end there (flat: group
+        ``j`` = ``end_k[end_start[j]:end_start[j + 1]]``); cached per resolution."""
+        cached = self._end_cache.get(resolution_m)
+        if cached is None:
+            by_offset: dict[tuple[int, int], list[int]] = {}
+            for k, geo in enumerate(self.heading_geometry(resolution_m)):
+                for offset in geo.end:
+                    by_offset.setdefault(offset, []).append(k)
+            cached = (
+                np.array(list(by_offset), dtype=np.int64).reshape(-1, 2),
+                np.concatenate([[0], np.cumsum([len(ks) for ks in by_offset.values()])]).astype(np.int64),
+                np.array([k for ks in by_offset.values() for k in ks], dtype=np.int64),
+            )
+            self._end_cache[resolution_m] = cached
+        return cached
 
     def motion_table(self, costmap: Costmap) -> np.ndarray:
         """(height*width, num_headings) cost [m-equivalent] of one step from each cell along each heading.
@@ -368,30 +386,13 @@ class Planner:
 
         Its weight is ``min_k {table[A, k] : o in end_k}``, the cheapest step from ``A`` that can land
         there. Returned **reversed** (row = end cell, column = start cell), as Dijkstra towards the
-        target needs it; ``.T`` is the forward graph.
+        target needs it; ``.T`` is the forward graph. Built as CSR by
+        :func:`gaze_nav.core.search.cell_graph_kernel` (compiled, without the GIL).
         """
-        geometry = self.heading_geometry(costmap.resolution_m)
-        width, height = costmap.width, costmap.height
-        by_offset: dict[tuple[int, int], list[int]] = {}
-        for k, geo in enumerate(geometry):
-            for offset in geo.end:
-                by_offset.setdefault(offset, []).append(k)
-        # Row B of the reversed graph holds, per offset o, the edge from A = B - o; built as CSR directly
-        # (entries already in row order), one column of ``weights`` per offset.
-        size = width * height
-        pad = 1 + max(max(abs(ox), abs(oy)) for ox, oy in by_offset)
-        padded = np.full((height + 2 * pad, width + 2 * pad), np.inf)
-        weights = np.empty((height, width, len(by_offset)))
-        shifts = np.empty(len(by_offset), dtype=np.int64)
-        for j, ((ox, oy), ks) in enumerate(by_offset.items()):
-            padded[pad : pad + height, pad : pad + width] = table[:, ks].min(axis=1).reshape(height, width)
-            weights[:, :, j] = padded[pad - oy : pad - oy + height, pad - ox : pad - ox + width]
-            shifts[j] = oy * width + ox
-        weights = weights.reshape(size, len(by_offset))
-        starts = np.arange(size)[:, None] - shifts[None, :]
-        edge = np.isfinite(weights)
-        indptr = np.concatenate([[0], np.cumsum(edge.sum(axis=1))])
-        return sparse.csr_matrix((weights[edge], starts[edge], indptr), shape=(size, size))
+        size = costmap.width * costmap.height
+        data, indices, indptr = search.cell_graph_kernel(np.ascontiguousarray(table), costmap.width, costmap.height,
+                                                         *self._end_offsets(costmap.resolution_m))
+        return sparse.csr_matrix((data, indices, indptr), shape=(size, size))
 
     def cell_lower_bound(
         self,

@@ -49,6 +49,7 @@ __all__ = [
     "SearchState",
     "astar_init",
     "astar_run",
+    "cell_graph_kernel",
     "radial_bound",
     "remainder_2pi",
     "turn_bound",
@@ -360,6 +361,42 @@ def astar_run(table: np.ndarray, walk: np.ndarray, hcell: np.ndarray, h_base: np
     return code
 
 
+@numba.njit(cache=True, nogil=True)
+def cell_graph_kernel(table: np.ndarray, width: int, height: int, end_xy: np.ndarray, end_start: np.ndarray,
+                      end_k: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """CSR ``(data, indices, indptr)`` of the reversed cell graph (row = end cell B, column = start A).
+
+    Row B holds, per offset ``o = end_xy[j]`` in order, the edge from ``A = B - o`` (in the grid) weighted
+    ``min table[A, k]`` over the headings ``end_k[end_start[j]:end_start[j+1]]``, if finite.
+    """
+    size = width * height
+    n_off = end_xy.shape[0]
+    data = np.empty(size * n_off)
+    indices = np.empty(size * n_off, dtype=np.int64)
+    indptr = np.zeros(size + 1, dtype=np.int64)
+    count = 0
+    for b in range(size):
+        by = b // width
+        bx = b - by * width
+        for j in range(n_off):
+            ax = bx - end_xy[j, 0]
+            ay = by - end_xy[j, 1]
+            if ax < 0 or ax >= width or ay < 0 or ay >= height:
+                continue
+            a = ay * width + ax
+            w = np.inf
+            for t in range(end_start[j], end_start[j + 1]):
+                v = table[a, end_k[t]]
+                if v < w:
+                    w = v
+            if w < np.inf:
+                data[count] = w
+                indices[count] = a
+                count += 1
+        indptr[b + 1] = count
+    return data[:count].copy(), indices[:count].copy(), indptr
+
+
 def warm_up() -> None:
     """Compile (or load from numba's cache) every kernel, on a 3 x 3 grid: call once at start-up."""
     remainder_2pi(1.0)
@@ -372,6 +409,8 @@ def warm_up() -> None:
     walk = np.ones(9, dtype=np.bool_)
     hcell = np.zeros(9)
     h_params = np.array([0.5, 0.0, 1.0, 0.15, 0.05])
+    one = np.array([0, 1], dtype=np.int64)
+    cell_graph_kernel(table, 3, 3, np.array([[1, 0]], dtype=np.int64), one, np.array([0], dtype=np.int64))
     state = SearchState.create(9, 9 * 4 * n, 4, 1.0)
     astar_init(np.array([0], dtype=np.int64), np.array([0.15]), np.array([2.5]), np.array([1.5]), walk, hcell,
                base, slope, h_params, headings, 3, 3, 2, 2.5, 2.5, state.bin_state, state.bins, state.heap,
