@@ -29,7 +29,7 @@ import numpy as np
 
 from gaze_nav.tools.bench_inputs import RecordingSpec, cache_dir, record
 
-__all__ = ["DEFAULT_FRAMES", "DEFAULT_SCENARIOS", "PlanCase", "mapped_plan_cases", "scenario_file"]
+__all__ = ["DEFAULT_FRAMES", "DEFAULT_SCENARIOS", "PlanCase", "mapped_plan_cases", "replan_times_ms", "scenario_file"]
 
 #: Snapshots: the number of integrated frames (1 frame = 1/30 s of camera time).
 DEFAULT_FRAMES = (1, 10, 30, 60, 90, 120, 200, 300)
@@ -164,3 +164,54 @@ def _translation(x_m: float, y_m: float) -> np.ndarray:
     matrix = np.eye(4)
     matrix[:2, 3] = (x_m, y_m)
     return matrix
+
+
+def replan_times_ms(cases: Sequence[PlanCase], params: Mapping[str, Any] | None = None,
+                    repeats: int = 5) -> list[tuple[PlanCase, Any, float]]:
+    """Time one whole replan per case (``build_costmap`` + ``Planner.plan``), as ``planner_node`` does it.
+
+    Args:
+        cases: the cases.
+        params: ``planner_node`` parameters (default: ``config/gaze_nav.yaml``'s).
+        repeats: plans per case; the median is reported (after one untimed warm-up plan per case).
+
+    Returns:
+        ``(case, result, median time [ms])`` per case.
+    """
+    import time
+
+    from gaze_nav.core.costmap import build_costmap
+    from gaze_nav.core.motions import generate_motions
+    from gaze_nav.core.planner import Planner, PlannerConfig
+    from gaze_nav.tools.bench import _config_from
+
+    p = dict(_default_params().get("planner_node", {}) if params is None else params)
+    motions = generate_motions(p.get("max_turn_deg", 30.0), p.get("turn_step_deg", 15.0), p.get("step_m", 0.15))
+    planner = Planner(_config_from(PlannerConfig, p, motions=motions))
+    footprint_m = float(p.get("footprint_m", 0.60))
+    out = []
+    for case in cases:
+        result = planner.plan(build_costmap(case.values, case.resolution_m, footprint_m), case.start, case.goal)
+        times = []
+        for _ in range(repeats):
+            start = time.perf_counter()
+            result = planner.plan(build_costmap(case.values, case.resolution_m, footprint_m), case.start, case.goal)
+            times.append(1e3 * (time.perf_counter() - start))
+        out.append((case, result, float(np.median(times))))
+    return out
+
+
+def main() -> int:
+    """``python -m gaze_nav.tools.plan_cases``: the mapped cases and the planner's replan time on each."""
+    rows = replan_times_ms(mapped_plan_cases())
+    for case, result, ms in rows:
+        print(f"{case.name:14s} {ms:7.2f} ms  {result.status.value:10s} {result.expansions:6d} expansions  "
+              f"{len(result.poses):3d} poses  known {np.mean(case.values >= 0):.0%}")
+    times = np.array([ms for _, _, ms in rows])
+    print(f"{len(rows)} cases: median {np.median(times):.2f} ms, p90 {np.percentile(times, 90):.2f} ms, "
+          f"p99 {np.percentile(times, 99):.2f} ms, max {times.max():.2f} ms")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
