@@ -70,13 +70,14 @@ Goals that cannot be reached as given
 Speed and budget
     Per map, a numpy table ``cost[cell, heading]`` (``inf`` where the step is not walkable) is built
     with one shifted-array operation per precomputed cell offset, and both heuristics are tabulated
-    (per radial bin, per cell, the latter by Dijkstra in ``scipy.sparse.csgraph``); the tables of the
-    last map are reused for another request on the same :class:`Costmap`. The A* loop itself runs
-    compiled (:mod:`gaze_nav.core.search`, numba, without the GIL) in chunks of a few thousand
-    expansions; between chunks the ``cancel`` callable is polled and the CPU-time budget
-    ``max_planning_time_s`` is checked against ``time.thread_time`` (the planning thread's CPU time, so
-    waiting for the CPU or the GIL never counts). The expansion order is a pure function of the inputs
-    (the open list is ordered by ``(f, h, bin)``): the same request always gives the same path.
+    (per radial bin; per cell by Dijkstra in ``scipy.sparse.csgraph`` on a cell graph built by a
+    compiled kernel); the last map's tables are reused for another request on the same
+    :class:`Costmap`. The A* loop itself runs compiled (:mod:`gaze_nav.core.search`, numba, without
+    the GIL) in chunks of a few thousand expansions; between chunks the ``cancel`` callable is polled
+    and the CPU-time budget ``max_planning_time_s`` is checked against ``time.thread_time`` (the
+    planning thread's CPU time, so waiting for the CPU or the GIL never counts). The expansion order
+    is a pure function of the inputs (the open list is ordered by ``(f, h, bin)``): the same request
+    always gives the same path.
 
 Pure numpy/scipy/numba/stdlib, no ROS.
 """
@@ -99,13 +100,13 @@ from gaze_nav.core.motions import MotionSet
 
 __all__ = [
     "PlanResult",
-    "walkable_remainder",
     "PlanStatus",
     "Planner",
     "PlannerConfig",
     "RadialHeuristic",
     "radial_heuristic",
     "turn_lower_bound",
+    "walkable_remainder",
 ]
 
 _EPS = 1e-9
