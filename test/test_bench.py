@@ -35,14 +35,14 @@ def _check_figure(name: str, figure: dict) -> None:
 
 
 def test_quick_run_reports_every_figure(tmp_path: Path) -> None:
-    """``gaze-nav-bench --quick --json FILE`` (short loop window) reports all five figures, both loop
-    variants, and prints a table row for each."""
+    """``gaze-nav-bench --quick --json FILE`` (short loop window and live runs) reports every figure,
+    both variants of the loop and of the live runs, and prints a table row for each."""
     out = tmp_path / "bench.json"
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONPATH=str(ROOT))
     done = subprocess.run(
-        [sys.executable, "-m", "gaze_nav.tools.bench", "--quick", "--loop-s", "2", "--repeats", "5",
-         "--json", str(out)],
-        capture_output=True, text=True, timeout=150, env=env, cwd=ROOT)
+        [sys.executable, "-m", "gaze_nav.tools.bench", "--quick", "--loop-s", "2", "--live-s", "15",
+         "--repeats", "5", "--json", str(out)],
+        capture_output=True, text=True, timeout=400, env=env, cwd=ROOT)
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
     report = json.loads(out.read_text())
     assert report["figures_requested"] == list(bench.FIGURES)
@@ -54,11 +54,17 @@ def test_quick_run_reports_every_figure(tmp_path: Path) -> None:
     if loop["status"] == "ok":
         assert set(loop["variants"]) == {"processes", "in_process"}
         for variant in loop["variants"].values():
-            assert variant["pairs_published"] == 60  # 2 s at 30 Hz
+            # warm-up 2 s + 2 s window + 1.5 s grace at 30 Hz
+            assert variant["pairs_published"] == 165
             assert 0 <= variant["dropped_pairs"] <= variant["pairs_published"]
-            assert variant["decisions"] == variant["ours"]["n"]
+            assert variant["maps"] == variant["ours"]["n"] and variant["decisions"] == variant["gaze"]["n"]
         assert "loop_30hz[processes]" in done.stdout and "loop_30hz[in_process]" in done.stdout
-        assert any("gaze_period:=1" in note for note in loop["notes"])
+    for name in ("mock_camera", "walk_ratio"):
+        figure = report["figures"][name]
+        assert set(figure["variants"]) == {"processes", "in_process"}
+        for variant in figure["variants"].values():
+            assert variant["camera_hz"] > 0.0 and variant["maps"] >= 1 and variant["first_path_duration_s"] > 0.0
+        assert f"{name}[processes]" in done.stdout and f"{name}[in_process]" in done.stdout
 
 
 def test_missing_compiler_is_reported_not_skipped(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:

@@ -518,8 +518,8 @@ class Planner:
         rest = self._plan(costmap, (escape[0], escape[1], heading), goal, cancel, t0, cpu_deadline)
         res = costmap.resolution_m
         p_start = float(costmap.probability[math.floor(start[1] / res), math.floor(start[0] / res)])
-        note = (f"start cell is blocked (p = {p_start:.2f} >= {self.config.p_walkable}): stepped out to "
-                f"({escape[0]:.2f}, {escape[1]:.2f}) m")
+        note = (f"start cell is blocked (p = {p_start:.2f} >= {self.config.p_walkable}): stepped out to the "
+                f"nearest walkable cell, {math.hypot(escape[0] - start[0], escape[1] - start[1]):.2f} m away")
         if not rest.status.ok:
             return replace(rest, reason=f"{note}; {rest.reason}", planning_time_s=time.perf_counter() - t0)
         step_m = math.hypot(escape[0] - start[0], escape[1] - start[1])
@@ -549,7 +549,7 @@ class Planner:
         six, siy = math.floor(sx), math.floor(sy)
         if not (0 <= six < width and 0 <= siy < height):
             return _no_path(
-                t0, PlanStatus.NO_PATH, f"start ({start[0]:.2f}, {start[1]:.2f}) m is outside the grid"
+                t0, PlanStatus.NO_PATH, "the start is outside the grid"
             )
         if not walkable[siy, six]:
             return _no_path(
@@ -561,7 +561,7 @@ class Planner:
         connected = labels == labels[siy, six]
         dist = np.hypot((np.arange(width) + 0.5)[None, :] - gx, (np.arange(height) + 0.5)[:, None] - gy)
         gix, giy = math.floor(gx), math.floor(gy)
-        where = f"goal ({goal[0]:.2f}, {goal[1]:.2f}) m"
+        where = "the goal"  # positions in messages are the caller's to give, in the user's frame
         common = dict(start=(sx, sy, start[2]), goal=(gx, gy), connected=connected)
         if not (0 <= gix < width and 0 <= giy < height):
             iy, ix = np.unravel_index(int(np.argmin(np.where(connected, dist, np.inf))), dist.shape)
@@ -569,7 +569,7 @@ class Planner:
                 target=(ix + 0.5, iy + 0.5, tol),
                 partial=True,
                 adjusted=True,
-                note=_outside_note(goal, int(ix), int(iy), float(dist[iy, ix] * res)),
+                note=_outside_note(int(ix), int(iy), float(dist[iy, ix] * res)),
                 **common,
             )
         if walkable[giy, gix]:
@@ -769,11 +769,10 @@ class Planner:
         best = int(np.argmin(np.where(np.isfinite(reach), dist, np.inf)))
         by, bx = divmod(best, width)
         res = costmap.resolution_m
-        goal_m = (req.goal[0] * res, req.goal[1] * res)
         return replace(
             req,
             target=(bx + 0.5, by + 0.5, req.target[2]),
-            note=_outside_note(goal_m, bx, by, dist[best] * res),
+            note=_outside_note(bx, by, dist[best] * res),
         )
 
     def _result(
@@ -897,11 +896,11 @@ def turn_lower_bound(heading_rad: float, dx: float, dy: float, tol: float, turn_
     return float(search.turn_bound(float(heading_rad), float(dx), float(dy), float(tol), float(turn_cost_per_rad)))
 
 
-def _outside_note(goal_m: tuple[float, float], ix: int, iy: int, distance_m: float) -> str:
+def _outside_note(ix: int, iy: int, distance_m: float) -> str:
     """The diagnostics text of a goal outside the grid."""
     return (
-        f"goal ({goal_m[0]:.2f}, {goal_m[1]:.2f}) m is outside the grid: approaching through the reachable "
-        f"cell ({ix}, {iy}), {distance_m:.2f} m from it"
+        f"the goal is outside the grid: approaching through the reachable cell ({ix}, {iy}), "
+        f"{distance_m:.2f} m from it"
     )
 
 

@@ -13,14 +13,14 @@ search keeps the previous path to the same goal if still walkable on the new map
 (``header.stamp`` = the new grid's, pose stamps kept); else an empty Path. ``/diagnostics``: ``path_source``
 (planned / kept_previous / stop), ``last_status``, ``kept_previous_path``, ``plans_cancelled``. Malformed
 grids and goals (NaN/inf, unknown frame) are rejected (counted, throttled warning). A grid waits up to
-``transform_wait_s`` for its transform; the robot pose falls back to the newest sample.
+``transform_wait_s`` for its transform (:class:`~gaze_nav.ros.message_filter.MessageFilter`); the robot pose
+falls back to the newest sample. Goals come from publishers of any durability
+(:class:`~gaze_nav.ros.goal_subscription.GoalSubscription`).
 """
 
 from __future__ import annotations
 
-import math
 import time
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -29,42 +29,34 @@ from nav_msgs.msg import GridCells, OccupancyGrid, Path
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 
-from gaze_nav.conversions.occupancy_grid import MAX_COORDINATE_M, GridInfo, array_to_grid, grid_to_array
+from gaze_nav.conversions.occupancy_grid import GridInfo, array_to_grid, grid_to_array
 from gaze_nav.conversions.occupancy_grid import probability_to_percent as percent
 from gaze_nav.conversions.time import stamp_to_ns
-from gaze_nav.core.costmap import Costmap, build_costmap
+from gaze_nav.core.costmap import build_costmap
 from gaze_nav.core.planner import Planner, PlanResult, walkable_remainder
 from gaze_nav.core.search import LatestOnlyWorker, warm_up
 from gaze_nav.geometry import invert, yaw_of
-from gaze_nav.nodes.planner_support import PARAMETERS, check_all, explored_msg, path_msg, planner_config_from
+from gaze_nav.nodes.planner_support import (
+    PARAMETERS,
+    PlanJob,
+    check_all,
+    explored_msg,
+    goal_problem,
+    goal_text,
+    path_msg,
+    planner_config_from,
+)
 from gaze_nav.ros.diagnostics import Health
+from gaze_nav.ros.goal_subscription import GoalSubscription
+from gaze_nav.ros.message_filter import MessageFilter, PoseHistory
 from gaze_nav.ros.params import declare_parameters
 from gaze_nav.ros.qos import LATCHED_QOS, RELIABLE_QOS
 from gaze_nav.ros.runner import run_node
 from gaze_nav.ros.transform_listener import TransformListener
-from gaze_nav.transform_history import ExtrapolationError, TransformHistory, TransformLookupError, UnknownFrameError
+from gaze_nav.transform_history import ExtrapolationError, TransformLookupError, UnknownFrameError
 
 NODE_NAME = "planner_node"
 TRANSFORM_TOPICS = ("/occupancy_node/transforms", "/kobian_bridge/transforms")
-
-
-@dataclass(eq=False)
-class _Job:
-    """One planning request, self-contained (the worker touches nothing else of the node)."""
-
-    planner: Planner
-    costmap: Costmap
-    info: GridInfo
-    stamp_ns: int
-    odom_from_corner: np.ndarray
-    start: tuple[float, float, float]  # robot pose in the corner frame [m, m, rad]
-    goal: tuple[float, float]  # [m] in the corner frame
-    goal_seq: int  # which goal (a kept path must lead to the current one)
-    submitted_s: float  # perf_counter
-
-    def __call__(self, cancelled: Any) -> tuple[_Job, PlanResult]:
-        """Run in the worker thread: the search (budget: expansions and this thread's CPU time)."""
-        return self, self.planner.plan(self.costmap, self.start, self.goal, cancel=cancelled)
 
 
 class PlannerNode(Node):
@@ -79,11 +71,9 @@ class PlannerNode(Node):
         for key in ("grids", "plans", "plans_failed", "plans_adjusted", "plans_cancelled", "kept_previous_path",
                     "robot_pose_latest_used"):
             self.health.count(key, 0)
-        self.history = TransformHistory()
-        self._grid: OccupancyGrid | None = None  # latest accepted grid
+        self.history = PoseHistory()
+        self._grid: OccupancyGrid | None = None  # latest grid whose transform is there
         self._grid_arrays: tuple[np.ndarray, GridInfo] | None = None  # its values and geometry
-        self._grid_received_s = 0.0  # wall time it arrived (for transform_wait_s)
-        self._grid_planned = True  # whether the latest grid was planned on (or given up)
         self._goal_msg: PoseStamped | None = None  # goal as received, resolved into odom at plan time
         self._goal_odom: np.ndarray | None = None  # (3,) goal position in odom
         self._goal_seq = 0  # counts accepted goals (a kept path must lead to the current goal)
@@ -96,14 +86,20 @@ class PlannerNode(Node):
         self.path_pub = self.create_publisher(Path, "/planner/path", LATCHED_QOS)
         self.explored_pub = self.create_publisher(GridCells, "/planner/explored", RELIABLE_QOS)
         self.costmap_pub = self.create_publisher(OccupancyGrid, "/planner/costmap", LATCHED_QOS)
+        odom = self.params["odom_frame"]  # odom -> gaze_grid comes once per map: any lead waits (max_lead_s)
+        self.grids: MessageFilter[tuple[OccupancyGrid, tuple[np.ndarray, GridInfo]]] = MessageFilter(
+            self.history, lambda g: [(odom, g[0].header.frame_id)] if g[0].header.frame_id != odom else [],
+            lambda g: stamp_to_ns(g[0].header.stamp), self._on_grid_ready,
+            on_drop=lambda _g, _reason, text: self.health.reject("grid_transform", text),
+            wait_s=float(self.params["transform_wait_s"]), max_pending=2, health=self.health, name="grids",
+            max_lead_s=None, wait_for_unknown=True)
+        self.grids.attach_timer(self, callback_group=group)
         self.create_subscription(OccupancyGrid, "/occupancy/grid", self.on_grid, LATCHED_QOS, callback_group=group)
-        self.create_subscription(PoseStamped, "/goal_pose", self.on_goal, LATCHED_QOS, callback_group=group)
+        self.goal = GoalSubscription(self, self.on_goal, callback_group=group)
         self._result_guard = self.create_guard_condition(self._on_results, callback_group=group)
         rate = float(self.params["replan_rate_hz"])
         if rate > 0.0:
             self.create_timer(1.0 / rate, lambda: self._grid is not None and self.plan_latest(), callback_group=group)
-        # A grid waiting for its transform is retried at 20 Hz (no grid: _grid_planned is True).
-        self.create_timer(0.05, lambda: self._grid_planned or self.plan_latest(), callback_group=group)
         started = time.perf_counter()
         warm_up()  # the kernel's JIT (or numba's cache load) happens here, not in the first plan
         self.health.timing("kernel_warm_up", time.perf_counter() - started)
@@ -135,24 +131,18 @@ class PlannerNode(Node):
         if msg.header.frame_id != self.params["grid_frame"]:
             self.health.count("grid_frame_unexpected")
         self.health.count("grids")
-        self._grid, self._grid_arrays = msg, arrays
-        self._grid_received_s = time.monotonic()
-        self._grid_planned = False
+        self.grids.add((msg, arrays))
+
+    def _on_grid_ready(self, grid: tuple[OccupancyGrid, tuple[np.ndarray, GridInfo]], _waited: bool) -> None:
+        """A grid whose transform is there: the latest map; planned on at once (unless on a timer)."""
+        self._grid, self._grid_arrays = grid
         if float(self.params["replan_rate_hz"]) == 0.0:
             self.plan_latest()
 
     def on_goal(self, msg: PoseStamped) -> None:
         """A new goal: reject NaN / unknown frames, else keep it and plan on the latest grid."""
-        p, q = msg.pose.position, msg.pose.orientation
-        if not all(math.isfinite(v) for v in (p.x, p.y, p.z, q.x, q.y, q.z, q.w)):
-            self.health.reject("goal_not_finite", f"goal ({p.x}, {p.y}, {p.z}) has a NaN or inf value")
-            return
-        if max(abs(p.x), abs(p.y), abs(p.z)) > MAX_COORDINATE_M:
-            self.health.reject("goal_too_far", f"goal ({p.x:g}, {p.y:g}, {p.z:g}) lies beyond {MAX_COORDINATE_M:g} m")
-            return
-        if not msg.header.frame_id:
-            self.health.reject("goal_frame", "goal has an empty header.frame_id")
-            return
+        if (problem := goal_problem(msg)) is not None:
+            return self.health.reject(*problem)
         goal_odom = None  # None: resolved at plan time (no transforms yet, or not yet at its stamp)
         if msg.header.frame_id == self.params["odom_frame"] or self.history.frames():
             try:
@@ -182,16 +172,13 @@ class PlannerNode(Node):
         return (self.history.lookup(odom, msg.header.frame_id, stamp_ns) @ point)[:3]
 
     def _grid_transform(self, info: GridInfo, stamp_ns: int) -> np.ndarray | None:
-        """odom → grid at the grid's stamp; None while it may still arrive (``transform_wait_s``, retried)."""
+        """odom → grid at the grid's stamp (released by the filter, so normally there); None if not."""
         odom = self.params["odom_frame"]
         if info.frame_id == odom:
             return np.eye(4)
         try:
             return self.history.lookup(odom, info.frame_id, stamp_ns)
-        except TransformLookupError as error:
-            if time.monotonic() - self._grid_received_s < float(self.params["transform_wait_s"]):
-                return None
-            self._grid_planned = True
+        except TransformLookupError as error:  # a clock jump cleared the history since
             self.health.reject("grid_transform", f"no {odom} -> {info.frame_id} at the grid stamp: {error}")
             return None
 
@@ -205,7 +192,6 @@ class PlannerNode(Node):
         odom_from_grid = self._grid_transform(info, stamp_ns)
         if odom_from_grid is None:
             return False
-        self._grid_planned = True
         costmap = build_costmap(values, info.resolution_m, float(self.params["footprint_m"]))
         self.costmap_pub.publish(array_to_grid(percent(costmap.probability), info, grid.header))
         if self._goal_msg is None:
@@ -227,7 +213,7 @@ class PlannerNode(Node):
         odom_from_corner = odom_from_grid @ info.origin
         base, goal = invert(odom_from_corner) @ odom_from_base, invert(odom_from_corner) @ [*self._goal_odom, 1.0]
         start = (float(base[0, 3]), float(base[1, 3]), yaw_of(base[:3, :3]))
-        self.worker.submit(_Job(self.planner, costmap, info, stamp_ns, odom_from_corner, start,
+        self.worker.submit(PlanJob(self.planner, costmap, info, stamp_ns, odom_from_corner, start,
                                 (float(goal[0]), float(goal[1])), self._goal_seq, time.perf_counter()))
         return True
 
@@ -256,7 +242,7 @@ class PlannerNode(Node):
             self.health.count("robot_pose_latest_used")
             return self.history.lookup(odom, base, latest)
 
-    def _publish(self, job: _Job, result: PlanResult) -> None:
+    def _publish(self, job: PlanJob, result: PlanResult) -> None:
         """Path (odom: new, kept remainder or empty), explored cells (grid frame) and the diagnostics."""
         path = path_msg(result, job.odom_from_corner, job.stamp_ns, self.params["odom_frame"])
         source = "planned" if result.status.ok else "stop"
@@ -272,8 +258,10 @@ class PlannerNode(Node):
                 self.health.count("kept_previous_path")
         self.path_pub.publish(path)
         self.explored_pub.publish(explored_msg(result, job.info, job.stamp_ns))
-        for key, value in (("last_status", result.status.value), ("last_reason", result.reason),
-                           ("goal_adjusted", result.goal_adjusted), ("expansions", result.expansions),
+        reason = f"{result.reason} [{goal_text(self._goal_msg)}]" if result.reason else goal_text(self._goal_msg)
+        for key, value in (("last_status", result.status.value), ("last_reason", reason),
+                           ("goal_adjusted", result.goal_adjusted and result.status.ok),
+                           ("expansions", result.expansions),
                            ("path_poses", len(path.poses)), ("path_source", source)):
             self.health.set(key, value)
         if result.status.ok:
@@ -281,10 +269,10 @@ class PlannerNode(Node):
             self.health.count("plans_adjusted", int(result.goal_adjusted))
             self.health.set("path_length_m", result.length_m)
             self.health.set("path_cost", result.cost)
-            self.health.ok(f"{result.status.value}: {result.reason}")
+            self.health.ok(f"{result.status.value}: {reason}")
             return
         self.health.count("plans_failed")
-        message = f"no path ({result.status.value}): {result.reason}"
+        message = f"no path ({result.status.value}): {reason}"
         if source == "kept_previous":  # still going (WARN); stopped: ERROR until the next successful plan
             self.health.warn(f"{message}; keeping the previous path ({len(path.poses)} poses)")
         else:

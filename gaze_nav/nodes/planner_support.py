@@ -6,6 +6,8 @@ and :func:`gaze_nav.core.costmap.build_costmap`; defaults are also in ``config/g
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -13,11 +15,12 @@ from geometry_msgs.msg import Point, PoseStamped
 from nav_msgs.msg import GridCells, Path
 from std_msgs.msg import Header
 
-from gaze_nav.conversions.occupancy_grid import GridInfo
+from gaze_nav.conversions.occupancy_grid import MAX_COORDINATE_M, GridInfo
 from gaze_nav.conversions.time import ns_to_stamp
 from gaze_nav.conversions.transforms import matrix_to_pose
+from gaze_nav.core.costmap import Costmap
 from gaze_nav.core.motions import generate_motions
-from gaze_nav.core.planner import PlannerConfig, PlanResult
+from gaze_nav.core.planner import Planner, PlannerConfig, PlanResult
 from gaze_nav.geometry import rot_z
 from gaze_nav.ros.params import ParamSpec, check_frame_name
 
@@ -81,6 +84,45 @@ def check_all(values: dict[str, Any]) -> str | None:
     except (ValueError, TypeError) as error:
         return str(error)
     return None
+
+
+@dataclass(eq=False)
+class PlanJob:
+    """One planning request, self-contained (the worker touches nothing else of the node)."""
+
+    planner: Planner
+    costmap: Costmap
+    info: GridInfo
+    stamp_ns: int
+    odom_from_corner: np.ndarray
+    start: tuple[float, float, float]  # robot pose in the corner frame [m, m, rad]
+    goal: tuple[float, float]  # [m] in the corner frame
+    goal_seq: int  # which goal (a kept path must lead to the current one)
+    submitted_s: float  # perf_counter
+
+    def __call__(self, cancelled: Any) -> tuple[PlanJob, PlanResult]:
+        """Run in the worker thread: the search (budget: expansions and this thread's CPU time)."""
+        return self, self.planner.plan(self.costmap, self.start, self.goal, cancel=cancelled)
+
+
+def goal_problem(msg: PoseStamped) -> tuple[str, str] | None:
+    """Why a goal message cannot be used: ``(diagnostics key, text)``, or None for a usable one."""
+    p, q = msg.pose.position, msg.pose.orientation
+    if not all(math.isfinite(v) for v in (p.x, p.y, p.z, q.x, q.y, q.z, q.w)):
+        return "goal_not_finite", f"goal ({p.x}, {p.y}, {p.z}) has a NaN or inf value"
+    if max(abs(p.x), abs(p.y), abs(p.z)) > MAX_COORDINATE_M:
+        return "goal_too_far", f"goal ({p.x:g}, {p.y:g}, {p.z:g}) lies beyond {MAX_COORDINATE_M:g} m"
+    if not msg.header.frame_id:
+        return "goal_frame", "goal has an empty header.frame_id"
+    return None
+
+
+def goal_text(msg: PoseStamped | None) -> str:
+    """The goal as the user gave it (their frame and coordinates), for messages."""
+    if msg is None:
+        return "no goal"
+    p = msg.pose.position
+    return f"goal ({p.x:.2f}, {p.y:.2f}) m in {msg.header.frame_id}"
 
 
 def path_msg(result: PlanResult, odom_from_corner: np.ndarray, stamp_ns: int, odom: str) -> Path:
