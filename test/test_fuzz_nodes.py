@@ -475,7 +475,7 @@ def planner_case() -> NodeCase:
                        stamp_to_ns(p.header.stamp) - plan_ns) for p in path.poses))
 
     def state(node: Any) -> Any:
-        return (node._grid, node._grid_arrays, node._grid_planned, node._goal_msg, node._goal_odom,
+        return (node._grid, node._grid_arrays, node.grids.pending, node._goal_msg, node._goal_odom,
                 node.last_result, node.history)
 
     return NodeCase(

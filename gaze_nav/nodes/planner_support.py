@@ -43,7 +43,8 @@ PARAMETERS = (
     ParamSpec("footprint_m", 0.60, "Side of the robot's square footprint [m]; the map is dilated by the max over "
               "it (paper: about 60 x 60 cm).", minimum=0.01, maximum=5.0),
     ParamSpec("p_walkable", 0.65, "Cells with dilated occupancy probability >= this are never crossed (paper "
-              "P_walkable). Keep it above 0.5 so that unknown space stays walkable.", minimum=0.01, maximum=1.0),
+              "P_walkable). Above 0.5, so that never-observed space (the prior 0.5) stays walkable: at or below "
+              "it the robot could only plan through cells it has already seen free.", minimum=0.51, maximum=1.0),
     ParamSpec("cost_gain", 5.0, "Gain g of the motion cost sum_cells length * exp(g p) [1].", minimum=0.0,
               maximum=50.0),
     ParamSpec("max_turn_deg", 30.0, "Maximum turn per motion [deg] (robot limit).", minimum=0.0, maximum=179.0),
