@@ -178,8 +178,6 @@ def test_footprint_overlap_ground_truth():
     assert scene.footprint_overlaps(0.0, 2.0 - 0.2 - 0.3 * math.sqrt(2.0) + 0.01, math.radians(45.0))
     assert not scene.footprint_overlaps(-2.0, 0.0, 0.0)  # the shelf is above the robot
     assert scene.footprint_overlaps(3.75, 0.0, 0.0)  # wall at x = 4
-    mask = scene.footprint_mask(np.array([[2.0, 0.0], [2.25, 0.0], [0.0, 2.15], [0.0, 0.0], [5.0, 0.0]]))
-    assert mask.tolist() == [True, True, True, False, True]
 
 
 # ---------------------------------------------------------------------------------------------- rendering

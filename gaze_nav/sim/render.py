@@ -53,14 +53,6 @@ def pixel_rays(camera: CameraModel) -> np.ndarray:
     return rays
 
 
-@lru_cache(maxsize=8)
-def pixel_rays_rows(camera: CameraModel) -> np.ndarray:
-    """:func:`pixel_rays` as a contiguous (3, H*W) array (x, y, z rows)."""
-    rows = np.ascontiguousarray(pixel_rays(camera).T)
-    rows.setflags(write=False)
-    return rows
-
-
 def render_view(
     scene: Scene,
     T_odom_optical: np.ndarray,
@@ -73,25 +65,11 @@ def render_view(
     Returns ``(image uint8 (H, W), depth_m float (H, W))`` where ``depth_m`` is the optical-z depth of
     the surface drawn in each pixel (``inf`` where nothing was hit). Noise needs ``rng``.
     """
+    pose = np.asarray(T_odom_optical, dtype=float)
     rays = pixel_rays(camera)
-    rotation = np.asarray(T_odom_optical, dtype=float)[:3, :3]
-    origin = np.asarray(T_odom_optical, dtype=float)[:3, 3]
-    # rotate the rays into odom component-wise: a BLAS matmul would wake (and spin) its worker threads
-    rx, ry, rz = pixel_rays_rows(camera)
-    directions = np.empty((3, rays.shape[0]))
-    for i in range(3):
-        np.add(rotation[i, 0] * rx, rotation[i, 1] * ry, out=directions[i])
-        directions[i] += rotation[i, 2] * rz
-    directions = directions.T  # (N, 3) view of a (3, N) array: the caster reads its rows
-    hits = scene.cast(origin, directions, pixel_angle_rad=1.0 / camera.fx)
-    depth = (hits.depth_t * rays[:, 2]).reshape(camera.height, camera.width)
-    grey = 255.0 * hits.texture
-    if noise_std > 0.0:
-        if rng is None:
-            raise ValueError("render_view: noise_std > 0 needs an rng")
-        grey = grey + noise_std * rng.standard_normal(grey.shape)
-    image = np.clip(np.rint(grey), 0, 255).astype(np.uint8).reshape(camera.height, camera.width)
-    return image, depth
+    image, depth_t = scene.render(pose[:3, 3], pose[:3, :3], rays, 1.0 / camera.fx, rng, noise_std)
+    depth = depth_t * rays[:, 2]  # range along a unit pixel ray -> optical z
+    return image.reshape(camera.height, camera.width), depth.reshape(camera.height, camera.width)
 
 
 @dataclass(frozen=True)
