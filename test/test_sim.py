@@ -253,6 +253,144 @@ def test_render_is_deterministic_per_seed_and_noisy():
     assert 0.5 < np.abs(a[0].astype(int) - c[0].astype(int)).mean() < 5.0  # noise only
 
 
+# today's start views of the shipped rooms (noise-free texture of every pixel): mean and standard
+# deviation [grey levels] and mean range [m] of the left and right views; the renderer must keep them
+START_VIEWS = {
+    "paper": ((152.24497, 50.86551, 3.938213), (152.58642, 50.48117, 3.951605)),
+    "corridor": ((153.89176, 48.43622, 4.427985), (153.60626, 48.19130, 4.427825)),
+    "clutter": ((149.80174, 49.41480, 3.731786), (149.85433, 49.72976, 3.726349)),
+}
+
+
+@pytest.mark.parametrize("room", sorted(START_VIEWS))
+def test_start_views_of_the_shipped_rooms_are_unchanged(room):
+    sim = Simulator(load_scenario(SCENARIOS / f"{room}.yaml"))
+    for pose, camera, expected in zip(sim.camera_poses_odom(), (sim.rig.left, sim.rig.right), START_VIEWS[room]):
+        hits = sim.scene.cast(pose[:3, 3], (pose[:3, :3] @ pixel_rays(camera).T).T, 1.0 / camera.fx)
+        grey = 255.0 * hits.texture
+        assert grey.mean() == pytest.approx(expected[0], abs=0.01)
+        assert grey.std() == pytest.approx(expected[1], abs=0.01)
+        assert hits.depth_t.mean() == pytest.approx(expected[2], abs=1e-6)
+
+
+def _bilinear(lattice, x, y):
+    """Value noise of the documented texture: lattice (L, L), row = y, column = x, wrapping around."""
+    size = lattice.shape[0]
+    x0, y0 = math.floor(x), math.floor(y)
+    fx, fy = x - x0, y - y0
+    x0, y0 = x0 % size, y0 % size
+    x1, y1 = (x0 + 1) % size, (y0 + 1) % size
+    top = (1 - fx) * float(lattice[y0, x0]) + fx * float(lattice[y0, x1])
+    bottom = (1 - fx) * float(lattice[y1, x0]) + fx * float(lattice[y1, x1])
+    return (1 - fy) * top + fy * bottom
+
+
+def _expected_texture(scene, face, u, v, footprint_m=0.0):
+    """The module docstring's texture: albedo + 0.55 * sum of faded octaves of value noise."""
+    cells, amplitudes = (0.011, 0.023, 0.047, 0.097), (0.8, 1.0, 1.0, 0.8)
+    detail = 0.0
+    for k, (cell, amplitude) in enumerate(zip(cells, amplitudes)):
+        weight = min(max(cell / footprint_m - 1.0, 0.0), 1.0) if footprint_m > 0 else 1.0
+        x, y = (u + scene._offsets[face, 0]) / cell, (v + scene._offsets[face, 1]) / cell
+        detail += amplitude * weight * (_bilinear(scene._lattices[k], x, y) - 0.5)
+    return min(max(scene._albedo[face] + 0.55 * detail, 0.0), 1.0)
+
+
+def test_texture_is_the_documented_value_noise_at_the_hit_point():
+    box = {"type": "box", "center": [2.0, -1.0, 0.5], "size": [0.6, 0.4, 1.0], "yaw_deg": 30}
+    bin_ = {"type": "cylinder", "center": [1.5, 1.5], "radius": 0.25, "height": 0.5}
+    scene = Scene(_room([box, bin_]))
+    eye = np.array([0.0, 0.0, 1.25])
+    c, s = math.cos(math.radians(30)), math.sin(math.radians(30))
+    on_box = np.array([2.0 - 0.3 * c, -1.0 - 0.3 * s, 0.7])  # local (-0.3, 0, 0.2): the box's -x face
+    # surface ids: room 0-5 (x walls, y walls, floor, ceiling), the box's faces 6-11 (it is obstacle 0;
+    # face 6 + 2 * axis + high side), then the cylinder's side 12 and cap 13
+    targets = {
+        "floor": (np.array([2.0, 0.5, 0.0]), 4, (2.0, 0.5)),
+        "wall +x": (np.array([4.0, 0.3, 1.5]), 1, (0.3, 1.5)),
+        "ceiling": (np.array([-1.0, 2.0, 2.5]), 5, (-1.0, 2.0)),
+        "box -x": (on_box, 6, (0.0, 0.2)),  # in-face (y, z) of the box's own frame
+        "cylinder cap": (np.array([1.6, 1.5, 0.5]), 13, (0.1, 0.0)),  # (x, y) from the axis
+    }
+    points = np.array([t[0] for t in targets.values()])
+    hits = scene.cast(eye, points - eye)
+    np.testing.assert_allclose(hits.points, points, atol=1e-9)
+    np.testing.assert_allclose(hits.depth_t, 1.0, atol=1e-12)  # the directions reach exactly there
+    assert hits.surface.tolist() == [t[1] for t in targets.values()]
+    assert hits.obstacle.tolist() == [-1, -1, -1, 0, 1]
+    for (name, (_, face, (u, v))), texture in zip(targets.items(), hits.texture):
+        assert texture == pytest.approx(_expected_texture(scene, face, u, v), abs=1e-12), name
+    # with a pixel footprint the fine octaves fade by range: 5 mrad at 1.5-4.4 m (7-22 mm)
+    faded = scene.cast(eye, points - eye, pixel_angle_rad=5e-3)
+    ranges = np.linalg.norm(points - eye, axis=1)
+    for (name, (_, face, (u, v))), texture, rng_m in zip(targets.items(), faded.texture, ranges):
+        assert texture == pytest.approx(_expected_texture(scene, face, u, v, rng_m * 5e-3), abs=1e-12), name
+    assert np.any(np.abs(faded.texture - hits.texture) > 1e-3)
+
+
+def test_both_eyes_see_the_same_texture_and_depth_at_the_same_surface_point():
+    sim = Simulator(load_scenario(SCENARIOS / "paper.yaml"))
+    left_pose, right_pose = sim.camera_poses_odom()
+    casts = []
+    for pose, camera in ((left_pose, sim.rig.left), (right_pose, sim.rig.right)):
+        casts.append(sim.scene.cast(pose[:3, 3], (pose[:3, :3] @ pixel_rays(camera).T).T))
+    left, right = casts
+    # the right eye's pixel (u - d, v) for the left pixel (u, v) at disparity d = fx B / z sees the
+    # same point only where the disparity is a whole pixel; pair pixels by their hit points instead
+    rng = np.random.default_rng(4)
+    pick = rng.choice(left.points.shape[0], 2000, replace=False)
+    targets = left.points[pick]
+    again = sim.scene.cast(right_pose[:3, 3], targets - right_pose[:3, 3])
+    visible = np.linalg.norm(again.points - targets, axis=1) < 1e-9  # not hidden from the right eye
+    assert visible.mean() > 0.95
+    np.testing.assert_allclose(again.texture[visible], left.texture[pick][visible], atol=1e-12)
+    assert (again.surface[visible] == left.surface[pick][visible]).all()
+    assert np.std(right.texture) > 0.1
+
+
+def test_culling_never_changes_a_hit():
+    """Rays in image order (blocks of neighbouring rays culled together), shuffled (wide blocks) and with
+    one origin per ray (no block culling) hit the same points with the same texture."""
+    sim = Simulator(load_scenario(SCENARIOS / "clutter.yaml"))
+    sim.set_neck_target(-0.4, 0.5)
+    sim.step(1.0)
+    pose, camera = sim.camera_poses_odom()[0], sim.rig.left
+    directions = (pose[:3, :3] @ pixel_rays(camera).T).T
+    ordered = sim.scene.cast(pose[:3, 3], directions, 1.0 / camera.fx)
+    assert len(set(ordered.obstacle.tolist())) >= 4  # several obstacles in view
+    order = np.random.default_rng(0).permutation(directions.shape[0])
+    shuffled = sim.scene.cast(pose[:3, 3], directions[order], 1.0 / camera.fx)
+    per_ray = sim.scene.cast(np.tile(pose[:3, 3], (directions.shape[0], 1)), directions, 1.0 / camera.fx)
+    for other, index in ((shuffled, order), (per_ray, slice(None))):
+        assert np.array_equal(other.surface, ordered.surface[index])
+        assert np.array_equal(other.obstacle, ordered.obstacle[index])
+        np.testing.assert_array_equal(other.depth_t, ordered.depth_t[index])
+        np.testing.assert_array_equal(other.texture, ordered.texture[index])
+
+
+def test_image_is_the_texture_plus_the_callers_noise_in_pixel_order():
+    sim = Simulator(load_scenario(SCENARIOS / "corridor.yaml"))
+    pose, camera = sim.camera_poses_odom()[0], sim.rig.left
+    hits = sim.scene.cast(pose[:3, 3], (pose[:3, :3] @ pixel_rays(camera).T).T, 1.0 / camera.fx)
+    image, depth = render_view(sim.scene, pose, camera, np.random.default_rng(9), noise_std=2.0)
+    normals = np.random.default_rng(9).standard_normal(camera.width * camera.height)
+    expected = np.clip(np.rint(255.0 * hits.texture + 2.0 * normals), 0, 255).astype(np.uint8)
+    assert image.shape == (camera.height, camera.width) and image.dtype == np.uint8
+    assert np.array_equal(image.ravel(), expected)
+    np.testing.assert_allclose(depth.ravel(), hits.depth_t * pixel_rays(camera)[:, 2], rtol=1e-12)
+    clean, _ = render_view(sim.scene, pose, camera)
+    assert np.array_equal(clean.ravel(), np.clip(np.rint(255.0 * hits.texture), 0, 255).astype(np.uint8))
+    with pytest.raises(ValueError, match="rng"):
+        render_view(sim.scene, pose, camera, None, noise_std=1.0)
+
+
+def test_the_kernel_is_cached_and_releases_the_gil():
+    from gaze_nav.sim.caster import cast_rays
+
+    assert cast_rays.targetoptions["nogil"] is True
+    assert cast_rays._cache.__class__.__name__ == "FunctionCache"  # cache=True: compiled once per machine
+
+
 # ---------------------------------------------------------------------------------------------- neck, base
 def test_joint_limits_and_speed_are_never_exceeded():
     sim = Simulator(_room([]))

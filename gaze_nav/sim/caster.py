@@ -40,7 +40,8 @@ LATTICE_SIZE = 256
 #: Rays culled together: a block's rays test only the obstacle parts that may meet its cone.
 BLOCK = 16
 
-_KERNEL = {"cache": True, "nogil": True, "error_model": "numpy"}
+# fast-math without "nnan"/"ninf": a miss is an infinite range, and comparisons with inf must hold
+_KERNEL = {"cache": True, "nogil": True, "error_model": "numpy", "fastmath": {"nsz", "arcp", "contract", "reassoc"}}
 # helpers are inlined into the kernel (no call, no array reference counting per ray)
 _INLINE = {**_KERNEL, "inline": "always"}
 
@@ -197,7 +198,8 @@ def cast_rays(origins, directions, rotation, pixel_angle_rad, room_lo, room_hi, 
     The rays are taken in blocks of :data:`BLOCK` consecutive ones (a run of pixels of an image row):
     with a common origin, a block first keeps the obstacle parts whose bounding sphere meets the cone
     around the block's rays, and its rays test only those (then each part's sphere again, then the
-    exact primitive): culling only, the hits are those of testing every part.
+    exact primitive): culling only, the hits are those of testing every part. The block's textures
+    (and noise) are evaluated after its hits, in a second, tighter loop.
 
     Args:
         origins: (1, 3) common origin or (N, 3) one per ray [m] in odom.
@@ -230,6 +232,8 @@ def cast_rays(origins, directions, rotation, pixel_angle_rad, room_lo, room_hi, 
     r = rotation
     n_boxes, n_parts = boxes.shape[0], boxes.shape[0] + cylinders.shape[0]
     block = np.empty((BLOCK, 4))  # unit direction, 1 / |direction|
+    hit_face = np.empty(BLOCK, dtype=np.int64)  # the block's hits: face id (-1: miss),
+    hit_uv = np.empty((BLOCK, 3))  # in-face coordinates u, v [m] and range [m]
     parts = np.empty(n_parts, dtype=np.int64)  # the block's candidates: box b, or cylinder n_boxes + c
     ox, oy, oz = origins[0, 0], origins[0, 1], origins[0, 2]
     for start in range(0, n, BLOCK):
@@ -300,24 +304,32 @@ def cast_rays(origins, directions, rotation, pixel_angle_rad, room_lo, room_hi, 
                     t, f, fu, fv = _cylinder_entry(cylinders, c, ox, oy, oz, dx, dy, dz)
                     if t < best:
                         best, face, u, v, obstacle = t, f, fu, fv, int(cylinders[c, 5])
-            hit = best < math.inf
-            texture = 0.0
-            if hit and (want_texture or want_image):
-                texture = surface_texture(face, u, v, best * pixel_angle_rad, albedo, offsets, lattices,
-                                          inv_cells, amplitudes, contrast)
             out_t[i] = best * inv_norm
-            if want_texture:
-                out_texture[i] = texture
+            hit_face[j] = face if best < math.inf else -1
+            hit_uv[j, 0] = u
+            hit_uv[j, 1] = v
+            hit_uv[j, 2] = best
             if want_ids:
-                out_surface[i] = face if hit else -1
+                out_surface[i] = face if best < math.inf else -1
                 out_obstacle[i] = obstacle
             if want_points:
-                if hit:
+                if best < math.inf:
                     out_points[i, 0] = ox + best * dx
                     out_points[i, 1] = oy + best * dy
                     out_points[i, 2] = oz + best * dz
                 else:
                     out_points[i, 0] = out_points[i, 1] = out_points[i, 2] = math.nan
+        if not (want_texture or want_image):
+            continue
+        for i in range(start, stop):
+            j = i - start
+            face = hit_face[j]
+            texture = 0.0
+            if face >= 0:
+                texture = surface_texture(face, hit_uv[j, 0], hit_uv[j, 1], hit_uv[j, 2] * pixel_angle_rad,
+                                          albedo, offsets, lattices, inv_cells, amplitudes, contrast)
+            if want_texture:
+                out_texture[i] = texture
             if want_image:
                 grey = 255.0 * texture
                 if noisy:
