@@ -82,6 +82,15 @@ def test_mock_factory_default_is_the_paper_room():
 
 
 # ------------------------------------------------------------------------------------ mock driver
+def test_mock_clock_restarts_at_a_given_time():
+    driver = small_mock()
+    driver.set_time_ns(1_765_000_000_000_000_000)  # a live bridge: the system time at start
+    driver.step(0.1)
+    assert driver.time_ns() == 1_765_000_000_100_000_000
+    with pytest.raises(ValueError):
+        driver.set_time_ns(0)
+
+
 def test_mock_moves_the_neck_at_the_speed_limit_and_walks_the_path():
     driver = small_mock()
     start_ns = driver.time_ns()

@@ -11,6 +11,7 @@ speed, the base follows a published path, and bad targets and paths change nothi
 from __future__ import annotations
 
 import math
+import time
 from pathlib import Path as FilePath
 
 import numpy as np
@@ -44,7 +45,7 @@ from gaze_nav.nodes.kobian_bridge import PARAMETERS, KobianBridge
 from gaze_nav.ros.qos import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, TRANSFORM_QOS
 from gaze_nav.sim.render import StereoRig, render_view
 from gaze_nav.sim.scenario import default_scenario_path, load_scenario, parse_scenario
-from gaze_nav.sim.world import Simulator
+from gaze_nav.sim.world import EPOCH_NS, Simulator
 
 ROOT = FilePath(__file__).resolve().parents[1]
 GEOMETRY = HeadGeometry()
@@ -333,17 +334,131 @@ def test_walk_follows_the_published_path_and_keeps_tracking_the_target(ros):
     assert node.driver.diagnostics()["collided"] is False
 
 
-# ------------------------------------------------------------------------------------ timer mode
-def test_normal_mode_timer_steps_the_sim_at_the_camera_rate(ros):
+# ------------------------------------------------------------------------------------ live mode
+def _stamps(msgs) -> list[int]:
+    return [stamp_to_ns(m.header.stamp) for m in msgs]
+
+
+def test_live_mode_stamps_follow_the_system_clock_and_publish_clock(ros):
+    before_ns = time.time_ns()
     node = make_bridge(ros, small_mock(), lockstep=False, camera_rate_hz=5.0)
+    after_ns = time.time_ns()
+    # the simulator's clock starts at the system time, not at its fixed epoch
+    assert before_ns <= node.driver.time_ns() <= after_ns
     images = ros.collect("/stereo/left/image_rect", Image, SENSOR_QOS)
+    infos = ros.collect("/stereo/right/camera_info", CameraInfo, SENSOR_QOS)
     clock = ros.collect("/clock", Clock)
-    assert ros.spin_until(lambda: len(images) >= 3, timeout_s=10.0)
-    stamps = [stamp_to_ns(m.header.stamp) for m in images]
-    assert all(b - a == 200_000_000 for a, b in zip(stamps, stamps[1:]))  # 1 / 5 Hz of sim time per tick
-    assert clock == [] and node._clock_pub is None
+    received: list[int] = []  # system time of each image's arrival
+    ros.helper_node().create_subscription(
+        Image, "/stereo/left/image_rect", lambda m: received.append(time.time_ns()), SENSOR_QOS)
+    wait_matched(ros, node._image_pubs[0], node._clock_pub)
+    assert ros.spin_until(lambda: len(images) >= 6 and len(infos) >= 6, timeout_s=10.0)
+    stamps = _stamps(images)
+    # each image is stamped with the system time of its tick: before it arrived, and not long before
+    for stamp, arrival in zip(stamps, received):
+        assert 0 <= arrival - stamp < 150_000_000
+    periods = np.diff(stamps) / 200_000_000  # 5 Hz on the wall clock (a late tick drops whole periods)
+    assert np.all(np.abs(periods - np.rint(periods)) < 0.3) and np.all(periods > 0.7), periods
+    assert node.health.snapshot().get("frames_skipped", 0) == int(np.rint(periods).sum()) - len(periods)
+    assert set(stamps[:5]) <= set(_stamps(infos))  # a stereo set shares its stamp
+    # /clock carries the same simulated (= system) times, one per tick
+    assert ros.spin_until(lambda: set(stamps) <= {stamp_to_ns(c.clock) for c in clock})
     with pytest.raises(ValueError, match="dt_s"):
         node.step(-1.0)
+
+
+class SlowMock(MockDriver):
+    """A mock whose rendering takes ``render_s`` of wall time (longer than a frame period)."""
+
+    render_s = 0.25
+
+    def render(self):
+        time.sleep(self.render_s)
+        return super().render()
+
+
+def test_live_mode_drops_frames_it_cannot_render_in_time_instead_of_slowing_time(ros):
+    scenario = parse_scenario(EMPTY_ROOM)
+    driver = SlowMock(Simulator(scenario, GEOMETRY, StereoRig(width=64, height=48, baseline_m=GEOMETRY.baseline_m)))
+    node = make_bridge(ros, driver, lockstep=False, camera_rate_hz=10.0)
+    images = ros.collect("/stereo/left/image_rect", Image, SENSOR_QOS)
+    wait_matched(ros, node._image_pubs[0])
+    start_wall, start_sim = time.time_ns(), node.driver.time_ns()
+    assert ros.spin_until(lambda: len(images) >= 6, timeout_s=15.0)
+    wall_s = (time.time_ns() - start_wall) * 1e-9
+    sim_s = (node.driver.time_ns() - start_sim) * 1e-9
+    # simulated time kept up with the wall clock although each frame took 2.5 periods to render
+    assert sim_s == pytest.approx(wall_s, abs=0.3)
+    stamps = _stamps(images)
+    gaps = np.diff(stamps) * 1e-9
+    assert np.all(gaps >= 0.25 - 0.01), gaps  # one frame per render, each stamped at its own tick
+    snapshot = node.health.snapshot()
+    # the periods without a frame were dropped and counted: about 2 of every 3 periods
+    periods = round((stamps[-1] - stamps[0]) * 1e-9 * 10.0)
+    assert snapshot["frames_skipped"] >= periods - (len(stamps) - 1) - 1
+    assert snapshot["frames_skipped"] >= len(stamps) - 1
+    assert snapshot["frames"] >= len(stamps)
+
+
+class RecordingLogger:
+    """Stands in for a node's logger: records (level, message) of every line instead of writing it
+    (rclpy keys throttling on the calling line, so one forwarding function cannot serve them all)."""
+
+    def __init__(self, logger) -> None:
+        self._logger = logger
+        self.records: list[tuple[str, str]] = []
+
+    def __getattr__(self, name):
+        if name not in ("debug", "info", "warning", "warn", "error", "fatal"):
+            return getattr(self._logger, name)
+
+        def record(message, *args, **kwargs):
+            self.records.append((name, str(message)))
+            return True
+
+        return record
+
+
+class RecordingBridge(KobianBridge):
+    """The bridge with every log line it writes recorded (constructor, callbacks, Health)."""
+
+    def get_logger(self):
+        if "_recording_logger" not in self.__dict__:
+            self.__dict__["_recording_logger"] = RecordingLogger(super().get_logger())
+        return self.__dict__["_recording_logger"]
+
+
+def test_a_normal_start_logs_no_warning_and_counts_a_clamped_first_target(ros):
+    """The first gaze target of a run is often beyond the neck's reach (the goal fallback at a bearing,
+    or a window maximum on the floor just ahead): normal operation, counted, not a warning."""
+    driver = small_mock(load_scenario(default_scenario_path()))
+    node = ros.node(RecordingBridge, parameter_overrides={"camera_rate_hz": 10.0, "walk": True}, driver=driver)
+    images = ros.collect("/stereo/left/image_rect", Image, SENSOR_QOS)
+    commands = ros.collect("/kobian_bridge/neck_command", JointTrajectory)
+    gaze = ros.publisher("/gaze/target", PointStamped, RELIABLE_QOS)
+    wait_matched(ros, gaze, node._command_pub, node._image_pubs[0])
+    assert ros.spin_until(lambda: len(images) >= 2, timeout_s=10.0)
+    gaze.publish(point_msg(0.6, 0.3, 0.0))  # the floor just ahead: pitch beyond the 50 deg limit
+    assert ros.spin_until(lambda: len(commands) == 1)
+    gaze.publish(point_msg(0.5, 3.0, 0.5))  # far to the left: yaw beyond the 60 deg limit
+    assert ros.spin_until(lambda: len(commands) == 2)
+    count = len(images)
+    assert ros.spin_until(lambda: len(images) >= count + 3, timeout_s=10.0)  # tracking the clamped target
+    node.health.publish()
+    levels = [level for level, _ in node.get_logger().records]
+    assert not [r for r in node.get_logger().records if r[0] in ("warning", "warn", "error", "fatal")]
+    assert "info" in levels
+    assert any("beyond the neck's reach" in message for _, message in node.get_logger().records)
+    snapshot = node.health.snapshot()
+    assert snapshot["gaze_clamped"] == 2 and snapshot["gaze_targets"] == 2
+    assert node.health.level() == "OK"
+    assert commands[1].points[0].positions[0] == pytest.approx(GEOMETRY.yaw_limits_rad[1])
+
+
+def test_lockstep_time_starts_at_the_simulators_epoch(ros):
+    node = make_bridge(ros, small_mock())
+    assert node.driver.time_ns() == EPOCH_NS and not node.live
+    assert node.step(0.5) == EPOCH_NS + 500_000_000
 
 
 # ------------------------------------------------------------------------------------ parameters

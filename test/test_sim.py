@@ -420,6 +420,24 @@ def test_joint_limits_and_speed_are_never_exceeded():
         sim.set_neck_target(math.nan, 0.0)
 
 
+def test_clock_can_restart_at_the_wall_time_and_paths_keep_their_absolute_stamps():
+    sim = Simulator(_room([]))
+    wall_ns = 1_765_000_000_123_456_789
+    sim.set_time_ns(wall_ns)
+    assert sim.time_ns == wall_ns and sim.base_pose == (0.0, 0.0, 0.0)
+    times, poses = _timed_line((0.0, 0.0), (1.5, 0.0))
+    sim.follow_path(times, poses, wall_ns + 1_000_000_000)  # starts 1 s from now
+    sim.step(1.0)
+    assert sim.base_pose[:2] == pytest.approx((0.0, 0.0), abs=1e-12)
+    sim.step(2.0)
+    assert sim.base_pose[:2] == pytest.approx((0.3, 0.0), abs=1e-9)
+    assert sim.time_ns == wall_ns + 3_000_000_000
+    for bad in (0, -5):
+        with pytest.raises(ValueError, match="time_ns"):
+            sim.set_time_ns(bad)
+    assert sim.time_ns == wall_ns + 3_000_000_000
+
+
 def _timed_line(start, end, speed_mps=0.15, step_m=0.15):
     start, end = np.asarray(start, float), np.asarray(end, float)
     length = float(np.linalg.norm(end - start))

@@ -2,8 +2,10 @@
 
 A thin adapter from :class:`~gaze_nav.drivers.base.KobianDriver` to
 :class:`gaze_nav.sim.world.Simulator` (pure numpy): time is the simulator's and only advances in
-:meth:`MockDriver.step`, so a run driven step by step (lockstep) is reproducible. The rectified stereo
-pair is rendered by ray casting the scenario room (:mod:`gaze_nav.sim.render`). No rclpy here.
+:meth:`MockDriver.step`, so a run driven step by step (lockstep) is reproducible; a live bridge first
+moves the clock to the wall time (:meth:`MockDriver.set_time_ns`) and then steps it by the elapsed
+wall time. The rectified stereo pair is rendered by ray casting the scenario room
+(:mod:`gaze_nav.sim.render`, a compiled kernel that releases the GIL). No rclpy here.
 """
 
 from __future__ import annotations
@@ -52,6 +54,10 @@ class MockDriver:
     def time_ns(self) -> int:
         """Simulated time [ns]."""
         return int(self.simulator.time_ns)
+
+    def set_time_ns(self, time_ns: int) -> None:
+        """Restart simulated time at ``time_ns`` [ns] (> 0): the live bridge's wall clock at start."""
+        self.simulator.set_time_ns(time_ns)
 
     def set_neck_target(self, yaw_rad: float, pitch_rad: float) -> None:
         """Set the simulated neck's target [rad]; it moves there at the speed limit as time advances."""

@@ -12,23 +12,35 @@ Publishes (all stamped with the driver's time: the simulated camera time, or the
   base_footprint → left/right optical frames) whenever the pose changed, and before every image set,
 - ``/kobian_bridge/neck_command`` (``trajectory_msgs/JointTrajectory``: what was sent to the neck),
 - with the mock: ``/stereo/{left,right}/image_rect`` (mono8) and ``/stereo/{left,right}/camera_info``
-  at ``camera_rate_hz``, the four with one stamp, after the transforms of that stamp,
-- in lockstep mode: ``/clock`` (``rosgraph_msgs/Clock``) at every :meth:`KobianBridge.step`,
+  at ``camera_rate_hz``, the four with one stamp, after the transforms of that stamp, and
+  ``/clock`` (``rosgraph_msgs/Clock``) with every new simulated time,
 - ``/diagnostics``.
 
 Subscribes ``/gaze/target`` (``geometry_msgs/PointStamped`` in odom, base_footprint or a camera
 frame): the neck yaw/pitch that put the point on the left camera's optical axis
-(:func:`gaze_nav.core.kobian.gaze_angles`), clamped to the joint limits (throttled warning), reached at
-the neck speed limit; the target is kept in odom and re-tracked as the base walks (neck only, as in
-the paper). With ``walk: true`` it also subscribes ``/planner/path`` and hands the timed poses to the
-driver.
+(:func:`gaze_nav.core.kobian.gaze_angles`), clamped to the joint limits, reached at the neck speed
+limit; the target is kept in odom and re-tracked as the base walks (neck only, as in the paper). A
+clamped target is normal operation (the goal or a window maximum at a bearing or a depression the neck
+cannot reach: the neck looks as close to it as it can): it is counted (``gaze_clamped``) and logged at
+info level, throttled. With ``walk: true`` it also subscribes ``/planner/path`` and hands the timed
+poses to the driver.
 
-Time: in normal mode a wall timer at ``camera_rate_hz`` advances a simulated driver by
-``1 / camera_rate_hz`` per tick and publishes; a late tick is not made up for (rcl timers skip missed
-periods), so when rendering cannot keep up, simulated time runs slower than wall time and the skipped
-periods are counted (``ticks_skipped``). In ``lockstep`` mode nothing is timer driven: the caller
-(the experiment runner) calls :meth:`KobianBridge.step` and time advances only then. With a real
-robot the timer publishes whenever the robot's state is newer.
+Time base:
+
+- **Live** (the mock, ``lockstep: false``): the mock runs in real time on the system clock. At start
+  the simulator's clock is set to the current system time; a wall timer ticks at ``camera_rate_hz``
+  and each tick advances the simulation by the wall time elapsed since the previous one, then
+  publishes ``/clock``, the state and a stereo set, all stamped with the system time of the tick.
+  A tick that comes late (rendering, or the other nodes, took the CPU) is not made up for: the
+  frames of the periods it missed are dropped and counted (``frames_skipped``), and simulated time
+  still follows the wall clock. The node's own clock (``/diagnostics`` stamps) is the same system
+  clock, so every stamp of the graph is comparable with ``date``.
+- **Lockstep** (``lockstep: true``): nothing is timer driven; the caller (the experiment runner) calls
+  :meth:`KobianBridge.step` and simulated time, which starts at
+  :data:`gaze_nav.sim.world.EPOCH_NS`, advances only then; ``/clock`` is published at every step and
+  a frame is rendered once per ``1 / camera_rate_hz`` of simulated time.
+- **Real robot** (``topics``): time is the robot's (its message stamps); the timer publishes the state
+  whenever the robot's is newer (late ticks are counted as ``ticks_skipped``).
 """
 
 from __future__ import annotations
@@ -45,6 +57,8 @@ import numpy as np
 from geometry_msgs.msg import PointStamped, TransformStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.clock import Clock as SystemClock
+from rclpy.clock import ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, JointState
@@ -73,6 +87,8 @@ COMMAND_EPSILON_RAD = math.radians(0.05)
 #: A camera frame counts as due this fraction of a frame period early (steps that do not add up exactly
 #: to the period still render on time; the lockstep experiment runner relies on it).
 FRAME_EARLY_FRACTION = 0.1
+#: At most one info line per this many seconds [s] about gaze targets clamped to the joint limits.
+CLAMP_LOG_PERIOD_S = 10.0
 #: The bridge's own output topics; the topics driver's robot topics must differ from them.
 OUTPUT_TOPICS = ("/joint_states", "/odom", "/kobian_bridge/neck_command", "/kobian_bridge/transforms")
 
@@ -384,6 +400,17 @@ class KobianBridge(Node):
         self._last_published: dict[str, Any] = {}
         self._next_frame_ns: int | None = None
         self._expected_tick_s: float | None = None
+        #: Live mode: the mock runs on the system clock (module docstring, "Time base").
+        self.live = self.driver.simulated and not self.config.lockstep
+        self._wall_clock = SystemClock(clock_type=ClockType.SYSTEM_TIME)
+        self._first_tick_ns: int | None = None
+        self._last_tick_index = 0
+        if self.live:
+            set_time_ns = getattr(self.driver, "set_time_ns", None)
+            if set_time_ns is None:
+                raise ValueError("live mode: the simulated driver cannot start its clock at the wall time "
+                                 "(it has no set_time_ns); use lockstep")
+            set_time_ns(self._wall_clock.now().nanoseconds)
 
         self._joint_pub = self.create_publisher(JointState, "/joint_states", DEFAULT_QOS)
         self._odom_pub = self.create_publisher(Odometry, "/odom", DEFAULT_QOS)
@@ -391,9 +418,7 @@ class KobianBridge(Node):
             TransformStamped, "/kobian_bridge/transforms", TRANSFORM_QOS
         )
         self._command_pub = self.create_publisher(JointTrajectory, "/kobian_bridge/neck_command", DEFAULT_QOS)
-        self._clock_pub = (
-            self.create_publisher(Clock, "/clock", DEFAULT_QOS) if self.config.lockstep else None
-        )
+        self._clock_pub = self.create_publisher(Clock, "/clock", DEFAULT_QOS) if self.driver.simulated else None
         self._image_pubs: tuple[Any, ...] = ()
         if self.driver.camera_models() is not None:
             self._image_pubs = (
@@ -412,9 +437,11 @@ class KobianBridge(Node):
                 self._on_timer,
                 callback_group=MutuallyExclusiveCallbackGroup(),
             )
+        mode = "lockstep" if self.config.lockstep else f"{self.config.camera_rate_hz:g} Hz"
+        if self.live:
+            mode += " on the system clock"
         self.get_logger().info(
-            f"driver {self.config.driver!r}{' (given)' if driver is not None else ''}, "
-            f"{'lockstep' if self.config.lockstep else f'{self.config.camera_rate_hz:g} Hz'}, "
+            f"driver {self.config.driver!r}{' (given)' if driver is not None else ''}, {mode}, "
             f"walk {'on' if self.config.walk else 'off'}"
         )
 
@@ -422,8 +449,8 @@ class KobianBridge(Node):
     def step(self, dt_s: float) -> int:
         """Advance the simulated driver by ``dt_s`` [s] and publish what is due; returns the new stamp [ns].
 
-        Publishes ``/clock`` (lockstep), ``/joint_states``, ``/odom``, the transforms if the pose
-        changed (and always before images), and the stereo set when a camera frame is due (one every
+        Publishes ``/clock``, ``/joint_states``, ``/odom``, the transforms if the pose changed (and
+        always before images), and the stereo set when a camera frame is due (one every
         ``1 / camera_rate_hz`` of simulated time, due up to ``FRAME_EARLY_FRACTION`` of a period early;
         the first at the first step).
 
@@ -436,21 +463,46 @@ class KobianBridge(Node):
         if not (math.isfinite(dt_s) and dt_s >= 0.0):
             raise ValueError(f"step(): dt_s must be finite and >= 0, got {dt_s}")
         with self._lock:
-            start = time.perf_counter()
-            self.driver.step(dt_s)
-            self._track()
-            stamp_ns = self.driver.time_ns()
-            if self._clock_pub is not None:
-                self._clock_pub.publish(Clock(clock=ns_to_stamp(stamp_ns)))
-            frame_due = self._frame_due(stamp_ns)
-            self._publish_state(stamp_ns, force_transforms=frame_due)
-            if frame_due:
-                self._publish_images(stamp_ns)
-            self.health.count("steps")
-            self.health.set("time_s", stamp_ns * 1e-9)
-            self._report_driver()
-            self.health.timing("step", time.perf_counter() - start)
-            return stamp_ns
+            return self._advance(dt_s, frame=None)
+
+    def _advance(self, dt_s: float, frame: bool | None) -> int:
+        """Step the driver by ``dt_s`` [s] and publish; ``frame``: render a stereo set (None: when due)."""
+        start = time.perf_counter()
+        self.driver.step(dt_s)
+        self._track()
+        stamp_ns = self.driver.time_ns()
+        if self._clock_pub is not None:
+            self._clock_pub.publish(Clock(clock=ns_to_stamp(stamp_ns)))
+        frame_due = self._frame_due(stamp_ns) if frame is None else (frame and bool(self._image_pubs))
+        self._publish_state(stamp_ns, force_transforms=frame_due)
+        if frame_due:
+            self._publish_images(stamp_ns)
+        self.health.count("steps")
+        self.health.set("time_s", stamp_ns * 1e-9)
+        self._report_driver()
+        self.health.timing("step", time.perf_counter() - start)
+        return stamp_ns
+
+    def _live_tick(self) -> None:
+        """Live mode: advance the mock to the system time of this tick and publish a stereo set there.
+
+        The frames of the timer periods missed since the previous tick are counted as
+        ``frames_skipped``; a system clock that went backwards holds the simulation (``clock_behind``).
+        """
+        now_ns = self._wall_clock.now().nanoseconds
+        period_ns = self.config.frame_period_ns
+        with self._lock:
+            if self._first_tick_ns is None:
+                self._first_tick_ns = now_ns
+            index = int(round((now_ns - self._first_tick_ns) / period_ns))
+            if index > self._last_tick_index + 1:
+                self.health.count("frames_skipped", index - self._last_tick_index - 1)
+            self._last_tick_index = max(index, self._last_tick_index)
+            elapsed_ns = now_ns - self.driver.time_ns()
+            if elapsed_ns <= 0:
+                self.health.count("clock_behind")
+                return
+            self._advance(elapsed_ns * 1e-9, frame=True)
 
     def _frame_due(self, stamp_ns: int) -> bool:
         """True if a camera frame is due at ``stamp_ns``; schedules the next one."""
@@ -465,16 +517,16 @@ class KobianBridge(Node):
         return True
 
     def _on_timer(self) -> None:
-        """Normal mode: one tick = one simulated period (mock), or publish the robot's newer state."""
+        """Live mode: one camera frame at the system time (mock); or publish the robot's newer state."""
+        if self.driver.simulated:
+            self._live_tick()
+            return
         now = time.monotonic()
         period = 1.0 / self.config.camera_rate_hz
         if self._expected_tick_s is not None and now - self._expected_tick_s > period:
             skipped = int((now - self._expected_tick_s) / period)
             self.health.count("ticks_skipped", skipped)
         self._expected_tick_s = now + period
-        if self.driver.simulated:
-            self.step(period)
-            return
         with self._lock:
             if not self.driver.ready():
                 self.health.set("state", "waiting for the robot's joint states and odometry")
@@ -556,14 +608,14 @@ class KobianBridge(Node):
 
     def _send(self, yaw: float, pitch: float, clamped: bool, new_target: bool) -> None:
         """Send the neck command (if it changed) and publish it on /kobian_bridge/neck_command."""
-        if clamped:
-            self.get_logger().warning(
-                f"gaze target out of the neck's reach: clamped to yaw {math.degrees(yaw):.1f} deg, "
-                f"pitch {math.degrees(pitch):.1f} deg",
-                throttle_duration_sec=2.0,
+        if clamped and new_target:
+            # normal operation (a goal or a window maximum the neck cannot face): counted, not a warning
+            self.health.count("gaze_clamped")
+            self.get_logger().info(
+                f"gaze target beyond the neck's reach: looking at yaw {math.degrees(yaw):.1f} deg, "
+                f"pitch {math.degrees(pitch):.1f} deg (the joint limits)",
+                throttle_duration_sec=CLAMP_LOG_PERIOD_S,
             )
-            if new_target:
-                self.health.count("gaze_clamped")
         if self._command is not None and max(abs(yaw - self._command[0]), abs(pitch - self._command[1])) <= (
             COMMAND_EPSILON_RAD
         ):

@@ -1,14 +1,15 @@
 """The simulated KOBIAN in its room: neck dynamics, walking base, stereo rendering, collision truth.
 
-Pure numpy; time is simulated and advances only through :meth:`Simulator.step`, so runs are
-reproducible (lockstep). The neck moves each joint towards its (clamped) target at
-``HeadGeometry.max_speed_rad_s``. The base follows the current timed path: at simulated time ``t`` its
-reference is the path pose interpolated at ``t`` (held before the first and after the last stamp); the
-base tracks that reference with a walking-speed limit (``max_walk_speed_mps``, ``max_turn_rate_rad_s``),
-which is exact for a path that starts where the robot stands and only smooths the jump when a new
-path starts elsewhere (e.g. planned on a slightly older pose). After every step the robot's 0.60 m
-square footprint is checked against the obstacles' footprints and the walls, at intermediate poses
-no more than 2 cm apart, and :attr:`Simulator.collided` latches.
+Pure numpy; time is simulated and advances only through :meth:`Simulator.step`, so runs are reproducible
+(lockstep). It starts at :data:`EPOCH_NS`; a live run restarts it at the wall clock
+(:meth:`Simulator.set_time_ns`) and steps it by the elapsed wall time. The neck moves each joint towards
+its (clamped) target at ``HeadGeometry.max_speed_rad_s``. The base follows the current timed path: at
+simulated time ``t`` its reference is the path pose interpolated at ``t`` (held before the first and
+after the last stamp); the base tracks that reference with a walking-speed limit
+(``max_walk_speed_mps``, ``max_turn_rate_rad_s``), which is exact for a path that starts where the robot
+stands and only smooths the jump when a new path starts elsewhere (e.g. planned on a slightly older
+pose). After every step the robot's 0.60 m square footprint is checked against the obstacles' footprints
+and the walls, at intermediate poses no more than 2 cm apart, and :attr:`Simulator.collided` latches.
 """
 
 from __future__ import annotations
@@ -172,6 +173,19 @@ class Simulator:
         unwrapped[:, 2] += 2.0 * math.pi * round((self._pose[2] - unwrapped[0, 2]) / (2.0 * math.pi))
         self._path_ns = int(start_time_ns) + np.rint(times * 1e9).astype(np.int64)
         self._path_poses = unwrapped
+
+    def set_time_ns(self, time_ns: int) -> None:
+        """Restart the simulated clock at ``time_ns`` [ns] (> 0), e.g. the wall clock of a live run.
+
+        Only the clock moves: the robot stays where it is, a current path keeps its absolute stamps.
+        Raises ``ValueError`` for a stamp <= 0 (a zero stamp means "unset" in ROS).
+        """
+        time_ns = int(time_ns)
+        if time_ns <= 0:
+            raise ValueError(f"time_ns must be > 0, got {time_ns}")
+        if self.first_collision_ns == self.time_ns:
+            self.first_collision_ns = time_ns
+        self.time_ns = time_ns
 
     def step(self, dt_s: float) -> None:
         """Advance simulated time by ``dt_s`` [s]: neck, base and collision ground truth."""
