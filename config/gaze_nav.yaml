@@ -80,8 +80,9 @@ kobian_bridge:
     driver: mock              # mock (simulated KOBIAN, cameras, room) | topics (real robot)
     scenario: ""              # empty: the installed config/scenarios/paper.yaml
     walk: false
-    camera_rate_hz: 30.0      # paper: 30 Hz cameras; mock: also the rate simulated time advances at
-    lockstep: false           # true: time advances only in step(dt) (experiment runner), /clock published
+    camera_rate_hz: 30.0      # paper: 30 Hz cameras; mock live: frames on the system clock, late ones dropped
+    lockstep: false           # false: the mock runs in real time (system clock, /clock published);
+                              # true: time advances only in step(dt) (experiment runner)
     noise_seed: 0             # mock image noise
     neck_max_speed_dps: 90.0  # per neck joint
     # head geometry (KOBIAN-like; cameras 1.25 m above the floor with the neck level)
