@@ -1,24 +1,27 @@
 """Rendering of the simulated stereo head: rectified mono8 left/right images by ray casting the scene.
 
-Pure numpy (+ OpenCV for the texture lookup). One ray per pixel through the pixel centre (OpenCV
+Pure numpy; the rays are cast, textured and noised by the scene's compiled kernel
+(:mod:`gaze_nav.sim.caster`, numba). One ray per pixel through the pixel centre (OpenCV
 convention: pixel ``(u, v)`` is centred on integer coordinates, so a point projected with ``K`` to
 ``(u, v)`` is drawn in pixel ``(round(u), round(v))``). The per-pixel ray directions in the optical
 frame are computed once per camera model; a frame only rotates them into odom and casts them.
 Grey level = ``255 * texture`` (the scene's surface-fixed texture, identical for both eyes) plus
-independent Gaussian noise (``noise_std`` grey levels, from the caller's ``rng``), rounded and clipped.
+independent Gaussian noise (``noise_std`` grey levels, drawn from the caller's ``rng`` in pixel order,
+left image first), rounded and clipped.
 
 The default rig is the paper's: 320 × 240 px, 60° horizontal field of view (fx = fy ≈ 277 px, so the
 vertical field of view is ≈ 47°; with the cameras 1.25 m high and level the floor is visible from
 ≈ 2.9 m on), baseline from :class:`~gaze_nav.core.kobian.HeadGeometry` (6.5 cm, human-like: disparity
 18 px at 1 m, 4.5 px at 4 m, within 64 disparities down to 0.3 m).
 
-**Speed** (one core of the 2-core development machine, numpy 2, single-threaded — no BLAS call in
-the hot path, whose spinning worker threads would steal the other core): 22–28 ms per stereo pair
-(2 × 76,800 rays) in ``corridor``, 30–37 ms in ``paper``, 33–45 ms in ``clutter``, depending on how
-much of the view the chairs cover; i.e. 25–40 pairs/s for the renderer alone, so the 30 Hz
-``camera_rate_hz`` is reachable only on an otherwise idle core. With the whole pipeline sharing the
-two cores, 10–15 Hz is what the mock driver can sustain; use lockstep mode (time advances per rendered
-frame) for reproducible experiments. Measure with :func:`benchmark_render`.
+**Speed** (one core of the 2-core development machine, the other one busy; median of 60 pairs from 10
+poses along each room's start-to-goal line, neck panned and tilted): 7.1 ms per stereo pair (2 × 76,800
+rays) in ``corridor``, 7.5 ms in ``paper``, 7.8 ms in ``clutter`` (p90 8–10 ms); i.e. about 130 pairs/s
+for the renderer alone. Inside the live bridge (its other work and the DDS traffic share the core) a
+frame takes 9–12 ms of rendering, so the 30 Hz ``camera_rate_hz`` holds with the whole graph running
+(29.6 Hz seen by an outside subscriber). The kernel is compiled once per machine (about 5 s, on the
+first render after installing) and loaded from numba's cache afterwards (about 0.3 s for the first
+render of a process). Measure with :func:`benchmark_render`.
 """
 
 from __future__ import annotations
