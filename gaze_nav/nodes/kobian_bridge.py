@@ -33,8 +33,9 @@ Time base:
   publishes ``/clock``, the state and a stereo set, all stamped with the system time of the tick.
   A tick that comes late (rendering, or the other nodes, took the CPU) is not made up for: the
   frames of the periods it missed are dropped and counted (``frames_skipped``), and simulated time
-  still follows the wall clock. The node's own clock (``/diagnostics`` stamps) is the same system
-  clock, so every stamp of the graph is comparable with ``date``.
+  still follows the wall clock; a system clock set back holds the simulation until it catches up
+  (``clock_behind``). The node's own clock (``/diagnostics`` stamps; ``use_sim_time`` unset) is the
+  same system clock, so every stamp of the graph is comparable with ``date``.
 - **Lockstep** (``lockstep: true``): nothing is timer driven; the caller (the experiment runner) calls
   :meth:`KobianBridge.step` and simulated time, which starts at
   :data:`gaze_nav.sim.world.EPOCH_NS`, advances only then; ``/clock`` is published at every step and
