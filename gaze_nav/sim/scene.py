@@ -185,20 +185,24 @@ class Scene:
         """
         if noise_std > 0.0 and rng is None:
             raise ValueError("render: noise_std > 0 needs an rng")
+        directions = np.asarray(directions, dtype=float)
+        if directions.ndim != 2 or directions.shape[1] != 3:
+            raise ValueError(f"directions must be (N, 3), got {directions.shape}")
         n = directions.shape[0]
         image = np.empty(n, dtype=np.uint8)
         depth_t = np.empty(n)
-        self._cast(np.ascontiguousarray(origin, dtype=float).reshape(1, 3),
-                   np.ascontiguousarray(directions, dtype=float), np.ascontiguousarray(rotation, dtype=float),
+        self._cast(np.asarray(origin, dtype=float).reshape(1, 3), directions, rotation,
                    pixel_angle_rad, rng, noise_std, depth_t, _NO_FLOATS, _NO_INTS, _NO_INTS, _NO_POINTS, image)
         return image, depth_t
 
     def _cast(self, origins, directions, rotation, pixel_angle_rad, rng, noise_std,
               depth_t, texture, surface, obstacle, points, image) -> None:
+        # inputs as read-only C arrays: one compiled signature whatever the caller's flags
         cast_rays(
-            origins, directions, rotation, float(pixel_angle_rad), self._room_lo, self._room_hi,
-            self._boxes, self._cylinders, self._groups, self._albedo, self._offsets, self._lattices,
-            _CELLS, _AMPLITUDES, _TEXTURE_CONTRAST, rng if rng is not None else _NO_RNG, float(noise_std),
+            _readonly(origins), _readonly(directions), _readonly(rotation), float(pixel_angle_rad),
+            self._room_lo, self._room_hi, self._boxes, self._cylinders, self._groups, self._albedo,
+            self._offsets, self._lattices, _CELLS, _AMPLITUDES, _TEXTURE_CONTRAST,
+            rng if rng is not None else _NO_RNG, float(noise_std),
             depth_t, texture, surface, obstacle, points, image,
         )
 
@@ -228,6 +232,13 @@ class Scene:
             elif _rectangles_overlap(corners, obstacle.footprint_corners()):
                 return True
         return False
+
+
+def _readonly(array: np.ndarray) -> np.ndarray:
+    """A read-only, C-contiguous float64 view (a copy only if the layout or dtype differ)."""
+    view = np.ascontiguousarray(array, dtype=float).view()
+    view.flags.writeable = False
+    return view
 
 
 def _default_albedo(index: int) -> float:
