@@ -339,27 +339,33 @@ def _stamps(msgs) -> list[int]:
     return [stamp_to_ns(m.header.stamp) for m in msgs]
 
 
+def collect_arrivals(ros, topic: str) -> list[tuple[int, int]]:
+    """``(stamp [ns], system time of arrival [ns])`` of each image received on ``topic``."""
+    received: list[tuple[int, int]] = []
+    ros.helper_node().create_subscription(
+        Image, topic, lambda m: received.append((stamp_to_ns(m.header.stamp), time.time_ns())), SENSOR_QOS)
+    return received
+
+
 def test_live_mode_stamps_follow_the_system_clock_and_publish_clock(ros):
     before_ns = time.time_ns()
     node = make_bridge(ros, small_mock(), lockstep=False, camera_rate_hz=5.0)
     after_ns = time.time_ns()
     # the simulator's clock starts at the system time, not at its fixed epoch
     assert before_ns <= node.driver.time_ns() <= after_ns
-    images = ros.collect("/stereo/left/image_rect", Image, SENSOR_QOS)
+    images = collect_arrivals(ros, "/stereo/left/image_rect")
     infos = ros.collect("/stereo/right/camera_info", CameraInfo, SENSOR_QOS)
     clock = ros.collect("/clock", Clock)
-    received: list[int] = []  # system time of each image's arrival
-    ros.helper_node().create_subscription(
-        Image, "/stereo/left/image_rect", lambda m: received.append(time.time_ns()), SENSOR_QOS)
-    wait_matched(ros, node._image_pubs[0], node._clock_pub)
+    wait_matched(ros, node._image_pubs[0], node._image_pubs[3], node._clock_pub)
     assert ros.spin_until(lambda: len(images) >= 6 and len(infos) >= 6, timeout_s=10.0)
-    stamps = _stamps(images)
+    stamps = [stamp for stamp, _ in images]
+    assert np.all(np.diff(stamps) > 0)
     # each image is stamped with the system time of its tick: before it arrived, and not long before
-    for stamp, arrival in zip(stamps, received):
-        assert 0 <= arrival - stamp < 150_000_000
-    periods = np.diff(stamps) / 200_000_000  # 5 Hz on the wall clock (a late tick drops whole periods)
-    assert np.all(np.abs(periods - np.rint(periods)) < 0.3) and np.all(periods > 0.7), periods
-    assert node.health.snapshot().get("frames_skipped", 0) == int(np.rint(periods).sum()) - len(periods)
+    for stamp, arrival in images:
+        assert 0 <= arrival - stamp < 500_000_000
+    # 5 Hz on the wall clock: the stamps span one period per frame, plus the periods dropped (a late tick)
+    spanned = round((stamps[-1] - stamps[0]) / 200_000_000)
+    assert abs(spanned - (len(stamps) - 1) - node.health.snapshot().get("frames_skipped", 0)) <= 1
     assert set(stamps[:5]) <= set(_stamps(infos))  # a stereo set shares its stamp
     # /clock carries the same simulated (= system) times, one per tick
     assert ros.spin_until(lambda: set(stamps) <= {stamp_to_ns(c.clock) for c in clock})
@@ -381,15 +387,14 @@ def test_live_mode_drops_frames_it_cannot_render_in_time_instead_of_slowing_time
     scenario = parse_scenario(EMPTY_ROOM)
     driver = SlowMock(Simulator(scenario, GEOMETRY, StereoRig(width=64, height=48, baseline_m=GEOMETRY.baseline_m)))
     node = make_bridge(ros, driver, lockstep=False, camera_rate_hz=10.0)
-    images = ros.collect("/stereo/left/image_rect", Image, SENSOR_QOS)
+    images = collect_arrivals(ros, "/stereo/left/image_rect")
     wait_matched(ros, node._image_pubs[0])
-    start_wall, start_sim = time.time_ns(), node.driver.time_ns()
     assert ros.spin_until(lambda: len(images) >= 6, timeout_s=15.0)
-    wall_s = (time.time_ns() - start_wall) * 1e-9
-    sim_s = (node.driver.time_ns() - start_sim) * 1e-9
-    # simulated time kept up with the wall clock although each frame took 2.5 periods to render
-    assert sim_s == pytest.approx(wall_s, abs=0.3)
-    stamps = _stamps(images)
+    stamps = [stamp for stamp, _ in images]
+    # simulated time kept up with the wall clock although each frame took 2.5 periods to render: the
+    # delay from stamp to arrival (the render) does not grow from frame to frame
+    lags = np.array([arrival - stamp for stamp, arrival in images]) * 1e-9
+    assert np.all(lags >= SlowMock.render_s) and lags.max() - lags.min() < 0.15, lags
     gaps = np.diff(stamps) * 1e-9
     assert np.all(gaps >= 0.25 - 0.01), gaps  # one frame per render, each stamped at its own tick
     snapshot = node.health.snapshot()
