@@ -147,6 +147,14 @@ def odom_frame_of(config: Path) -> str:
         return "odom"
 
 
+#: What ``--record`` leaves out by default (``--record-all`` keeps it): the stereo products, which a
+#: replay of the images recomputes and which make up most of a bag.
+DEFAULT_RECORD_EXCLUDE = ("/stereo/points", "/stereo/disparity")
+#: ... and the camera streams it thins by default, both eyes on the same stamps: 10 of the 30 pairs a
+#: second (every figure, a stereo replay at 10 Hz; a 60 s walk stays near 100 MB).
+DEFAULT_RECORD_RATES = {"/stereo/(left|right)/(image_rect|image_raw|camera_info)": 10.0}
+
+
 # ---------------------------------------------------------------------------------------- commands
 @dataclass(frozen=True)
 class BringupConfig:
@@ -479,15 +487,20 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--duration", type=float, default=None, metavar="S",
                         help="stop after S seconds (default: run until Ctrl-C)")
     parser.add_argument("--record", type=Path, default=None, metavar="DIR",
-                        help="record every topic into a new rosbag2 (MCAP, zstd chunks) bag directory DIR; "
-                             "a recording cut short is repaired with gaze-nav-bag-reindex DIR")
+                        help="record into a new rosbag2 (MCAP, zstd chunks) bag directory DIR: every topic "
+                             f"but {' and '.join(DEFAULT_RECORD_EXCLUDE)}, the camera topics at "
+                             f"{next(iter(DEFAULT_RECORD_RATES.values())):g} Hz (--record-all: everything); a "
+                             "recording cut short is repaired with gaze-nav-bag-reindex DIR")
+    parser.add_argument("--record-all", action="store_true",
+                        help="--record keeps every message of every topic (about 5 MB/s with 30 Hz cameras)")
     parser.add_argument("--record-exclude", action="append", default=[], metavar="REGEX",
                         help="do not record topics matching REGEX (repeatable, whole name). The heavy ones: "
                              f"{', '.join(HEAVY_TOPICS)}; gaze-nav-figures needs only /stereo/left/image_rect "
                              "of them, so '/stereo/(points|disparity|right/image_rect)' keeps every figure")
     parser.add_argument("--record-rate", action="append", default=[], metavar="REGEX=HZ",
-                        help="record topics matching REGEX at most HZ times a second (repeatable), e.g. "
-                             "'/stereo/.*image_rect=2' (gaze-nav-figures picks images within 0.5 s of a map)")
+                        help="record topics matching REGEX at most HZ times a second, one message per 1/HZ of "
+                             "header stamps (repeatable), e.g. '/stereo/.*image_rect=2' (gaze-nav-figures picks "
+                             "images within 0.5 s of a map)")
     parser.add_argument("--record-compression", choices=("zstd", "lz4", "none"), default="zstd",
                         help="chunk compression of the bag (default zstd; rosbag2 and the mcap tools read all)")
     tf_help = ("relay the transform topics onto /tf (tf2_msgs/TFMessage) with the tf_relay node, for tf2 tools "
@@ -540,7 +553,8 @@ def resolve(args: argparse.Namespace) -> BringupConfig:
         raise BringupError(f"--status-period must be positive, got {args.status_period}")
     if args.record is not None and args.record.exists():
         raise BringupError(f"--record {args.record} exists already; rosbag2 writes a new directory")
-    rates = parse_record_rates(args.record_rate)
+    rates = {**({} if args.record_all else DEFAULT_RECORD_RATES), **parse_record_rates(args.record_rate)}
+    exclude = (() if args.record_all else DEFAULT_RECORD_EXCLUDE) + tuple(args.record_exclude)
     tf = tf2_msgs_available() if args.tf is None else args.tf
     if tf and not tf2_msgs_available():
         raise BringupError(f"--tf: {TF_UNAVAILABLE}")
@@ -552,7 +566,7 @@ def resolve(args: argparse.Namespace) -> BringupConfig:
         overrides=node_overrides(args.strategy, args.walk, scenario),
         duration_s=args.duration,
         record=args.record,
-        record_exclude=tuple(args.record_exclude),
+        record_exclude=exclude,
         record_rates=rates,
         record_compression="" if args.record_compression == "none" else args.record_compression,
         tf=tf and not args.goal_only,

@@ -163,6 +163,9 @@ class BagRecorder:
         self.path = Path(path)
         self.topics = None if topics is None else set(topics)
         self.exclude = [re.compile(pattern) for pattern in exclude]
+        from gaze_nav.tools.bag_reader import header_stamp_ns  # (bag_reader imports this module)
+
+        self._header_stamp_ns = header_stamp_ns
         self.max_rates = []
         for pattern, rate in (max_rates or {}).items():
             if not rate > 0:
@@ -246,11 +249,16 @@ class BagRecorder:
                 return
             interval = self._min_interval_ns.get(topic)
             if interval is not None:
-                last = self._last_kept_ns.get(topic)
-                if last is not None and stamp_ns - last < interval:
+                # one message per bin of the header stamp's lattice (the receive time without a header):
+                # the left and right images of one pair share a stamp, so both are kept or both dropped
+                try:
+                    bin_index = self._header_stamp_ns(data) // interval
+                except ValueError:
+                    bin_index = stamp_ns // interval
+                if self._last_kept_ns.get(topic) == bin_index:
                     self.throttled[topic] += 1
                     return
-                self._last_kept_ns[topic] = stamp_ns
+                self._last_kept_ns[topic] = bin_index
             self._writer.write(self._connections[topic], stamp_ns, data)
             self.counts[topic] += 1
 
