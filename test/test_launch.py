@@ -112,7 +112,10 @@ class TestLaunchArguments(unittest.TestCase):
             self.node.destroy_subscription(subscription)
 
     def test_tf_carries_the_grid_frame(self):
-        from tf2_msgs.msg import TFMessage
+        try:  # tf:=auto relays onto /tf only where tf2_msgs exists (every ROS install)
+            from tf2_msgs.msg import TFMessage
+        except ImportError:
+            self.skipTest("tf2_msgs is not installed: tf:=auto starts no tf_relay")
 
         from gaze_nav.ros.qos import TRANSFORM_QOS
 
