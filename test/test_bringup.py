@@ -468,6 +468,8 @@ def _started_pids(output: str) -> dict[str, int]:
 def test_bringup_runs_records_and_stops_cleanly_after_duration(tmp_path):
     from rosbags.rosbag2 import Reader
 
+    from gaze_nav.tools.bag_reader import header_stamp_ns
+
     bag, logs = tmp_path / "bag", tmp_path / "logs"
     process = _bringup("--duration", "10", "--strategy", "random", "--record", str(bag), "--log-dir", str(logs))
     try:
@@ -485,11 +487,20 @@ def test_bringup_runs_records_and_stops_cleanly_after_duration(tmp_path):
     assert "strategy random" in (logs / "gaze_node.log").read_text()  # the override reached the node
     with Reader(bag) as reader:
         topics = {c.topic: c for c in reader.connections}
-        # every node's publishers were discovered and recorded, the goal with its latched QoS
-        for topic in ("/kobian_bridge/transforms", "/stereo/points", "/occupancy/grid", "/planner/path",
+        # every node's publishers were discovered and recorded, the goal with its latched QoS; the stereo
+        # products are left out by default, the cameras thinned to 10 Hz with both eyes on the same stamps
+        for topic in ("/kobian_bridge/transforms", "/stereo/left/image_rect", "/occupancy/grid", "/planner/path",
                       "/gaze/target", "/goal_pose"):
             assert topic in topics, (topic, sorted(topics))
+        assert "/stereo/points" not in topics and "/stereo/disparity" not in topics
         assert topics["/goal_pose"].msgcount == 1
+        stamps = {side: [header_stamp_ns(data)
+                         for _, _, data in reader.messages([topics[f"/stereo/{side}/image_rect"]])]
+                  for side in ("left", "right")}
+    # the same pairs in both eyes (but the last, when the recording ends between its two images) ...
+    assert stamps["left"] and len(set(stamps["left"]) ^ set(stamps["right"])) <= 1
+    # ... and one per 0.1 s bin of stamps
+    assert len(stamps["left"]) == len({stamp // 100_000_000 for stamp in stamps["left"]})
 
 
 @needs_nodes
