@@ -1,8 +1,9 @@
 """``gaze-nav-bringup --in-process``, run as a user runs it, long enough to fail.
 
-All five nodes share one ``MultiThreadedExecutor``: a callback that raises (such as rclpy's race on a
-timer cancelled while another thread has it ready) stops the bringup with "a node callback raised" and a
-non-zero exit status, and a search that holds the interpreter starves the camera. The run walks the
+All five nodes share one interpreter, each in its own executor and thread: a callback that raises (such as
+rclpy's race on a timer cancelled while another thread has it ready, which a multi-threaded executor ran
+into) stops the bringup with "a node callback raised" and a non-zero exit status, and a search that holds
+the interpreter starves the camera. The run walks the
 paper's room for a minute and must stay clean, with one map per iteration (``iteration_period_s``,
 1 s of camera time) and a gaze target every ``gaze_period`` iterations.
 """

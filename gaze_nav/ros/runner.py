@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+import threading
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -59,20 +60,58 @@ def run_node(
     return status
 
 
-def stop_executor(executor: Any, nodes: Sequence[Node]) -> None:
-    """Stop a (multi-threaded) executor of several nodes cleanly: no new callbacks, none running, then
-    ``shutdown()`` and the nodes destroyed (newest first).
+class IsolatedExecutors:
+    """Several nodes in one process, each in its own ``SingleThreadedExecutor`` spun by its own thread (the
+    pattern of ROS 2's ``component_container_isolated``).
 
-    rclpy 7.1's ``Executor.shutdown()`` does not wait for running callbacks (its wait is guarded by a flag
-    it has just set) and destroys the executor's guard condition, which a finishing callback still
-    triggers: they fail with "cannot use Destroyable". So the thread pool (private; absent in a
-    single-threaded executor) is drained first.
+    One executor for all nodes rebuilds the wait set of *every* entity of every node on each wake-up, in
+    Python, so at a 30 Hz camera the executor's own overhead holds the interpreter more than the nodes'
+    callbacks do; with one executor per node a message wakes only the executor of the node it is for. A
+    single-threaded executor per node also never runs into rclpy's race on a timer cancelled while another
+    thread has it ready (ros2/rclpy#1485). Callbacks of one node still run one at a time.
+
+    :meth:`spin_once` is for the caller's own loop (status, deadlines): it waits ``timeout_sec`` and raises,
+    in the caller's thread, the first exception a node callback raised in its thread (its traceback kept).
     """
-    for node in nodes:
-        executor.remove_node(node)
-    pool = getattr(executor, "_executor", None)
-    if pool is not None:
-        pool.shutdown(wait=True)
-    executor.shutdown()
-    for node in reversed(list(nodes)):
-        node.destroy_node()
+
+    def __init__(self, nodes: Sequence[Node], context: Any = None) -> None:
+        self.nodes = list(nodes)
+        self._executors = []
+        for node in self.nodes:
+            executor = SingleThreadedExecutor(context=context)
+            executor.add_node(node)
+            self._executors.append(executor)
+        self._stop = threading.Event()
+        self._errors: list[BaseException] = []
+        self._threads = [threading.Thread(target=self._spin, args=(executor,), name=f"spin-{node.get_name()}",
+                                          daemon=True)
+                         for node, executor in zip(self.nodes, self._executors, strict=True)]
+        for thread in self._threads:
+            thread.start()
+
+    def _spin(self, executor: Any) -> None:
+        while not self._stop.is_set():
+            try:
+                executor.spin_once(timeout_sec=0.1)
+            except Exception as error:  # reported to the caller's loop, which decides what stops
+                self._errors.append(error)
+                self._stop.set()
+
+    def spin_once(self, timeout_sec: float = 0.1) -> None:
+        """Wait up to ``timeout_sec``; raise the first exception of a node callback, if any."""
+        if not self._errors:
+            self._stop.wait(timeout_sec)
+        if self._errors:
+            raise self._errors[0]
+
+    def stop(self) -> None:
+        """Stop every spinning thread (no callback runs after this returns), then destroy the nodes
+        (newest first) and the executors."""
+        self._stop.set()
+        for thread in self._threads:
+            thread.join()
+        for node, executor in zip(self.nodes, self._executors, strict=True):
+            executor.remove_node(node)
+            executor.shutdown()
+        for node in reversed(self.nodes):
+            node.destroy_node()

@@ -19,8 +19,8 @@ never counted. Figures (median and p90 over the repetitions):
     (:func:`gaze_nav.tools.plan_cases.mapped_plan_cases`), vs the camera frame period 1/30 s.
     Goal: p90 of plan time / frame period <= 0.3.
 ``loop_30hz``
-    stereo, occupancy, planner and gaze nodes as separate processes (and, variant ``in_process``, as
-    one ``MultiThreadedExecutor`` in a child process); the bench itself replays the recorded pairs at
+    stereo, occupancy, planner and gaze nodes as separate processes (and, variant ``in_process``, in one
+    child process, an executor and thread each); the bench itself replays the recorded pairs at
     30 Hz as the bridge would (images, camera infos, ``/kobian_bridge/transforms``, the goal), with the
     nodes' own iteration clock (``iteration_period_s``, the default gaze schedule). It measures, for the
     last pair of each iteration (the map's stamp), image stamp -> ``/planner/path`` and, on gaze
@@ -495,30 +495,31 @@ def _node_class(module: Any) -> type:
 
 
 def serve_in_process(args: Sequence[str] | None = None) -> int:
-    """Child process of the ``in_process`` loop variant: the loop nodes in one MultiThreadedExecutor."""
+    """Child process of the ``in_process`` loop variant: the loop nodes in this process, each in its own
+    executor and thread (:class:`gaze_nav.ros.runner.IsolatedExecutors`, as ``gaze-nav-bringup
+    --in-process``), until SIGINT."""
     import rclpy
-    from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+    from rclpy.executors import ExternalShutdownException
 
-    from gaze_nav.ros.runner import shutting_down, stop_executor
+    from gaze_nav.ros.runner import IsolatedExecutors, shutting_down
 
     rclpy.init(args=list(args) if args is not None else sys.argv)
     nodes = []
-    executor = None
+    executors = None
     try:
         for name in LOOP_NODES:
             nodes.append(_node_class(importlib.import_module(f"gaze_nav.nodes.{name}"))())
-        executor = MultiThreadedExecutor()
-        for node in nodes:
-            executor.add_node(node)
-        executor.spin()
+        executors = IsolatedExecutors(nodes)
+        while rclpy.ok():
+            executors.spin_once(timeout_sec=0.2)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception as error:  # re-raised unless it is a shutdown race
         if not shutting_down(error):
             raise
     finally:
-        if executor is not None:
-            stop_executor(executor, nodes)
+        if executors is not None:
+            executors.stop()
         else:
             for node in nodes:
                 node.destroy_node()
@@ -790,7 +791,7 @@ def run_loop(bench: Bench, variant: str) -> dict[str, Any]:
     dropped = published_total - integrated
     ours = summarize(path_latencies, "ms")
     ours["label"] = ("image stamp of an iteration's last pair -> /planner/path, " +
-                     ("4 node processes" if variant == "processes" else "4 nodes, one MultiThreadedExecutor"))
+                     ("4 node processes" if variant == "processes" else "4 nodes in one process"))
     gaze = summarize(gaze_latencies, "ms")
     deltas = _counter_deltas(diag_start, diag_end)
     planner = next((v for k, v in deltas.items() if k.startswith("planner_node")), {})

@@ -2,13 +2,13 @@
 
 Starts ``kobian_bridge``, ``stereo_node``, ``occupancy_node``, ``planner_node`` and ``gaze_node``, each
 as its own process (``<exe> --ros-args --params-file <config> -p <node>:<param>:=<value>``) under a
-:class:`~gaze_nav.tools.supervisor.Supervisor`, or with ``--in-process`` all in one
-``MultiThreadedExecutor`` in this process; plus ``tf_relay`` (the transform topics on ``/tf``) where
-``tf2_msgs`` can be imported (``--tf``/``--no-tf``). Publishes the scenario's goal on ``/goal_pose``
-(latched), optionally records every topic into an MCAP bag (``--record DIR``: zstd chunks written at
-least every second; ``gaze-nav-bag-reindex DIR`` repairs a recording cut short), and prints a status
-line while it runs. Ctrl-C (or the end of ``--duration``) stops everything; the exit status is 0 only
-when every node exited cleanly.
+:class:`~gaze_nav.tools.supervisor.Supervisor`, or with ``--in-process`` all in this process, each in
+its own single-threaded executor and thread (:class:`~gaze_nav.ros.runner.IsolatedExecutors`); plus
+``tf_relay`` (the transform topics on ``/tf``) where ``tf2_msgs`` can be imported (``--tf``/``--no-tf``).
+Publishes the scenario's goal on ``/goal_pose`` (latched), optionally records into an MCAP bag
+(``--record DIR``: zstd chunks written at least every second; ``gaze-nav-bag-reindex DIR`` repairs a
+recording cut short), and prints a status line while it runs. Ctrl-C (or the end of ``--duration``)
+stops everything; the exit status is 0 only when every node exited cleanly.
 
 Examples::
 
@@ -428,21 +428,19 @@ def load_node_class(name: str) -> type:
         raise BringupError(f"{name}: {module_name} has no class {class_name}") from None
 
 
-def run_in_process(cfg: BringupConfig, nodes: Sequence[str] | None = None) -> int:
-    """Run ``nodes`` (default :func:`graph_nodes`) in one ``MultiThreadedExecutor`` in this process;
-    returns the exit status."""
-    from rclpy.executors import MultiThreadedExecutor
+def run_in_process(cfg: BringupConfig, nodes: Sequence[str] = NODE_ORDER) -> int:
+    """Run ``nodes`` in this process, each in its own single-threaded executor and thread
+    (:class:`~gaze_nav.ros.runner.IsolatedExecutors`); returns the exit status."""
     from rclpy.parameter import Parameter
 
-    from gaze_nav.ros.runner import stop_executor
+    from gaze_nav.ros.runner import IsolatedExecutors
 
-    nodes = graph_nodes(cfg) if nodes is None else tuple(nodes)
     classes = {name: load_node_class(name) for name in nodes}
     run = _Run(cfg)
     with forward_signals(lambda signame: run.request_stop(f"{signame} received")), \
             _ros(["--ros-args", "--params-file", str(cfg.config)]):
         built: list[Any] = []
-        executor = MultiThreadedExecutor()
+        executors = None
         try:
             for name in nodes:
                 overrides = [Parameter(key, value=value) for key, value in cfg.overrides.get(name, {}).items()]
@@ -450,16 +448,19 @@ def run_in_process(cfg: BringupConfig, nodes: Sequence[str] | None = None) -> in
                 print(f"created {name} in process", flush=True)
             bringup = _make_bringup_node(cfg)
             built.append(bringup)
-            for node in built:
-                executor.add_node(node)
+            executors = IsolatedExecutors(built)
             with _recorder(cfg, bringup):
-                run.spin(executor, bringup.status, lambda: f"{len(built) - 1}/{len(nodes)}")
+                run.spin(executors, bringup.status, lambda: f"{len(built) - 1}/{len(nodes)}")
                 print(f"stopping: {run.reason}", flush=True)
         except ValueError as error:  # a node rejected its configuration
             print(f"error: {error}", file=sys.stderr, flush=True)
             run.failed = True
         finally:
-            stop_executor(executor, built)
+            if executors is not None:
+                executors.stop()
+            else:
+                for node in reversed(built):
+                    node.destroy_node()
     print("all nodes exited cleanly" if not run.failed else "not all nodes exited cleanly", flush=True)
     return 1 if run.failed else 0
 
@@ -509,7 +510,8 @@ def build_parser() -> argparse.ArgumentParser:
         tf_help += f"; unavailable here: {TF_UNAVAILABLE}"
     parser.add_argument("--tf", action=argparse.BooleanOptionalAction, default=None, help=tf_help)
     parser.add_argument("--in-process", action="store_true",
-                        help="all nodes in this process, one MultiThreadedExecutor (no IPC)")
+                        help="all nodes in this process, each in its own single-threaded executor and thread "
+                             "(no IPC)")
     parser.add_argument("--goal-only", action="store_true",
                         help="start no node, only publish the scenario's /goal_pose (e.g. beside ros2 launch)")
     parser.add_argument("--log-dir", type=Path, default=None,
