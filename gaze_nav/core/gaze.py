@@ -78,7 +78,8 @@ class EntropyGrid:
     ``h_bits[iy, ix, iz]`` is the binary entropy of the cell [bit, 0..1]; the centre of cell
     ``(ix, iy)`` is ``(x0_m + ix * resolution_m, y0_m + iy * resolution_m)`` and layer ``iz`` is
     centred at height ``z_centres_m[iz]`` [m]. ``missing_cells`` counts cells absent from the cloud
-    the grid was built from (filled with ``UNKNOWN_CELL_BITS``).
+    the grid was built from (filled with ``UNKNOWN_CELL_BITS``). ``probability`` (same shape, optional)
+    is the cells' occupancy probability (missing cells: the prior 0.5), used by the recovery gaze.
     """
 
     h_bits: np.ndarray
@@ -87,6 +88,7 @@ class EntropyGrid:
     resolution_m: float
     z_centres_m: np.ndarray
     missing_cells: int = 0
+    probability: np.ndarray | None = None
     column_bits: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -96,6 +98,8 @@ class EntropyGrid:
             raise ValueError("z_centres_m must have one height per layer")
         if not self.resolution_m > 0.0:
             raise ValueError(f"resolution_m must be positive, got {self.resolution_m}")
+        if self.probability is not None and self.probability.shape != self.h_bits.shape:
+            raise ValueError("probability must have the shape of h_bits")
         object.__setattr__(self, "column_bits", self.h_bits.sum(axis=2))  # eq. 5: H(x, y)
 
     @property
@@ -150,9 +154,12 @@ def _min_spacing(values: np.ndarray) -> float | None:
 
 
 def entropy_grid_from_cells(
-    x_m: np.ndarray, y_m: np.ndarray, z_m: np.ndarray, h_bits: np.ndarray
+    x_m: np.ndarray, y_m: np.ndarray, z_m: np.ndarray, h_bits: np.ndarray,
+    probability: np.ndarray | None = None,
 ) -> EntropyGrid:
     """Rebuild the entropy grid from cell centres (1-D arrays, one entry per cell) [m, bit].
+
+    ``probability`` (optional, one per cell, in [0, 1]) is kept as :attr:`EntropyGrid.probability`.
 
     The lattice comes from the coordinates themselves: the xy spacing is the smallest gap between
     distinct x or y values (the cells are square), the z spacing the smallest gap between distinct z
@@ -162,16 +169,22 @@ def entropy_grid_from_cells(
     sparse it would describe far more cells than it has points.
     """
     arrays = [np.asarray(a, dtype=float).ravel() for a in (x_m, y_m, z_m, h_bits)]
-    x, y, z, h = arrays
+    names = ["x", "y", "z", "entropy"]
+    if probability is not None:
+        arrays.append(np.asarray(probability, dtype=float).ravel())
+        names.append("probability")
+    x, y, z, h = arrays[:4]
     if x.size == 0:
         raise ValueError("no cells")
     if any(a.size != x.size for a in arrays):
-        raise ValueError("x, y, z and entropy must have the same length")
-    for name, a in zip(("x", "y", "z", "entropy"), arrays):
+        raise ValueError(f"{', '.join(names)} must have the same length")
+    for name, a in zip(names, arrays):
         if not np.all(np.isfinite(a)):
             raise ValueError(f"non-finite {name} value")
     if h.min() < -1e-6 or h.max() > 1.0 + 1e-3:
         raise ValueError(f"cell entropy outside [0, 1] bit: [{h.min():.3f}, {h.max():.3f}]")
+    if probability is not None and (arrays[4].min() < -1e-6 or arrays[4].max() > 1.0 + 1e-6):
+        raise ValueError(f"cell probability outside [0, 1]: [{arrays[4].min():.3f}, {arrays[4].max():.3f}]")
     h = np.clip(h, 0.0, 1.0)
     spacings = [s for s in (_min_spacing(x), _min_spacing(y)) if s is not None]
     spacing_xy = min(spacings) if spacings else None
@@ -189,6 +202,11 @@ def entropy_grid_from_cells(
         raise ValueError("duplicate cells")
     grid = np.full(nx * ny * nz, UNKNOWN_CELL_BITS)
     grid[flat] = h
+    p_grid = None
+    if probability is not None:
+        p_grid = np.full(nx * ny * nz, 0.5)
+        p_grid[flat] = np.clip(arrays[4], 0.0, 1.0)
+        p_grid = p_grid.reshape(ny, nx, nz)
     z0 = float(z.min())
     z_centres = z0 + np.arange(nz) * (spacing_z if spacing_z is not None else 0.0)
     return EntropyGrid(
@@ -198,6 +216,7 @@ def entropy_grid_from_cells(
         resolution_m=spacing_xy,
         z_centres_m=z_centres,
         missing_cells=nx * ny * nz - x.size,
+        probability=p_grid,
     )
 
 

@@ -1,0 +1,270 @@
+"""Recovery from "no path": what to look at, or where to turn, while the planner finds no path.
+
+An empty path (the planner found none and could not keep the previous one) stops the robot. Without
+recovery the active gaze falls back to the goal, whose bearing may clamp the neck at a limit: the head,
+the map and the plan stay as they are, and the same "no path" repeats. The recovery gaze instead looks at
+what blocks the way, so the next maps see it and the next plan can go through or around it.
+
+Everything is in the egocentric grid frame (``gaze_grid``, z up) like :mod:`gaze_nav.core.gaze`, except
+the memory of looked-at points, which is kept in ``odom`` by :class:`Recovery` (the grid moves between
+iterations). Entropies in bits, lengths in metres, angles in radians.
+
+**Blocking cells** (:func:`blocking_cells`): the grid columns
+
+* *between the robot and the goal*: the projection ``s`` of the column centre on the robot → goal
+  direction is in ``(0, |goal - robot| + resolution / 2]``;
+* within ``radius_m`` of the robot (how far ahead to look; stereo depth beyond ~3.5 m is not mapped);
+* *uncertain* (column entropy ``H = sum_z h > uncertainty_threshold_bits``, the active gaze's
+  TH_uncertain) or *occupied* (top view ``max_z P >= occupied_p``, by default the planner's
+  ``p_walkable``: what the planner treats as not walkable).
+
+They are ranked nearest to the straight robot → goal corridor first (the lateral distance from the line
+in whole cells), then most uncertain first (larger H), then nearest to the robot (H and distance compared to
+1e-6), then by index (row ``iy``, then ``ix``): a total order, so a decision is reproducible. The gaze
+point of a column is its centre at the Fig. 5 height (:func:`gaze_nav.core.gaze.gaze_height`).
+
+**Reach**: a point is within the neck's reach when :func:`gaze_nav.core.kobian.gaze_angles` from the
+robot's current base pose gives angles within the joint limits (no clamping), i.e. the head can put it on
+the left camera's optical axis without the base moving.
+
+**Decision** (:func:`recovery_action`), first that applies:
+
+1. ``look``: the best-ranked blocking cell within reach whose gaze point is farther than ``spacing_m``
+   (horizontally) from every point looked at in the previous tries of this episode (so the gaze sweeps
+   the blocking region instead of repeating);
+2. ``turn``: else the best-ranked blocking cell not looked at yet (all of them out of the neck's reach):
+   turn the base in place to face it (``yaw_rad`` = its bearing from the robot);
+3. ``goal``: nothing (left) to look at and the goal within reach: look at the goal (``target_height_m``);
+4. ``turn`` towards the goal's bearing otherwise.
+
+**Episode** (:class:`Recovery`): consecutive iterations whose path is empty. Each is one *try*
+(:meth:`Recovery.record_empty`); tries ``1 .. max_tries`` get a recovery decision, the next empty one
+finds the tries exhausted: the goal is reported unreachable (until the episode ends). A path that moves
+the robot ends the episode (:meth:`Recovery.reset`, also on a new goal); a turn in place (a path whose
+poses all stay at its first position, :func:`is_turn_in_place`) neither ends it nor counts as a try.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from gaze_nav.core.gaze import EntropyGrid, gaze_height
+from gaze_nav.core.kobian import HeadGeometry, gaze_angles
+
+#: Decisions of :func:`recovery_action`.
+RECOVERY_KINDS = ("look", "turn", "goal")
+
+#: A path whose poses all lie within this distance [m] of its first one is a turn in place.
+TURN_IN_PLACE_TOLERANCE_M = 1e-3
+
+_REACH_TOLERANCE_RAD = 1e-9
+
+
+@dataclass(frozen=True)
+class RecoveryConfig:
+    """Recovery settings (see the module docstring). ``head``: the neck model and its joint limits."""
+
+    max_tries: int = 6
+    radius_m: float = 3.0
+    spacing_m: float = 0.6
+    occupied_p: float = 0.65
+    uncertainty_threshold_bits: float = 2.0
+    region_level: float = 0.5
+    target_height_m: float = 0.5
+    head: HeadGeometry = field(default_factory=HeadGeometry)
+
+    def __post_init__(self) -> None:
+        if self.max_tries < 0:
+            raise ValueError("max_tries must be >= 0")
+        if not (self.radius_m > 0.0 and self.spacing_m >= 0.0):
+            raise ValueError("radius_m must be positive and spacing_m non-negative")
+        if not 0.0 < self.occupied_p <= 1.0:
+            raise ValueError("occupied_p must be in (0, 1]")
+
+
+@dataclass(frozen=True)
+class BlockingCell:
+    """A blocking column: ``column`` ``(ix, iy)``, gaze ``point_m`` (x, y, Fig. 5 height) [m] in the grid
+    frame, ``column_bits`` H [bit], ``occupied`` (top view at or above ``occupied_p``), ``lateral_m`` its
+    distance from the robot → goal line [m], ``reachable`` by the neck, ``looked`` at in a previous try."""
+
+    column: tuple[int, int]
+    point_m: tuple[float, float, float]
+    column_bits: float
+    occupied: bool
+    lateral_m: float
+    reachable: bool = False
+    looked: bool = False
+
+
+@dataclass(frozen=True)
+class RecoveryAction:
+    """One recovery decision: ``kind`` (``look``, ``turn``, ``goal``), the gaze ``point_m`` [m] (look,
+    goal) or the base ``yaw_rad`` to turn to [rad] (turn), both in the grid frame; ``cells`` ranked,
+    ``chosen`` the index of the looked-at or faced cell (None for the goal); ``reason`` in words."""
+
+    kind: str
+    point_m: tuple[float, float, float] | None
+    yaw_rad: float | None
+    cells: tuple[BlockingCell, ...]
+    chosen: int | None
+    reason: str
+
+
+def within_reach(head: HeadGeometry, point_base_m: Sequence[float]) -> bool:
+    """True when the neck can look at ``point_base_m`` (3,) [m, base frame] within its joint limits."""
+    try:
+        yaw, pitch = gaze_angles(head, np.asarray(point_base_m, dtype=float))
+    except ValueError:
+        return False
+    (ylo, yhi), (plo, phi) = head.yaw_limits_rad, head.pitch_limits_rad
+    tol = _REACH_TOLERANCE_RAD
+    return ylo - tol <= yaw <= yhi + tol and plo - tol <= pitch <= phi + tol
+
+
+def blocking_cells(
+    grid: EntropyGrid, robot_xy_m: Sequence[float], goal_xy_m: Sequence[float], config: RecoveryConfig
+) -> list[BlockingCell]:
+    """The blocking columns between the robot and the goal (grid frame), ranked (module docstring).
+
+    ``reachable`` and ``looked`` are left False (:func:`recovery_action` sets them). Empty when the goal is
+    at the robot's position."""
+    robot = np.asarray(robot_xy_m, dtype=float)[:2]
+    to_goal = np.asarray(goal_xy_m, dtype=float)[:2] - robot
+    length = float(np.hypot(*to_goal))
+    if length < 1e-9:
+        return []
+    u = to_goal / length
+    ny, nx, _ = grid.shape
+    iy, ix = np.meshgrid(np.arange(ny), np.arange(nx), indexing="ij")
+    dx = grid.x0_m + ix * grid.resolution_m - robot[0]
+    dy = grid.y0_m + iy * grid.resolution_m - robot[1]
+    along = dx * u[0] + dy * u[1]
+    lateral = np.abs(dx * u[1] - dy * u[0])
+    distance = np.hypot(dx, dy)
+    occupied = (np.zeros((ny, nx), dtype=bool) if grid.probability is None
+                else grid.probability.max(axis=2) >= config.occupied_p)
+    uncertain = grid.column_bits > config.uncertainty_threshold_bits
+    mask = ((along > 0.0) & (along <= length + grid.resolution_m / 2.0) & (distance <= config.radius_m)
+            & (uncertain | occupied))
+    rows, cols = np.nonzero(mask)
+    bins = np.floor(lateral[rows, cols] / grid.resolution_m + 0.5)
+    # keys rounded so that float noise in the cell centres cannot decide between mirror-image cells
+    order = np.lexsort((cols, rows, np.round(distance[rows, cols], 6),
+                        -np.round(grid.column_bits[rows, cols], 6), bins))
+    cells = []
+    for k in order:
+        r, c = int(rows[k]), int(cols[k])
+        cx, cy = grid.column_centre_m(c, r)
+        cz = gaze_height(grid.h_bits[r, c], grid.z_centres_m, config.region_level, config.target_height_m)
+        cells.append(BlockingCell((c, r), (cx, cy, cz), float(grid.column_bits[r, c]), bool(occupied[r, c]),
+                                  float(lateral[r, c])))
+    return cells
+
+
+def _bearing(grid_from_base: np.ndarray, xy: Sequence[float]) -> float:
+    return math.atan2(xy[1] - grid_from_base[1, 3], xy[0] - grid_from_base[0, 3])
+
+
+def recovery_action(
+    grid: EntropyGrid,
+    grid_from_base: np.ndarray,
+    goal_xy_m: Sequence[float],
+    looked_xy_m: np.ndarray,
+    config: RecoveryConfig,
+) -> RecoveryAction:
+    """The recovery decision for one try (module docstring), everything in the grid frame.
+
+    ``grid_from_base`` (4, 4): the robot's base pose; ``looked_xy_m`` (K, 2): the points looked at in the
+    previous tries of the episode [m]."""
+    base_from_grid = np.linalg.inv(grid_from_base)
+    robot_xy = grid_from_base[:2, 3]
+    looked_xy = np.asarray(looked_xy_m, dtype=float).reshape(-1, 2)
+
+    def reach(point: Sequence[float]) -> bool:
+        return within_reach(config.head, (base_from_grid @ np.array([*point[:3], 1.0]))[:3])
+
+    cells = []
+    for cell in blocking_cells(grid, robot_xy, goal_xy_m, config):
+        looked = bool(looked_xy.size) and bool(
+            np.min(np.hypot(*(looked_xy - cell.point_m[:2]).T)) <= config.spacing_m)
+        cells.append(BlockingCell(cell.column, cell.point_m, cell.column_bits, cell.occupied, cell.lateral_m,
+                                  reach(cell.point_m), looked))
+    cells_t = tuple(cells)
+    fresh = [i for i, cell in enumerate(cells) if not cell.looked]
+    for i in fresh:
+        if cells[i].reachable:
+            return RecoveryAction("look", cells[i].point_m, None, cells_t, i,
+                                  f"blocking cell {cells[i].column} within the neck's reach")
+    if fresh:
+        i = fresh[0]
+        return RecoveryAction("turn", None, _bearing(grid_from_base, cells[i].point_m), cells_t, i,
+                              f"blocking cell {cells[i].column} out of the neck's reach")
+    goal = (float(goal_xy_m[0]), float(goal_xy_m[1]), config.target_height_m)
+    if reach(goal):
+        return RecoveryAction("goal", goal, None, cells_t, None, "no blocking cell left to look at")
+    return RecoveryAction("turn", None, _bearing(grid_from_base, goal), cells_t, None,
+                          "no blocking cell left to look at, the goal out of the neck's reach")
+
+
+def is_turn_in_place(xy_m: np.ndarray) -> bool:
+    """True for a path of at least two poses that all stay at its first position (a turn on the spot)."""
+    xy = np.asarray(xy_m, dtype=float).reshape(-1, 2)
+    return xy.shape[0] >= 2 and bool(np.all(np.hypot(*(xy - xy[0]).T) <= TURN_IN_PLACE_TOLERANCE_M))
+
+
+class Recovery:
+    """One recovery episode's state: the tries made and the points looked at (in ``odom``) [m]."""
+
+    def __init__(self, config: RecoveryConfig) -> None:
+        self.config = config
+        self.tries = 0
+        self.looked_odom_m: list[tuple[float, float]] = []
+
+    @property
+    def exhausted(self) -> bool:
+        """True once ``max_tries`` tries did not bring a path back: the goal is unreachable."""
+        return self.tries > self.config.max_tries
+
+    def reset(self) -> None:
+        """End the episode (a path moves the robot again, or a new goal)."""
+        self.tries = 0
+        self.looked_odom_m = []
+
+    def record_empty(self) -> bool:
+        """Count one more iteration without a path; True while it is a try (not yet exhausted)."""
+        self.tries += 1
+        return not self.exhausted
+
+    def decide(self, grid: EntropyGrid, grid_from_base: np.ndarray, goal_xy_m: Sequence[float],
+               odom_from_grid: np.ndarray) -> RecoveryAction:
+        """:func:`recovery_action` for this try; a looked-at point is remembered (in odom)."""
+        grid_from_odom = np.linalg.inv(odom_from_grid)
+        looked = np.asarray([(grid_from_odom @ np.array([x, y, 0.0, 1.0]))[:2] for x, y in self.looked_odom_m])
+        action = recovery_action(grid, grid_from_base, goal_xy_m, looked.reshape(-1, 2), self.config)
+        if action.kind == "look" and action.point_m is not None:
+            x, y = (odom_from_grid @ np.array([*action.point_m, 1.0]))[:2]
+            self.looked_odom_m.append((float(x), float(y)))
+        return action
+
+    def snapshot(self) -> tuple[int, tuple[tuple[float, float], ...]]:
+        """The state as a comparable value: ``(tries, looked-at points)``."""
+        return self.tries, tuple(self.looked_odom_m)
+
+
+__all__ = [
+    "RECOVERY_KINDS",
+    "TURN_IN_PLACE_TOLERANCE_M",
+    "BlockingCell",
+    "Recovery",
+    "RecoveryAction",
+    "RecoveryConfig",
+    "blocking_cells",
+    "is_turn_in_place",
+    "recovery_action",
+    "within_reach",
+]
