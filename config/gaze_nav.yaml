@@ -77,6 +77,10 @@ gaze_node:
     random_distance_m: 2.0    # random baseline: point this far from the head along the drawn direction
     wait_for_plan: true       # decide on the path planned on the same iteration's map
     transform_wait_s: 1.0     # read-only; an iteration's voxels wait this long for odom -> gaze_grid
+    recovery_max_tries: 6     # no path: this many recovery tries (gaze / turn request), then 'goal unreachable'
+    recovery_radius_m: 3.0    # blocking cells searched this far from the robot (stereo maps up to ~3.5 m)
+    recovery_spacing_m: 0.6   # skip blocking cells this close to a point already looked at: the gaze sweeps
+    recovery_occupied_p: 0.65 # top view at or above this blocks (the planner's p_walkable)
 
 kobian_bridge:
   ros__parameters:

@@ -316,7 +316,7 @@ def gaze_case() -> NodeCase:
 
     def state(node: Any) -> Any:
         return (node.iterations, node._ready, node.maps.pending, node._path, node._goal_odom_m,
-                node.last_decision, node.history, node.selector.config)
+                node.last_decision, node.history, node.selector.config, node.recovery.snapshot())
 
     topics = [
         TopicCase("/occupancy/voxels", PointCloud2, LATCHED_QOS, template=lambda: voxels(h, T0_NS),

@@ -41,7 +41,8 @@ the left camera's optical axis without the base moving.
 (:meth:`Recovery.record_empty`); tries ``1 .. max_tries`` get a recovery decision, the next empty one
 finds the tries exhausted: the goal is reported unreachable (until the episode ends). A path that moves
 the robot ends the episode (:meth:`Recovery.reset`, also on a new goal); a turn in place (a path whose
-poses all stay at its first position, :func:`is_turn_in_place`) neither ends it nor counts as a try.
+poses all stay at its first position, :func:`is_turn_in_place`) neither ends it nor counts as a try
+(:meth:`Recovery.observe` does this bookkeeping per iteration).
 """
 
 from __future__ import annotations
@@ -239,6 +240,32 @@ class Recovery:
         """Count one more iteration without a path; True while it is a try (not yet exhausted)."""
         self.tries += 1
         return not self.exhausted
+
+    def observe(self, path_xy_m: np.ndarray | None) -> str:
+        """Update the episode with an iteration's path (N, 2) [m] (None: no path received yet) and name the
+        iteration: ``"idle"`` (no path yet, or a path while not recovering), ``"recovered"`` (a path that
+        moves the robot ended the episode), ``"turning"`` (a turn in place: nothing changes), ``"try"`` (an
+        empty path, a try left) or ``"unreachable"`` (an empty path, the tries exhausted)."""
+        if path_xy_m is None:
+            return "idle"
+        path = np.asarray(path_xy_m, dtype=float).reshape(-1, 2)
+        if path.shape[0] == 0:
+            return "try" if self.record_empty() else "unreachable"
+        if is_turn_in_place(path) and self.tries:
+            return "turning"
+        recovered = self.tries > 0
+        self.reset()
+        return "recovered" if recovered else "idle"
+
+    def status(self) -> tuple[str, str]:
+        """``(level, text)`` of the episode: ``("ok", "ok")`` outside one, ``("warn", "no path: recovery try
+        k of n")`` during one, ``("error", "goal unreachable: ...")`` once the tries are exhausted."""
+        if self.exhausted:
+            return "error", (f"goal unreachable: no path for {self.tries} iterations, "
+                             f"{self.config.max_tries} recovery tries made")
+        if self.tries:
+            return "warn", f"no path: recovery try {self.tries} of {self.config.max_tries}"
+        return "ok", "ok"
 
     def decide(self, grid: EntropyGrid, grid_from_base: np.ndarray, goal_xy_m: Sequence[float],
                odom_from_grid: np.ndarray) -> RecoveryAction:

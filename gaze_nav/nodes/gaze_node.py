@@ -2,17 +2,15 @@
 
 Subscribes:
 
-- ``/occupancy/voxels`` (PointCloud2, latched): per-cell x, y, z, entropy in the grid frame. The
-  occupancy node publishes one per *iteration* (its iteration clock), so each accepted message is one
-  iteration, numbered 1, 2, ... in arrival order; the grid is rebuilt from the cells' coordinates
-  (:func:`gaze_nav.core.gaze.entropy_grid_from_cells`), not from the point order.
+- ``/occupancy/voxels`` (PointCloud2, latched): per-cell x, y, z, entropy (and probability, if there) in the
+  grid frame, one per *iteration* (the occupancy node's clock): each accepted message is one iteration,
+  numbered 1, 2, ... in arrival order; the grid is rebuilt from the cells' coordinates
+  (:func:`gaze_nav.core.gaze.entropy_grid_from_cells`). (``/occupancy/entropy`` is not needed.)
 - ``/planner/path`` (nav_msgs/Path, latched): the timed path, ``t_i = pose stamp - header stamp``.
 - ``/goal_pose`` (PoseStamped, from latched or volatile publishers:
   :class:`~gaze_nav.ros.goal_subscription.GoalSubscription`): the target; kept in ``odom_frame``.
 - ``/occupancy_node/transforms`` and ``/kobian_bridge/transforms``: the frame tree (odom → gaze_grid
-  at each iteration; odom → base_footprint → camera for the ``random`` baseline).
-
-``/occupancy/entropy`` is not needed: the voxels carry the per-cell entropy at full precision.
+  at each iteration; odom → base_footprint → camera for ``random`` and the recovery).
 
 An iteration's voxels wait (:class:`~gaze_nav.ros.message_filter.MessageFilter`, up to
 ``transform_wait_s``) for odom → grid at their stamp (published once per iteration, so however far
@@ -30,6 +28,12 @@ evaluated at once with the latest path. Evaluating:
   and ``/gaze/candidates`` (MarkerArray in ``odom_frame``:
   :func:`~gaze_nav.ros.gaze_messages.candidate_markers`).
 
+No path (:mod:`gaze_nav.core.recovery`): each iteration with an empty path is a try (WARN): ``active`` gazes at
+the best blocking cell within the neck's reach (source ``recovery``) or, if none, publishes ``/gaze/turn_request``
+(PoseStamped in ``odom_frame``, map stamp: the robot's x, y, z = 0 and the base yaw to turn to in place).
+``recovery_max_tries`` tries, then ``goal unreachable`` (ERROR); a path that moves the robot or a new goal ends
+it, a turn in place does not. ``target``/``random``: the same tries and report, no recovery gaze or turn.
+
 Bad input is rejected with a throttled warning and a ``rejected.<reason>`` count on ``/diagnostics``
 and changes nothing: malformed voxels, a path with non-finite points or stamps that do not strictly
 increase, a non-finite goal or one in a frame that cannot be related to odom. A decision that cannot
@@ -45,28 +49,28 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from geometry_msgs.msg import Point, PointStamped, PoseStamped
+from geometry_msgs.msg import PointStamped, PoseStamped
 from nav_msgs.msg import Path
 from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Float32, Header
 from visualization_msgs.msg import MarkerArray
 
-from gaze_nav.conversions.pointcloud import read_fields
 from gaze_nav.conversions.time import ns_to_stamp, stamp_to_ns
 from gaze_nav.conversions.transforms import pose_to_matrix
-from gaze_nav.core.gaze import (
-    EntropyGrid,
-    GazeDecision,
-    GazeSelector,
-    TimedPath,
-    entropy_grid_from_cells,
-    path_entropy_bits,
-)
+from gaze_nav.core.gaze import EntropyGrid, GazeDecision, GazeSelector, TimedPath, path_entropy_bits
+from gaze_nav.core.recovery import Recovery
 from gaze_nav.geometry import invert, transform_points, yaw_of
 from gaze_nav.ros.diagnostics import Health
-from gaze_nav.ros.gaze_messages import StampedPath, candidate_markers, timed_path_from_msg
-from gaze_nav.ros.gaze_parameters import PARAMETERS, check_all, config_from_params
+from gaze_nav.ros.gaze_messages import (
+    StampedPath,
+    candidate_markers,
+    entropy_grid_from_msg,
+    recovery_messages,
+    target_msg,
+    timed_path_from_msg,
+)
+from gaze_nav.ros.gaze_parameters import PARAMETERS, check_all, config_from_params, recovery_config_from_params
 from gaze_nav.ros.goal_subscription import GoalSubscription
 from gaze_nav.ros.message_filter import MessageFilter, PoseHistory
 from gaze_nav.ros.params import declare_parameters
@@ -77,8 +81,6 @@ from gaze_nav.transform_history import TransformLookupError
 
 NODE_NAME = "gaze_node"
 TRANSFORM_TOPICS = ("/occupancy_node/transforms", "/kobian_bridge/transforms")
-
-
 #: Iterations waiting for their grid transform at most (one more pushes the oldest out).
 MAX_PENDING_ITERATIONS = 4
 
@@ -94,18 +96,14 @@ class _Iteration:
 
 
 class GazeNode(Node):
-    """Iterations (voxels) and paths in, gaze targets out (see the module docstring).
-
-    Args:
-        node_name: the node name.
-        diagnostics_period_s: ``/diagnostics`` report period [s].
-        **kwargs: forwarded to ``rclpy.node.Node`` (``context``, ``parameter_overrides``, ...).
-    """
+    """Iterations (voxels) and paths in, gaze targets out (see the module docstring). ``diagnostics_period_s``:
+    ``/diagnostics`` report period [s]; ``**kwargs`` go to ``rclpy.node.Node`` (``parameter_overrides``, ...)."""
 
     def __init__(self, node_name: str = NODE_NAME, diagnostics_period_s: float = 1.0, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
         self.params = declare_parameters(self, PARAMETERS, check_all=check_all)
         self.selector = GazeSelector(config_from_params(self.params), seed=int(self.params["random_seed"]))
+        self.recovery = Recovery(recovery_config_from_params(self.params))
         self.params.on_change(self._on_params_changed)
         self.health = Health(self, "gaze", period_s=diagnostics_period_s)
         for key in ("iterations", "evaluations", "decisions", "path_entropy_published"):
@@ -118,16 +116,15 @@ class GazeNode(Node):
             wait_s=float(self.params["transform_wait_s"]), max_pending=MAX_PENDING_ITERATIONS,
             health=self.health, name="iterations", max_lead_s=None, wait_for_unknown=True)
         self.maps.attach_timer(self)
-
         self.iterations = 0
         self._ready: _Iteration | None = None  # its transform is there; waits for the path planned on it
         self._path: StampedPath | None = None
         self._goal_odom_m: np.ndarray | None = None
         self.last_decision: GazeDecision | None = None
-
         self.target_pub = self.create_publisher(PointStamped, "/gaze/target", RELIABLE_QOS)
         self.candidates_pub = self.create_publisher(MarkerArray, "/gaze/candidates", RELIABLE_QOS)
         self.entropy_pub = self.create_publisher(Float32, "/gaze/path_entropy", RELIABLE_QOS)
+        self.turn_pub = self.create_publisher(PoseStamped, "/gaze/turn_request", RELIABLE_QOS)
         # Every iteration counts for the decision schedule: queue a few while a decision is computed.
         self.create_subscription(PointCloud2, "/occupancy/voxels", self._on_voxels, LATCHED_QUEUE_QOS)
         self.create_subscription(Path, "/planner/path", self._on_path, LATCHED_QOS)
@@ -139,6 +136,7 @@ class GazeNode(Node):
     # -- parameters ---------------------------------------------------------------------------
     def _on_params_changed(self, _changed: dict[str, Any]) -> None:
         self.selector.config = config_from_params(self.params)
+        self.recovery.config = recovery_config_from_params(self.params)
 
     def is_decision_iteration(self, index: int) -> bool:
         """True for iterations ``first_gaze_update + k * gaze_period`` (k >= 0)."""
@@ -147,12 +145,8 @@ class GazeNode(Node):
 
     # -- inputs -------------------------------------------------------------------------------
     def _on_voxels(self, msg: PointCloud2) -> None:
-        if not msg.header.frame_id:
-            self.health.reject("voxels", "empty header.frame_id")
-            return
         try:
-            fields = read_fields(msg, ("x", "y", "z", "entropy"))
-            grid = entropy_grid_from_cells(fields["x"], fields["y"], fields["z"], fields["entropy"])
+            grid = entropy_grid_from_msg(msg)
         except ValueError as error:
             self.health.reject("voxels", str(error))
             return
@@ -201,15 +195,16 @@ class GazeNode(Node):
             return
         self._goal_odom_m = goal[:3, 3].copy()
         self.health.count("goals")
+        self.recovery.reset()  # a new goal ends a recovery episode
+        self.health.ok()
 
     # -- evaluation ---------------------------------------------------------------------------
     def _evaluate(self, iteration: _Iteration) -> None:
         """Path entropy for ``iteration`` and, on the schedule, a gaze decision."""
         started = time.perf_counter()
         self._ready = None
-        odom = self.params["odom_frame"]
         try:
-            grid_from_odom = self.history.lookup(iteration.frame_id, odom, iteration.stamp_ns)
+            grid_from_odom = self.history.lookup(iteration.frame_id, self.params["odom_frame"], iteration.stamp_ns)
         except TransformLookupError as error:  # released by the filter, so only if the history was reset
             self._on_no_transform(iteration, "", str(error))
             return
@@ -230,12 +225,39 @@ class GazeNode(Node):
                 self.entropy_pub.publish(Float32(data=value))
                 self.health.count("path_entropy_published")
                 self.health.set("path_entropy_bits", value)
-        if self.is_decision_iteration(iteration.index):
+        if not (related and self._recover(iteration, grid_from_odom)) and self.is_decision_iteration(iteration.index):
             if not related:
                 self.health.count("held.frames")
             else:
                 self._decide(iteration, path, grid_from_odom)
         self.health.timing("evaluate", time.perf_counter() - started)
+
+    def _recover(self, iteration: _Iteration, grid_from_odom: np.ndarray) -> bool:
+        """The recovery on ``iteration`` (module docstring); True when it published its gaze or turn."""
+        state = self.recovery.observe(None if self._path is None else self._path.points_m[:, :2])
+        if state in ("recovered", "unreachable", "try"):  # /diagnostics OK, ERROR or WARN
+            level, text = self.recovery.status()
+            self.health.set("recovery_state", text)
+            getattr(self.health, level)(text)
+        if state != "try" or self.selector.config.strategy != "active" or self._goal_odom_m is None:
+            return False
+        try:
+            grid_from_base = self.history.lookup(iteration.frame_id, self.params["base_frame"], iteration.stamp_ns)
+        except TransformLookupError as error:
+            self.health.reject("transform", f"base pose for the recovery gaze: {error}")
+            return False
+        goal_xy = transform_points(grid_from_odom, self._goal_odom_m[None, :])[0, :2]
+        action = self.recovery.decide(iteration.grid, grid_from_base, goal_xy, invert(grid_from_odom))
+        header = Header(stamp=ns_to_stamp(iteration.stamp_ns), frame_id=self.params["odom_frame"])
+        markers, target, turn = recovery_messages(header, action, invert(grid_from_odom), grid_from_base)
+        self.candidates_pub.publish(markers)
+        self.health.count(f"recovery.{action.kind}")  # recovery.turn: turn requests published
+        self.health.set("recovery_reason", action.reason)
+        if turn is not None:
+            self.turn_pub.publish(turn)
+        else:
+            self._publish(target, GazeDecision(action.point_m, "recovery"))
+        return True
 
     def _decide(self, iteration: _Iteration, path: TimedPath | None, grid_from_odom: np.ndarray) -> None:
         goal_xy = None
@@ -257,10 +279,12 @@ class GazeNode(Node):
             return
         odom_from_grid = invert(grid_from_odom)
         header = Header(stamp=ns_to_stamp(iteration.stamp_ns), frame_id=self.params["odom_frame"])
-        x, y, z = transform_points(odom_from_grid, np.asarray([decision.point_m]))[0]
-        self.target_pub.publish(PointStamped(header=header, point=Point(x=float(x), y=float(y), z=float(z))))
-        threshold = self.selector.config.uncertainty_threshold_bits
-        self.candidates_pub.publish(candidate_markers(header, decision, odom_from_grid, threshold))
+        self.candidates_pub.publish(candidate_markers(header, decision, odom_from_grid,
+                                                      self.selector.config.uncertainty_threshold_bits))
+        self._publish(target_msg(header, odom_from_grid, decision.point_m), decision)
+
+    def _publish(self, target: PointStamped, decision: GazeDecision) -> None:
+        self.target_pub.publish(target)
         self.last_decision = decision
         self.health.count("decisions")
         self.health.count(f"targets.{decision.source}")

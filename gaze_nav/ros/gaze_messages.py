@@ -3,22 +3,31 @@
 :func:`timed_path_from_msg` reads the planner's timed path (``t_i = pose stamp - header stamp``) with
 the checks the gaze core needs; :func:`candidate_markers` draws a :class:`~gaze_nav.core.gaze.GazeDecision`
 for RViz (the window maxima, the chosen one large and green, the others orange above the threshold and
-grey below, plus the target in cyan).
+grey below, plus the target in cyan); :func:`recovery_markers` draws a recovery decision
+(:class:`~gaze_nav.core.recovery.RecoveryAction`) the same way and :func:`turn_request_msg` is the
+``/gaze/turn_request`` message.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
-from geometry_msgs.msg import Point
+from geometry_msgs.msg import Point, PointStamped, PoseStamped
 from nav_msgs.msg import Path
+from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
+from gaze_nav.conversions.pointcloud import read_fields
 from gaze_nav.conversions.time import stamp_to_ns
-from gaze_nav.core.gaze import GazeDecision, TimedPath
-from gaze_nav.geometry import transform_points
+from gaze_nav.core.gaze import EntropyGrid, GazeDecision, TimedPath, entropy_grid_from_cells
+from gaze_nav.core.recovery import RecoveryAction
+from gaze_nav.geometry import transform_points, yaw_of
+
+#: At most this many blocking cells (the best-ranked) are drawn by :func:`recovery_markers`.
+MAX_RECOVERY_MARKERS = 50
 
 
 @dataclass(frozen=True, eq=False)
@@ -30,6 +39,23 @@ class StampedPath:
     plan_stamp_ns: int
     points_m: np.ndarray
     t_s: np.ndarray
+
+
+def entropy_grid_from_msg(msg: PointCloud2) -> EntropyGrid:
+    """The entropy grid of ``/occupancy/voxels`` (fields x, y, z, entropy and, when present, probability);
+    ``ValueError`` naming the problem (no frame, missing fields, a bad layout or lattice)."""
+    if not msg.header.frame_id:
+        raise ValueError("empty header.frame_id")
+    names = ["x", "y", "z", "entropy"] + (["probability"] if any(f.name == "probability" for f in msg.fields)
+                                          else [])
+    f = read_fields(msg, names)
+    return entropy_grid_from_cells(f["x"], f["y"], f["z"], f["entropy"], f.get("probability"))
+
+
+def target_msg(header: Header, odom_from_grid: np.ndarray, point_m: tuple[float, float, float]) -> PointStamped:
+    """``/gaze/target``: ``point_m`` (grid frame) mapped by ``odom_from_grid`` into ``header.frame_id``."""
+    x, y, z = transform_points(odom_from_grid, np.asarray([point_m], dtype=float))[0]
+    return PointStamped(header=header, point=Point(x=float(x), y=float(y), z=float(z)))
 
 
 def timed_path_from_msg(msg: Path) -> StampedPath:
@@ -86,4 +112,68 @@ def candidate_markers(header: Header, decision: GazeDecision, odom_from_grid: np
     return MarkerArray(markers=markers)
 
 
-__all__ = ["StampedPath", "candidate_markers", "sphere_marker", "timed_path_from_msg"]
+def recovery_markers(header: Header, action: RecoveryAction, odom_from_grid: np.ndarray,
+                     robot_odom_m: np.ndarray, yaw_odom_rad: float | None) -> MarkerArray:
+    """``/gaze/candidates`` of a recovery decision: a DELETEALL, the best-ranked blocking cells (namespace
+    ``gaze_recovery``; the chosen one 0.3 m green, the others 0.15 m: red out of the neck's reach, grey
+    already looked at, else orange), then the target (``gaze_target``, cyan, text ``recovery``) or, for a
+    turn, an arrow (``gaze_turn``, magenta, 1 m) from ``robot_odom_m`` (3,) along ``yaw_odom_rad``."""
+    markers = [Marker(header=header, action=Marker.DELETEALL)]
+    shown = action.cells[:MAX_RECOVERY_MARKERS]
+    if shown:
+        odom_points = transform_points(odom_from_grid, np.asarray([c.point_m for c in shown], dtype=float))
+    for i, cell in enumerate(shown):
+        if i == action.chosen:
+            color = ColorRGBA(r=0.1, g=0.9, b=0.1, a=1.0)
+        elif not cell.reachable:
+            color = ColorRGBA(r=0.9, g=0.1, b=0.1, a=0.8)
+        elif cell.looked:
+            color = ColorRGBA(r=0.6, g=0.6, b=0.6, a=0.7)
+        else:
+            color = ColorRGBA(r=1.0, g=0.55, b=0.0, a=0.9)
+        text = f"H={cell.column_bits:.2f} bit{' occupied' if cell.occupied else ''}"
+        markers.append(sphere_marker(header, "gaze_recovery", i, odom_points[i], 0.3 if i == action.chosen
+                                     else 0.15, color, text))
+    if action.point_m is not None:
+        point = transform_points(odom_from_grid, np.asarray([action.point_m], dtype=float))[0]
+        markers.append(sphere_marker(header, "gaze_target", 0, point, 0.2, ColorRGBA(r=0.0, g=1.0, b=1.0, a=1.0),
+                                     f"recovery ({action.kind})"))
+    elif yaw_odom_rad is not None:
+        arrow = Marker(header=header, ns="gaze_turn", id=0, type=Marker.ARROW, action=Marker.ADD,
+                       color=ColorRGBA(r=1.0, g=0.0, b=1.0, a=1.0), text="turn request")
+        start = Point(x=float(robot_odom_m[0]), y=float(robot_odom_m[1]), z=0.1)
+        end = Point(x=start.x + math.cos(yaw_odom_rad), y=start.y + math.sin(yaw_odom_rad), z=0.1)
+        arrow.points = [start, end]
+        arrow.pose.orientation.w = 1.0
+        arrow.scale.x, arrow.scale.y, arrow.scale.z = 0.05, 0.1, 0.1
+        markers.append(arrow)
+    return MarkerArray(markers=markers)
+
+
+def turn_request_msg(header: Header, robot_odom_m: np.ndarray, yaw_odom_rad: float) -> PoseStamped:
+    """``/gaze/turn_request``: the robot's position (x, y; z = 0) and the base yaw [rad] to turn to in
+    place, as a PoseStamped in ``header.frame_id`` (odom), stamped with the iteration's map stamp."""
+    msg = PoseStamped(header=header)
+    msg.pose.position.x, msg.pose.position.y = float(robot_odom_m[0]), float(robot_odom_m[1])
+    msg.pose.orientation.z, msg.pose.orientation.w = math.sin(yaw_odom_rad / 2.0), math.cos(yaw_odom_rad / 2.0)
+    return msg
+
+
+def recovery_messages(header: Header, action: RecoveryAction, odom_from_grid: np.ndarray,
+                      grid_from_base: np.ndarray) -> tuple[MarkerArray, PointStamped | None, PoseStamped | None]:
+    """The messages of a recovery decision (grid frame) in ``header.frame_id`` (odom): its
+    :func:`recovery_markers`, and either the ``/gaze/target`` (look, goal) or the ``/gaze/turn_request``
+    (turn; yaw wrapped to (-pi, pi], robot position from ``grid_from_base``)."""
+    robot = (odom_from_grid @ grid_from_base)[:3, 3]
+    yaw = None
+    if action.yaw_rad is not None:
+        yaw = action.yaw_rad + yaw_of(odom_from_grid[:3, :3])
+        yaw = math.atan2(math.sin(yaw), math.cos(yaw))
+    markers = recovery_markers(header, action, odom_from_grid, robot, yaw)
+    if yaw is not None:
+        return markers, None, turn_request_msg(header, robot, yaw)
+    return markers, target_msg(header, odom_from_grid, action.point_m), None
+
+
+__all__ = ["MAX_RECOVERY_MARKERS", "StampedPath", "candidate_markers", "entropy_grid_from_msg", "recovery_markers",
+           "recovery_messages", "sphere_marker", "target_msg", "timed_path_from_msg", "turn_request_msg"]

@@ -7,6 +7,8 @@ import math
 from typing import Any
 
 from gaze_nav.core.gaze import STRATEGIES, GazeConfig
+from gaze_nav.core.kobian import HeadGeometry
+from gaze_nav.core.recovery import RecoveryConfig
 from gaze_nav.ros.params import ParamSpec, check_frame_name, check_limit_pair
 
 FRAME_PARAMETERS = ("odom_frame", "base_frame", "head_frame")
@@ -39,6 +41,15 @@ PARAMETERS = (
               "(shared with the bridge).", minimum=-180.0, maximum=180.0, validate=check_limit_pair),
     ParamSpec("neck_pitch_limits_deg", [-20.0, 50.0], "Neck pitch (tilt) joint limits [deg], positive = "
               "looking down (shared with the bridge).", minimum=-90.0, maximum=90.0, validate=check_limit_pair),
+    ParamSpec("recovery_max_tries", 6, "No path: recovery decisions (gaze at what blocks the way, or a turn "
+              "request) on this many consecutive iterations, then 'goal unreachable' (active strategy; the "
+              "others only count and report).", minimum=0, maximum=1000),
+    ParamSpec("recovery_radius_m", 3.0, "Recovery: blocking cells are searched this far from the robot [m] "
+              "(stereo depth is mapped up to ~3.5 m).", minimum=0.3, maximum=20.0),
+    ParamSpec("recovery_spacing_m", 0.6, "Recovery: a blocking cell closer than this [m] to a point looked "
+              "at in a previous try is skipped, so the gaze sweeps.", minimum=0.0, maximum=5.0),
+    ParamSpec("recovery_occupied_p", 0.65, "Recovery: a column whose top view (max_z P) is at least this "
+              "blocks the way (the planner's p_walkable).", minimum=0.5, maximum=1.0),
     ParamSpec("odom_frame", "odom", "World frame of the gaze target and the goal.",
               validate=check_frame_name),
     ParamSpec("base_frame", "base_footprint", "Robot base frame (its yaw orients the random pan).",
@@ -63,16 +74,31 @@ def config_from_params(values: Any) -> GazeConfig:
     )
 
 
+def recovery_config_from_params(values: Any) -> RecoveryConfig:
+    """The recovery core's :class:`RecoveryConfig` (the default head geometry with the node's neck limits)."""
+    gaze = config_from_params(values)
+    return RecoveryConfig(
+        max_tries=int(values["recovery_max_tries"]),
+        radius_m=float(values["recovery_radius_m"]),
+        spacing_m=float(values["recovery_spacing_m"]),
+        occupied_p=float(values["recovery_occupied_p"]),
+        uncertainty_threshold_bits=gaze.uncertainty_threshold_bits,
+        region_level=gaze.region_level,
+        target_height_m=gaze.target_height_m,
+        head=HeadGeometry(yaw_limits_rad=gaze.neck_yaw_limits_rad, pitch_limits_rad=gaze.neck_pitch_limits_rad),
+    )
+
+
 def check_all(values: dict[str, Any]) -> str | None:
     """Why a combination of values is impossible (three distinct frames, a valid core config), or None."""
     frames = [values[name] for name in FRAME_PARAMETERS]
     if len(set(frames)) != len(frames):
         return f"{', '.join(FRAME_PARAMETERS)} must be three different frames, got {frames}"
     try:
-        config_from_params(values)
+        recovery_config_from_params(values)
     except (ValueError, TypeError) as error:
         return str(error)
     return None
 
 
-__all__ = ["FRAME_PARAMETERS", "PARAMETERS", "check_all", "config_from_params"]
+__all__ = ["FRAME_PARAMETERS", "PARAMETERS", "check_all", "config_from_params", "recovery_config_from_params"]
