@@ -46,14 +46,15 @@ def entropy(high: dict[int, list[float]]) -> np.ndarray:
     return h
 
 
-def voxels(h: np.ndarray, stamp_ns: int, frame: str = "gaze_grid") -> PointCloud2:
-    """The occupancy node's voxel cloud: cell centres in contract order, index = (iy*nx + ix)*nz + iz."""
+def voxels(h: np.ndarray, stamp_ns: int, frame: str = "gaze_grid", p: np.ndarray | None = None) -> PointCloud2:
+    """The occupancy node's voxel cloud: cell centres in contract order, index = (iy*nx + ix)*nz + iz;
+    occupancy probability ``p`` (same shape as ``h``), 0.5 everywhere by default."""
     iy, ix, iz = np.meshgrid(np.arange(NY), np.arange(NX), np.arange(NZ), indexing="ij")
     columns = {
         "x": ((ix - (NX - 1) / 2) * RES).ravel(),
         "y": ((iy - (NY - 1) / 2) * RES).ravel(),
         "z": (Z_MIN + (iz + 0.5) * RES_Z).ravel(),
-        "probability": np.full(h.size, 0.5),  # not read by the node
+        "probability": np.full(h.size, 0.5) if p is None else p.ravel(),  # read by the recovery only
         "entropy": h.ravel(),
     }
     header = Header(stamp=ns_to_stamp(stamp_ns), frame_id=frame)
@@ -113,11 +114,12 @@ class Harness:
         self.goal_pub.publish(msg)
         assert self.ros.spin_until(lambda: self.counter("goals") > before)
 
-    def publish_iteration(self, h: np.ndarray, stamp_ns: int, frame: str = "gaze_grid") -> None:
+    def publish_iteration(self, h: np.ndarray, stamp_ns: int, frame: str = "gaze_grid",
+                          p: np.ndarray | None = None) -> None:
         """The occupancy node's output for one iteration: its transform, then its voxels."""
         self.transform(self.grid_tf_pub, ODOM_FROM_GRID, "odom", "gaze_grid", stamp_ns)
         before = self.node.iterations
-        self.voxels_pub.publish(voxels(h, stamp_ns, frame))
+        self.voxels_pub.publish(voxels(h, stamp_ns, frame, p))
         assert self.ros.spin_until(lambda: self.node.iterations > before)
 
     def plan(self, msg: Path, expect: str = "paths") -> None:
@@ -310,3 +312,119 @@ def test_a_goal_from_a_volatile_publisher_arrives_once_and_a_late_node_gets_the_
     ros.spin_for(0.2)
     assert node.health.snapshot()["goals"] == 3 and node.goal.received == 3
     np.testing.assert_allclose(node._goal_odom_m, [2.5, -0.5, 0.0])
+
+
+# -- recovery from "no path" -----------------------------------------------------------------------
+ROBOT_IN_ODOM = ODOM_FROM_GRID  # the robot at the grid centre, facing the grid's +x (odom +y)
+
+
+def empty_path(plan_ns: int) -> Path:
+    return Path(header=Header(stamp=ns_to_stamp(plan_ns), frame_id="odom"))
+
+
+def turn_path(plan_ns: int) -> Path:
+    """A turn in place at the robot's position: three poses, one per second, all at grid (0, 0)."""
+    msg = Path(header=Header(stamp=ns_to_stamp(plan_ns), frame_id="odom"))
+    x, y, _ = grid_to_odom(0.0, 0.0, 0.0)
+    for k in range(3):
+        pose = PoseStamped(header=Header(stamp=ns_to_stamp(plan_ns + k * 1_000_000_000), frame_id="odom"))
+        pose.pose.position.x, pose.pose.position.y = float(x), float(y)
+        pose.pose.orientation.w = 1.0
+        msg.poses.append(pose)
+    return msg
+
+
+def gaze_status(reports: list[Any]) -> list[Any]:
+    return [s for array in reports for s in array.status if s.name == "gaze_node: gaze"]
+
+
+def test_no_path_in_front_of_a_wall_sweeps_the_wall_then_reports_the_goal_unreachable(ros: Any) -> None:
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+
+    harness = Harness(ros, recovery_max_tries=4, recovery_spacing_m=0.5)
+    reports: list[DiagnosticArray] = ros.collect("/diagnostics", DiagnosticArray)
+    harness.goal(*grid_to_odom(1.5, 0.0, 0.0)[:2])  # straight ahead, behind a wall at grid x = 1.05 m
+    h = np.full((NY, NX, NZ), BACKGROUND)
+    p = np.full((NY, NX, NZ), 0.2)
+    p[:, 17, :3] = 0.9  # column ix 17 (x = 1.05 m), every row: occupied, well observed
+    stamps = [START_NS + k * ITERATION_NS for k in range(1, 8)]
+    for k, stamp in enumerate(stamps[:5], start=1):
+        harness.transform(harness.bridge_tf_pub, ROBOT_IN_ODOM, "odom", "base_footprint", stamp)
+        harness.publish_iteration(h, stamp, p=p)
+        harness.plan(empty_path(stamp))
+        assert ros.spin_until(lambda k=k: harness.counter("evaluations") == k)
+    assert ros.spin_until(lambda: len(harness.targets) == 4)
+    ros.spin_for(0.1)
+    # tries 1-4 on iterations 1-4 (no waiting for the schedule): the wall cell on the line to the goal, the
+    # next ones 0.6 m to either side (nothing within 0.5 m of a looked-at point), then the goal in reach
+    assert [stamp_to_ns(t.header.stamp) for t in harness.targets] == stamps[:4]
+    points = [[t.point.x, t.point.y, t.point.z] for t in harness.targets]
+    np.testing.assert_allclose(points[0], grid_to_odom(1.05, 0.0, 0.8), atol=1e-5)
+    np.testing.assert_allclose(points[1], grid_to_odom(1.05, -0.6, 0.8), atol=1e-5)
+    np.testing.assert_allclose(points[2], grid_to_odom(1.05, 0.6, 0.8), atol=1e-5)
+    np.testing.assert_allclose(points[3], grid_to_odom(1.5, 0.0, 0.5), atol=1e-5)  # the goal
+    assert harness.counter("recovery.look") == 3 and harness.counter("recovery.goal") == 1
+    assert harness.counter("targets.recovery") == 4 and harness.node.last_decision.source == "recovery"
+    recovery_markers = [m for m in harness.candidates[0].markers if m.ns == "gaze_recovery"]
+    assert len(recovery_markers) == NY and recovery_markers[0].scale.x == pytest.approx(0.3)  # chosen
+    assert [m.text for m in harness.candidates[0].markers if m.ns == "gaze_target"] == ["recovery (look)"]
+    # the fifth empty path: the tries are exhausted, ERROR on /diagnostics, no recovery gaze
+    assert ros.spin_until(lambda: any(s.level == DiagnosticStatus.ERROR and "goal unreachable" in s.message
+                                      for s in gaze_status(reports)))
+    assert harness.node.health.snapshot()["recovery_state"].startswith("goal unreachable: no path for 5")
+    assert len(harness.targets) == 4 and harness.node.recovery.exhausted
+    # a path that moves the robot ends the episode: OK again, the paper's schedule (iteration 7 decides)
+    for stamp in stamps[5:]:
+        harness.transform(harness.bridge_tf_pub, ROBOT_IN_ODOM, "odom", "base_footprint", stamp)
+        harness.publish_iteration(h, stamp, p=p)
+        harness.plan(path_msg(stamp))
+    assert ros.spin_until(lambda: len(harness.targets) == 5)
+    assert stamp_to_ns(harness.targets[4].header.stamp) == stamps[6]
+    assert harness.node.recovery.tries == 0 and harness.node.health.snapshot()["recovery_state"] == "ok"
+    count = len(reports)
+    assert ros.spin_until(lambda: len(gaze_status(reports[count:])) > 0)
+    assert gaze_status(reports[count:])[-1].level == DiagnosticStatus.OK
+
+
+def test_no_path_with_the_goal_behind_requests_a_turn_towards_it(ros: Any) -> None:
+    from gaze_nav.geometry import quat_to_matrix, yaw_of
+
+    harness = Harness(ros)
+    turns: list[PoseStamped] = ros.collect("/gaze/turn_request", PoseStamped, RELIABLE_QOS)
+    harness.goal(*grid_to_odom(-1.5, 0.0, 0.0)[:2])
+    h = np.full((NY, NX, NZ), BACKGROUND)
+    h[:, :10] = 1.0  # never seen behind the robot
+    stamps = [START_NS + k * ITERATION_NS for k in range(1, 6)]
+    paths = [empty_path, turn_path, empty_path]
+    for k, (stamp, path) in enumerate(zip(stamps, paths), start=1):
+        harness.transform(harness.bridge_tf_pub, ROBOT_IN_ODOM, "odom", "base_footprint", stamp)
+        harness.publish_iteration(h, stamp)
+        harness.plan(path(stamp))
+        assert ros.spin_until(lambda k=k: harness.counter("evaluations") == k)
+    assert ros.spin_until(lambda: len(turns) == 2)
+    ros.spin_for(0.1)
+    # the empty paths of iterations 1 and 3 ask for a turn; the turn in place of iteration 2 is no try
+    assert [stamp_to_ns(t.header.stamp) for t in turns] == [stamps[0], stamps[2]]
+    assert harness.node.recovery.tries == 2 and harness.counter("recovery.turn") == 2
+    for turn in turns:
+        assert turn.header.frame_id == "odom"
+        np.testing.assert_allclose([turn.pose.position.x, turn.pose.position.y, turn.pose.position.z],
+                                   [1.0, 0.5, 0.0], atol=1e-9)
+        q = turn.pose.orientation
+        yaw = yaw_of(quat_to_matrix(q.x, q.y, q.z, q.w))
+        assert yaw == pytest.approx(-math.pi / 2, abs=1e-6)  # grid -x: odom -y, the goal's bearing
+    assert harness.targets == []  # the neck cannot reach it: no gaze target, the head holds
+    arrows = [m for m in harness.candidates[-1].markers if m.ns == "gaze_turn"]
+    assert len(arrows) == 1 and arrows[0].type == Marker.ARROW
+    # the target baseline counts the try but neither gazes nor turns
+    assert harness.node.set_parameters([Parameter("strategy", value="target")])[0].successful
+    stamp = stamps[3]
+    harness.transform(harness.bridge_tf_pub, ROBOT_IN_ODOM, "odom", "base_footprint", stamp)
+    harness.publish_iteration(h, stamp)
+    harness.plan(empty_path(stamp))
+    assert ros.spin_until(lambda: harness.counter("evaluations") == 4)
+    ros.spin_for(0.1)
+    assert len(turns) == 2 and harness.node.recovery.tries == 3
+    # a new goal ends the episode
+    harness.goal(3.0, 2.0)
+    assert harness.node.recovery.tries == 0
