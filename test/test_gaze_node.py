@@ -394,18 +394,20 @@ def test_no_path_with_the_goal_behind_requests_a_turn_towards_it(ros: Any) -> No
     harness.goal(*grid_to_odom(-1.5, 0.0, 0.0)[:2])
     h = np.full((NY, NX, NZ), BACKGROUND)
     h[:, :10] = 1.0  # never seen behind the robot
+    turned = ROBOT_IN_ODOM @ planar_transform(0.0, 0.0, math.pi)  # facing the grid's -x
     stamps = [START_NS + k * ITERATION_NS for k in range(1, 6)]
-    paths = [empty_path, turn_path, empty_path]
-    for k, (stamp, path) in enumerate(zip(stamps, paths), start=1):
-        harness.transform(harness.bridge_tf_pub, ROBOT_IN_ODOM, "odom", "base_footprint", stamp)
+    steps = [(empty_path, ROBOT_IN_ODOM), (turn_path, ROBOT_IN_ODOM), (empty_path, ROBOT_IN_ODOM),
+             (turn_path, turned)]
+    for k, (stamp, (path, robot)) in enumerate(zip(stamps, steps), start=1):
+        harness.transform(harness.bridge_tf_pub, robot, "odom", "base_footprint", stamp)
         harness.publish_iteration(h, stamp)
         harness.plan(path(stamp))
         assert ros.spin_until(lambda k=k: harness.counter("evaluations") == k)
-    assert ros.spin_until(lambda: len(turns) == 2)
+    assert ros.spin_until(lambda: len(turns) == 2 and len(harness.targets) == 1)
     ros.spin_for(0.1)
-    # the empty paths of iterations 1 and 3 ask for a turn; the turn in place of iteration 2 is no try
+    # the empty paths of iterations 1 and 3 ask for a turn; the turns in place (2, 4) are no tries
     assert [stamp_to_ns(t.header.stamp) for t in turns] == [stamps[0], stamps[2]]
-    assert harness.node.recovery.tries == 2 and harness.counter("recovery.turn") == 2
+    assert harness.node.recovery.tries == 2 and harness.counter("recovery.turn") == 3
     for turn in turns:
         assert turn.header.frame_id == "odom"
         np.testing.assert_allclose([turn.pose.position.x, turn.pose.position.y, turn.pose.position.z],
@@ -413,18 +415,20 @@ def test_no_path_with_the_goal_behind_requests_a_turn_towards_it(ros: Any) -> No
         q = turn.pose.orientation
         yaw = yaw_of(quat_to_matrix(q.x, q.y, q.z, q.w))
         assert yaw == pytest.approx(-math.pi / 2, abs=1e-6)  # grid -x: odom -y, the goal's bearing
-    assert harness.targets == []  # the neck cannot reach it: no gaze target, the head holds
-    arrows = [m for m in harness.candidates[-1].markers if m.ns == "gaze_turn"]
+    arrows = [m for m in harness.candidates[0].markers if m.ns == "gaze_turn"]
     assert len(arrows) == 1 and arrows[0].type == Marker.ARROW
+    # turned (iteration 4): the nearest cell on the line within the neck's pitch reach, 0.45 m behind
+    assert stamp_to_ns(harness.targets[0].header.stamp) == stamps[3]
+    point = harness.targets[0].point
+    np.testing.assert_allclose([point.x, point.y, point.z], grid_to_odom(-0.45, 0.0, 0.8), atol=1e-5)
     # the target baseline counts the try but neither gazes nor turns
     assert harness.node.set_parameters([Parameter("strategy", value="target")])[0].successful
-    stamp = stamps[3]
-    harness.transform(harness.bridge_tf_pub, ROBOT_IN_ODOM, "odom", "base_footprint", stamp)
-    harness.publish_iteration(h, stamp)
-    harness.plan(empty_path(stamp))
-    assert ros.spin_until(lambda: harness.counter("evaluations") == 4)
+    harness.transform(harness.bridge_tf_pub, turned, "odom", "base_footprint", stamps[4])
+    harness.publish_iteration(h, stamps[4])
+    harness.plan(empty_path(stamps[4]))
+    assert ros.spin_until(lambda: harness.counter("evaluations") == 5)
     ros.spin_for(0.1)
-    assert len(turns) == 2 and harness.node.recovery.tries == 3
+    assert len(turns) == 2 and len(harness.targets) == 1 and harness.node.recovery.tries == 3
     # a new goal ends the episode
     harness.goal(3.0, 2.0)
     assert harness.node.recovery.tries == 0

@@ -98,15 +98,16 @@ def test_the_gaze_sweeps_the_wall_skipping_the_cells_already_looked_at() -> None
     odom_from_grid = planar_transform(1.0, 2.0, math.pi / 2)  # memory in odom: any frame mix-up shows
     recovery = Recovery(CONFIG)
     looked = []
+    goal_odom = transform_points(odom_from_grid, np.array([[3.0, 0.0, 0.0]]))[0, :2]
     for _ in range(5):
-        action = recovery.decide(g, np.eye(4), (3.0, 0.0), odom_from_grid)
+        action = recovery.decide(g, np.eye(4), goal_odom, odom_from_grid)
         assert action.kind == "look"
         looked.append(cell_xy(action.point_m))
     # spacing 0.5 m: the next fresh cells are 0.6 m apart along the wall, the nearer side (lower row) first
     assert looked == [(1.5, 0.0), (1.5, -0.6), (1.5, 0.6), (1.5, -1.2), (1.5, 1.2)]
     expected_odom = transform_points(odom_from_grid, np.array([[x, y, 0.0] for x, y in looked]))[:, :2]
     np.testing.assert_allclose(recovery.looked_odom_m, expected_odom, atol=1e-9)
-    action = recovery.decide(g, np.eye(4), (3.0, 0.0), odom_from_grid)
+    action = recovery.decide(g, np.eye(4), goal_odom, odom_from_grid)
     assert sum(c.looked for c in action.cells) == 23  # |y| <= 1.65: within 0.5 m of a looked-at point
     assert cell_xy(action.point_m) == (1.5, -1.8)
 
@@ -183,3 +184,17 @@ def test_config_checks_and_probability_from_cells() -> None:
         entropy_grid_from_cells(x, y, z, np.zeros(3), probability=np.array([0.9, 1.5, 0.2]))
     with pytest.raises(ValueError, match="same length"):
         entropy_grid_from_cells(x, y, z, np.zeros(3), probability=np.zeros(2))
+
+
+def test_observe_names_each_iteration_and_status_follows_the_episode() -> None:
+    recovery = Recovery(RecoveryConfig(max_tries=2))
+    empty, turn, walk = np.zeros((0, 2)), np.array([[1.0, 2.0], [1.0, 2.0]]), np.array([[1.0, 2.0], [1.15, 2.0]])
+    assert recovery.observe(None) == "idle" and recovery.observe(walk) == "idle" and recovery.observe(turn) == "idle"
+    assert recovery.status() == ("ok", "ok")
+    assert recovery.observe(empty) == "try" and recovery.status() == ("warn", "no path: recovery try 1 of 2")
+    assert recovery.observe(turn) == "turning" and recovery.tries == 1  # a turn in place is no try
+    assert [recovery.observe(empty) for _ in range(2)] == ["try", "unreachable"]
+    assert recovery.status() == ("error", "goal unreachable: no path for 3 iterations, 2 recovery tries made")
+    assert recovery.observe(turn) == "turning" and recovery.exhausted
+    assert recovery.observe(walk) == "recovered" and recovery.snapshot() == (0, ())
+    assert recovery.status() == ("ok", "ok")

@@ -267,12 +267,14 @@ class Recovery:
             return "warn", f"no path: recovery try {self.tries} of {self.config.max_tries}"
         return "ok", "ok"
 
-    def decide(self, grid: EntropyGrid, grid_from_base: np.ndarray, goal_xy_m: Sequence[float],
+    def decide(self, grid: EntropyGrid, grid_from_base: np.ndarray, goal_odom_xy_m: Sequence[float],
                odom_from_grid: np.ndarray) -> RecoveryAction:
-        """:func:`recovery_action` for this try; a looked-at point is remembered (in odom)."""
+        """:func:`recovery_action` for this try (the goal given in odom [m]); a looked-at point is remembered
+        (in odom)."""
         grid_from_odom = np.linalg.inv(odom_from_grid)
         looked = np.asarray([(grid_from_odom @ np.array([x, y, 0.0, 1.0]))[:2] for x, y in self.looked_odom_m])
-        action = recovery_action(grid, grid_from_base, goal_xy_m, looked.reshape(-1, 2), self.config)
+        goal = (grid_from_odom @ np.array([goal_odom_xy_m[0], goal_odom_xy_m[1], 0.0, 1.0]))[:2]
+        action = recovery_action(grid, grid_from_base, goal, looked.reshape(-1, 2), self.config)
         if action.kind == "look" and action.point_m is not None:
             x, y = (odom_from_grid @ np.array([*action.point_m, 1.0]))[:2]
             self.looked_odom_m.append((float(x), float(y)))

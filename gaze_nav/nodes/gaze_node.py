@@ -32,7 +32,7 @@ No path (:mod:`gaze_nav.core.recovery`): each iteration with an empty path is a 
 the best blocking cell within the neck's reach (source ``recovery``) or, if none, publishes ``/gaze/turn_request``
 (PoseStamped in ``odom_frame``, map stamp: the robot's x, y, z = 0 and the base yaw to turn to in place).
 ``recovery_max_tries`` tries, then ``goal unreachable`` (ERROR); a path that moves the robot or a new goal ends
-it, a turn in place does not. ``target``/``random``: the same tries and report, no recovery gaze or turn.
+it; a turn in place does not (no try; looks only). ``target``/``random``: the same tries and report only.
 
 Bad input is rejected with a throttled warning and a ``rejected.<reason>`` count on ``/diagnostics``
 and changes nothing: malformed voxels, a path with non-finite points or stamps that do not strictly
@@ -233,30 +233,31 @@ class GazeNode(Node):
         self.health.timing("evaluate", time.perf_counter() - started)
 
     def _recover(self, iteration: _Iteration, grid_from_odom: np.ndarray) -> bool:
-        """The recovery on ``iteration`` (module docstring); True when it published its gaze or turn."""
+        """The recovery on ``iteration`` (module docstring); True when it took this iteration's gaze."""
+        if self._goal_odom_m is None:  # no goal: nothing to recover towards
+            return False
         state = self.recovery.observe(None if self._path is None else self._path.points_m[:, :2])
         if state in ("recovered", "unreachable", "try"):  # /diagnostics OK, ERROR or WARN
             level, text = self.recovery.status()
             self.health.set("recovery_state", text)
             getattr(self.health, level)(text)
-        if state != "try" or self.selector.config.strategy != "active" or self._goal_odom_m is None:
+        if state not in ("try", "turning") or self.selector.config.strategy != "active":
             return False
         try:
             grid_from_base = self.history.lookup(iteration.frame_id, self.params["base_frame"], iteration.stamp_ns)
         except TransformLookupError as error:
             self.health.reject("transform", f"base pose for the recovery gaze: {error}")
             return False
-        goal_xy = transform_points(grid_from_odom, self._goal_odom_m[None, :])[0, :2]
-        action = self.recovery.decide(iteration.grid, grid_from_base, goal_xy, invert(grid_from_odom))
+        action = self.recovery.decide(iteration.grid, grid_from_base, self._goal_odom_m[:2], invert(grid_from_odom))
         header = Header(stamp=ns_to_stamp(iteration.stamp_ns), frame_id=self.params["odom_frame"])
         markers, target, turn = recovery_messages(header, action, invert(grid_from_odom), grid_from_base)
         self.candidates_pub.publish(markers)
-        self.health.count(f"recovery.{action.kind}")  # recovery.turn: turn requests published
+        self.health.count(f"recovery.{action.kind}")  # recovery decisions (look, goal, turn) by kind
         self.health.set("recovery_reason", action.reason)
-        if turn is not None:
-            self.turn_pub.publish(turn)
-        else:
+        if target is not None:
             self._publish(target, GazeDecision(action.point_m, "recovery"))
+        elif state == "try":  # while the base turns in place the head holds
+            self.turn_pub.publish(turn)
         return True
 
     def _decide(self, iteration: _Iteration, path: TimedPath | None, grid_from_odom: np.ndarray) -> None:
