@@ -135,6 +135,9 @@ def test_nothing_left_to_look_at_gazes_at_the_goal_or_turns_to_it() -> None:
     assert (action.kind, action.point_m, action.cells) == ("goal", (2.0, 1.0, 0.5), ())
     action = recovery_action(g, np.eye(4), (-2.0, 1.0), np.zeros((0, 2)), CONFIG)
     assert action.kind == "turn" and action.yaw_rad == pytest.approx(math.atan2(1.0, -2.0))
+    # a blocking cell out of reach only by pitch (at the robot's feet): turning cannot help, the goal
+    action = recovery_action(grid(unknown=[(0.3, 0.0)]), np.eye(4), (2.0, 0.0), np.zeros((0, 2)), CONFIG)
+    assert action.kind == "goal" and len(action.cells) == 1 and not action.cells[0].reachable
     # every blocking cell looked at: the goal
     g = grid(unknown=[(1.5, 0.0)])
     action = recovery_action(g, np.eye(4), (3.0, 0.0), np.array([[1.5, 0.1]]), CONFIG)

@@ -32,9 +32,11 @@ the left camera's optical axis without the base moving.
 1. ``look``: the best-ranked blocking cell within reach whose gaze point is farther than ``spacing_m``
    (horizontally) from every point looked at in the previous tries of this episode (so the gaze sweeps
    the blocking region instead of repeating);
-2. ``turn``: else the best-ranked blocking cell not looked at yet (all of them out of the neck's reach):
-   turn the base in place to face it (``yaw_rad`` = its bearing from the robot);
-3. ``goal``: nothing (left) to look at and the goal within reach: look at the goal (``target_height_m``);
+2. ``turn``: else the best-ranked blocking cell not looked at yet whose bearing lies outside the neck's
+   yaw range (turning cannot help a cell out of reach only by pitch, e.g. at the robot's feet): turn the
+   base in place to face it (``yaw_rad`` = its bearing from the robot);
+3. ``goal``: else, if the goal's bearing is within the neck's yaw range: look at the goal
+   (``target_height_m``; the bridge clamps the pitch if needed);
 4. ``turn`` towards the goal's bearing otherwise.
 
 **Episode** (:class:`Recovery`): consecutive iterations whose path is empty. Each is one *try*
@@ -171,6 +173,13 @@ def _bearing(grid_from_base: np.ndarray, xy: Sequence[float]) -> float:
     return math.atan2(xy[1] - grid_from_base[1, 3], xy[0] - grid_from_base[0, 3])
 
 
+def _within_yaw(head: HeadGeometry, grid_from_base: np.ndarray, xy: Sequence[float]) -> bool:
+    """True when the bearing of ``xy`` from the base, relative to its heading, is within the yaw limits."""
+    relative = _bearing(grid_from_base, xy) - math.atan2(grid_from_base[1, 0], grid_from_base[0, 0])
+    relative = math.atan2(math.sin(relative), math.cos(relative))
+    return head.yaw_limits_rad[0] <= relative <= head.yaw_limits_rad[1]
+
+
 def recovery_action(
     grid: EntropyGrid,
     grid_from_base: np.ndarray,
@@ -201,12 +210,12 @@ def recovery_action(
         if cells[i].reachable:
             return RecoveryAction("look", cells[i].point_m, None, cells_t, i,
                                   f"blocking cell {cells[i].column} within the neck's reach")
-    if fresh:
-        i = fresh[0]
-        return RecoveryAction("turn", None, _bearing(grid_from_base, cells[i].point_m), cells_t, i,
-                              f"blocking cell {cells[i].column} out of the neck's reach")
+    for i in fresh:
+        if not _within_yaw(config.head, grid_from_base, cells[i].point_m):
+            return RecoveryAction("turn", None, _bearing(grid_from_base, cells[i].point_m), cells_t, i,
+                                  f"blocking cell {cells[i].column} out of the neck's yaw range")
     goal = (float(goal_xy_m[0]), float(goal_xy_m[1]), config.target_height_m)
-    if reach(goal):
+    if _within_yaw(config.head, grid_from_base, goal):
         return RecoveryAction("goal", goal, None, cells_t, None, "no blocking cell left to look at")
     return RecoveryAction("turn", None, _bearing(grid_from_base, goal), cells_t, None,
                           "no blocking cell left to look at, the goal out of the neck's reach")
