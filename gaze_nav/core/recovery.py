@@ -159,13 +159,17 @@ def blocking_cells(
     # keys rounded so that float noise in the cell centres cannot decide between mirror-image cells
     order = np.lexsort((cols, rows, np.round(distance[rows, cols], 6),
                         -np.round(grid.column_bits[rows, cols], 6), bins))
+    rows, cols = rows[order], cols[order]
+    if rows.size == 0:
+        return []
+    # the Fig. 5 height once per distinct column (never-seen columns are all alike)
+    unique, inverse = np.unique(grid.h_bits[rows, cols].reshape(rows.size, -1), axis=0, return_inverse=True)
+    heights = [gaze_height(u, grid.z_centres_m, config.region_level, config.target_height_m) for u in unique]
     cells = []
-    for k in order:
-        r, c = int(rows[k]), int(cols[k])
+    for r, c, k in zip(rows.tolist(), cols.tolist(), np.asarray(inverse).ravel().tolist()):
         cx, cy = grid.column_centre_m(c, r)
-        cz = gaze_height(grid.h_bits[r, c], grid.z_centres_m, config.region_level, config.target_height_m)
-        cells.append(BlockingCell((c, r), (cx, cy, cz), float(grid.column_bits[r, c]), bool(occupied[r, c]),
-                                  float(lateral[r, c])))
+        cells.append(BlockingCell((c, r), (cx, cy, heights[k]), float(grid.column_bits[r, c]),
+                                  bool(occupied[r, c]), float(lateral[r, c])))
     return cells
 
 
