@@ -124,9 +124,18 @@ def test_a_goal_behind_the_robot_asks_for_a_turn_towards_it() -> None:
     action = recovery_action(g, robot, (-2.4, -0.3), np.zeros((0, 2)), CONFIG)
     assert action.kind == "turn" and action.cells[0].column == (index(-0.15), index(-0.3))
     assert abs(math.remainder(action.yaw_rad - math.pi, 2 * math.pi)) < 1e-9
-    # after the turn the same cells are within the neck's reach: look
+    # facing sideways, cells far to the side are within reach, but the best-ranked (on the line to the goal,
+    # behind) is not: turn to it
+    action = recovery_action(g, planar_transform(0.0, 0.0, math.radians(80.0)), (-2.4, 0.0), np.zeros((0, 2)),
+                             CONFIG)
+    assert any(c.reachable for c in action.cells)
+    assert action.kind == "turn" and action.chosen == 0
+    assert abs(math.remainder(action.yaw_rad - math.pi, 2 * math.pi)) < 1e-9
+    # after the turn the same cells are within the neck's reach: look (the nearest ones only by pitch
+    # out of it are passed over)
     action = recovery_action(g, planar_transform(0.0, 0.0, math.pi), (-2.4, 0.0), np.zeros((0, 2)), CONFIG)
     assert action.kind == "look" and action.cells[action.chosen].reachable
+    assert action.cells[action.chosen].column == (index(-0.45), index(0.0)) and action.chosen == 2
 
 
 def test_nothing_left_to_look_at_gazes_at_the_goal_or_turns_to_it() -> None:

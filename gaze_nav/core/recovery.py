@@ -27,17 +27,19 @@ point of a column is its centre at the Fig. 5 height (:func:`gaze_nav.core.gaze.
 robot's current base pose gives angles within the joint limits (no clamping), i.e. the head can put it on
 the left camera's optical axis without the base moving.
 
-**Decision** (:func:`recovery_action`), first that applies:
+**Decision** (:func:`recovery_action`). A blocking cell is *fresh* when its gaze point is farther than
+``spacing_m`` (horizontally) from every point looked at in the previous tries of this episode (so the gaze
+sweeps the blocking region instead of repeating). The best-ranked fresh cell that the robot can do
+something about decides:
 
-1. ``look``: the best-ranked blocking cell within reach whose gaze point is farther than ``spacing_m``
-   (horizontally) from every point looked at in the previous tries of this episode (so the gaze sweeps
-   the blocking region instead of repeating);
-2. ``turn``: else the best-ranked blocking cell not looked at yet whose bearing lies outside the neck's
-   yaw range (turning cannot help a cell out of reach only by pitch, e.g. at the robot's feet): turn the
-   base in place to face it (``yaw_rad`` = its bearing from the robot);
-3. ``goal``: else, if the goal's bearing is within the neck's yaw range: look at the goal
-   (``target_height_m``; the bridge clamps the pitch if needed);
-4. ``turn`` towards the goal's bearing otherwise.
+1. ``look`` at it when it is within the neck's reach;
+2. ``turn`` the base in place to face it (``yaw_rad`` = its bearing from the robot) when its bearing lies
+   outside the neck's yaw range: the best-ranked cells are the ones that matter, so a cell behind the
+   robot on the line to the goal is turned to rather than trading it for a far-off cell within reach;
+3. a cell out of reach only by pitch (at the robot's feet; turning cannot help) is passed over.
+
+Without such a cell: ``goal`` (look at the goal at ``target_height_m``; the bridge clamps the pitch if
+needed) when the goal's bearing is within the neck's yaw range, else ``turn`` towards the goal's bearing.
 
 **Episode** (:class:`Recovery`): consecutive iterations whose path is empty. Each is one *try*
 (:meth:`Recovery.record_empty`); tries ``1 .. max_tries`` get a recovery decision, the next empty one
@@ -209,15 +211,15 @@ def recovery_action(
         cells.append(BlockingCell(cell.column, cell.point_m, cell.column_bits, cell.occupied, cell.lateral_m,
                                   reach(cell.point_m), looked))
     cells_t = tuple(cells)
-    fresh = [i for i, cell in enumerate(cells) if not cell.looked]
-    for i in fresh:
-        if cells[i].reachable:
-            return RecoveryAction("look", cells[i].point_m, None, cells_t, i,
-                                  f"blocking cell {cells[i].column} within the neck's reach")
-    for i in fresh:
-        if not _within_yaw(config.head, grid_from_base, cells[i].point_m):
-            return RecoveryAction("turn", None, _bearing(grid_from_base, cells[i].point_m), cells_t, i,
-                                  f"blocking cell {cells[i].column} out of the neck's yaw range")
+    for i, cell in enumerate(cells):
+        if cell.looked:
+            continue
+        if cell.reachable:
+            return RecoveryAction("look", cell.point_m, None, cells_t, i,
+                                  f"blocking cell {cell.column} within the neck's reach")
+        if not _within_yaw(config.head, grid_from_base, cell.point_m):
+            return RecoveryAction("turn", None, _bearing(grid_from_base, cell.point_m), cells_t, i,
+                                  f"blocking cell {cell.column} out of the neck's yaw range")
     goal = (float(goal_xy_m[0]), float(goal_xy_m[1]), config.target_height_m)
     if _within_yaw(config.head, grid_from_base, goal):
         return RecoveryAction("goal", goal, None, cells_t, None, "no blocking cell left to look at")
