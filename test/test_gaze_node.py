@@ -432,3 +432,43 @@ def test_no_path_with_the_goal_behind_requests_a_turn_towards_it(ros: Any) -> No
     # a new goal ends the episode
     harness.goal(3.0, 2.0)
     assert harness.node.recovery.tries == 0
+
+
+def test_lockstep_walk_recovers_from_no_path_the_gaze_moves_and_the_path_returns() -> None:
+    """The graph in lockstep, walking the corridor scenario with active gaze: every iteration without a
+    path gets a recovery decision, and a recovery gaze moves the head and brings a path back. (The
+    planner's turn-in-place on ``/gaze/turn_request`` is not needed for this: the episodes that recover
+    here are those where the blocking cells are within the neck's reach.)"""
+    import os
+
+    from gaze_nav.tools.lockstep import LockstepGraph, LockstepSettings
+
+    scenario = FilePath(__file__).resolve().parents[1] / "config" / "scenarios" / "corridor.yaml"
+    settings = LockstepSettings(scenario=scenario, strategy="active", seed=0, walk=True,
+                                domain_id=int(os.environ["ROS_DOMAIN_ID"]), stage_timeout_s=60.0)
+    records, decisions = [], []
+    with LockstepGraph(settings) as graph:
+        max_tries = int(graph.nodes["gaze_node"].params["recovery_max_tries"])
+        for _ in range(50):
+            records.append(graph.iteration())
+            snap = graph.counters("gaze_node")
+            decisions.append(sum(int(snap.get(f"recovery.{kind}", 0)) for kind in ("look", "goal", "turn")))
+            if records[-1].reached_goal:
+                break
+    empty = [r.path_poses is not None and len(r.path_poses) == 0 for r in records]
+    if not any(empty):
+        pytest.skip("the planner found a path on every iteration: nothing to recover from")
+    run = 0
+    recovered = []
+    for k, record in enumerate(records):
+        run = run + 1 if empty[k] else 0
+        made = decisions[k] - (decisions[k - 1] if k else 0)
+        if empty[k] and run <= max_tries:
+            assert made == 1, f"iteration {record.index}: no path and {made} recovery decisions"
+        if (empty[k] and record.gaze_source == "recovery" and k + 1 < len(records)
+                and not empty[k + 1] and records[k + 1].path_poses is not None):
+            moved = np.degrees(np.abs(np.subtract(records[k + 1].neck_angles, record.neck_angles))).max()
+            recovered.append((record.index, float(moved)))
+    no_path = [r.index for r, e in zip(records, empty) if e]
+    assert recovered, f"no recovery gaze was followed by a path (no path on iterations {no_path})"
+    assert any(moved > 5.0 for _, moved in recovered), recovered  # the head turned towards the blocking cells
