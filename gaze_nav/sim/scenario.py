@@ -10,14 +10,21 @@ Schema (YAML; lengths in metres, angles in degrees in the file, radians in the d
       - {type: box, center: [1.5, 0.8, 0.3], size: [0.5, 0.5, 0.6], yaw_deg: 20}  # centre, full size
       - {type: cylinder, center: [2.0, 1.2], radius: 0.2, height: 0.4}           # stands on the floor
       - {type: chair, position: [1.2, 0.3], yaw_deg: 0}                          # legs, seat, back
+      - {type: table, position: [2.5, -1.0], size: [1.2, 0.7], height: 0.72, yaw_deg: 10}  # top, 4 legs
 
 The room is a closed box (floor, four walls, a ceiling at ``wall_height_m``) centred on ``center_m``
 (default: the odom origin). A chair's ``yaw_deg`` is the direction its seat faces (its back is behind,
-at -x in the chair frame). Every obstacle takes an optional ``albedo`` in [0, 1] (mean grey level of
+at -x in the chair frame). A table is a top slab (:data:`TABLE_TOP_THICKNESS_M` thick, ``size`` = its
+footprint x, y) on four thin square legs (:data:`TABLE_LEG_SIZE_M`) at its corners, ``height`` = the top's
+upper face; its footprint for collisions is the whole top (a robot taller than the table cannot pass
+under it). Every obstacle takes an optional ``albedo`` in [0, 1] (mean grey level of
 its texture). Unknown keys are errors, so a typo never silently changes a room.
 
 :func:`load_scenario` raises :class:`ScenarioError` naming the offending field, e.g.
-``"obstacles[2].size: expected 3 numbers"``.
+``"obstacles[2].size: expected 3 numbers"``. :func:`save_scenario` writes a :class:`Scenario` in this
+schema; :func:`load_scenario` reads it back equal (angles are written in degrees rounded to 10
+significant digits: exact for angles given in degrees with up to a few decimals, as the room generator
+draws them).
 """
 
 from __future__ import annotations
@@ -39,7 +46,11 @@ CHAIR_LEG_SIZE_M = 0.04  # square legs
 CHAIR_BACK_THICKNESS_M = 0.04
 CHAIR_HEIGHT_M = 0.85  # top of the back
 
-OBSTACLE_TYPES = ("box", "cylinder", "chair")
+#: Table construction [m]: top slab thickness, square leg side (legs flush with the top's corners).
+TABLE_TOP_THICKNESS_M = 0.04
+TABLE_LEG_SIZE_M = 0.05
+
+OBSTACLE_TYPES = ("box", "cylinder", "chair", "table")
 
 
 class ScenarioError(ValueError):
@@ -48,10 +59,10 @@ class ScenarioError(ValueError):
 
 @dataclass(frozen=True)
 class Obstacle:
-    """One obstacle, standing in odom. ``type`` is ``"box"``, ``"cylinder"`` or ``"chair"``.
+    """One obstacle, standing in odom. ``type`` is ``"box"``, ``"cylinder"``, ``"chair"`` or ``"table"``.
 
     ``center_m`` and ``size_m`` are the obstacle's bounding box in its own yawed frame (centre and full
-    size [m]): for a cylinder ``size_m = (2r, 2r, height)``, for a chair the chair's overall extent
+    size [m]): for a cylinder ``size_m = (2r, 2r, height)``, for a chair or a table its overall extent
     (``center_m`` z = half its height). ``yaw_rad`` turns the obstacle about z. ``albedo`` is the mean
     grey level of its texture in [0, 1], or ``None`` for the renderer's per-obstacle default.
     """
@@ -78,16 +89,17 @@ class Obstacle:
         return self.center_m[2] + self.size_m[2] / 2.0
 
     def boxes(self) -> tuple[tuple[np.ndarray, np.ndarray, float], ...]:
-        """The solid boxes making up a box or chair, in odom: ``(centre (3,), full size (3,), yaw)``.
+        """The solid boxes making up a box, chair or table, in odom: ``(centre (3,), full size (3,), yaw)``.
 
-        Empty for a cylinder.
+        Empty for a cylinder. These are what the scene renders (:class:`gaze_nav.sim.scene.Scene`).
         """
         centre = np.asarray(self.center_m, dtype=float)
         if self.type == "box":
             return ((centre, np.asarray(self.size_m, dtype=float), self.yaw_rad),)
+        if self.type == "table":
+            return self._placed(centre, self._table_parts())
         if self.type != "chair":
             return ()
-        c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
         seat_x, seat_y, seat_z = CHAIR_SEAT_SIZE_M
         leg = CHAIR_LEG_SIZE_M
         leg_h = CHAIR_SEAT_HEIGHT_M - seat_z
@@ -105,6 +117,21 @@ class Obstacle:
                 (CHAIR_BACK_THICKNESS_M, seat_y, back_h),
             )
         )
+        return self._placed(centre, local)
+
+    def _table_parts(self) -> list[tuple[tuple[float, float, float], tuple[float, float, float]]]:
+        """Top slab and four corner legs, (centre, size) in the table frame, z from the floor."""
+        top_x, top_y, height = self.size_m
+        leg = TABLE_LEG_SIZE_M
+        leg_h = height - TABLE_TOP_THICKNESS_M
+        local = [((lx * (top_x - leg) / 2, ly * (top_y - leg) / 2, leg_h / 2), (leg, leg, leg_h))
+                 for lx in (-1.0, 1.0) for ly in (-1.0, 1.0)]
+        local.append(((0.0, 0.0, height - TABLE_TOP_THICKNESS_M / 2), (top_x, top_y, TABLE_TOP_THICKNESS_M)))
+        return local
+
+    def _placed(self, centre: np.ndarray, local: list) -> tuple[tuple[np.ndarray, np.ndarray, float], ...]:
+        """Parts given in the obstacle frame (x, y from its centre, z from the floor) moved into odom."""
+        c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
         parts = []
         for (lx, ly, lz), size in local:
             world = np.array([centre[0] + c * lx - s * ly, centre[1] + s * lx + c * ly, lz])
@@ -190,6 +217,15 @@ def _parse_obstacle(item: Any, where: str) -> Obstacle:
         radius = _number(fields["radius"], f"{where}.radius", positive=True)
         height = _number(fields["height"], f"{where}.height", positive=True)
         center, size = (x, y, height / 2.0), (2.0 * radius, 2.0 * radius, height)
+    elif kind == "table":
+        fields = _mapping(item, where, ("type", "position", "size", "height"), ("yaw_deg", "albedo"))
+        x, y = _numbers(fields["position"], 2, f"{where}.position")
+        top_x, top_y = _numbers(fields["size"], 2, f"{where}.size", positive=True)
+        height = _number(fields["height"], f"{where}.height", positive=True)
+        if min(top_x, top_y) <= 2.0 * TABLE_LEG_SIZE_M or height <= TABLE_TOP_THICKNESS_M:
+            raise ScenarioError(f"{where}: a table needs a top wider than two legs ({2 * TABLE_LEG_SIZE_M} m) "
+                                f"and a height above its top's thickness ({TABLE_TOP_THICKNESS_M} m)")
+        center, size = (x, y, height / 2.0), (top_x, top_y, height)
     else:
         fields = _mapping(item, where, ("type", "position"), ("yaw_deg", "albedo"))
         x, y = _numbers(fields["position"], 2, f"{where}.position")
@@ -249,6 +285,68 @@ def load_scenario(path: str | Path) -> Scenario:
     except yaml.YAMLError as exc:
         raise ScenarioError(f"{path}: not valid YAML ({exc})") from None
     return parse_scenario(data, str(path))
+
+
+def _degrees(angle_rad: float) -> float:
+    """``angle_rad`` in degrees, rounded to 10 significant digits (a file's ``30`` reads back as 30)."""
+    return float(f"{math.degrees(angle_rad):.10g}")
+
+
+def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
+    """The YAML document of ``scenario`` (the module docstring's schema; :func:`parse_scenario` inverts it)."""
+    obstacles: list[dict[str, Any]] = []
+    for ob in scenario.obstacles:
+        x, y, z = (float(v) for v in ob.center_m)
+        if ob.type == "box":
+            item: dict[str, Any] = {"type": "box", "center": [x, y, z], "size": [float(v) for v in ob.size_m]}
+        elif ob.type == "cylinder":
+            item = {"type": "cylinder", "center": [x, y], "radius": ob.radius_m, "height": float(ob.size_m[2])}
+        elif ob.type == "table":
+            item = {"type": "table", "position": [x, y], "size": [float(ob.size_m[0]), float(ob.size_m[1])],
+                    "height": float(ob.size_m[2])}
+        else:
+            item = {"type": "chair", "position": [x, y]}
+        if ob.type != "cylinder":
+            item["yaw_deg"] = _degrees(ob.yaw_rad)
+        if ob.albedo is not None:
+            item["albedo"] = float(ob.albedo)
+        obstacles.append(item)
+    sx, sy = scenario.room_size_m
+    room: dict[str, Any] = {"size_m": [float(sx), float(sy)], "wall_height_m": float(scenario.wall_height_m)}
+    if tuple(scenario.room_center_m) != (0.0, 0.0):
+        room["center_m"] = [float(v) for v in scenario.room_center_m]
+    x, y, yaw = scenario.robot_start
+    return {
+        "name": scenario.name,
+        "room": room,
+        "robot": {"x": float(x), "y": float(y), "yaw_deg": _degrees(yaw)},
+        "goal": {"x": float(scenario.goal[0]), "y": float(scenario.goal[1])},
+        "obstacles": obstacles,
+    }
+
+
+def save_scenario(scenario: Scenario, path: str | Path, comment: str | None = None) -> Path:
+    """Write ``scenario`` as a scenario YAML file (parent folders created); returns the path.
+
+    ``comment``: optional text written as ``#`` lines at the top. :func:`load_scenario` reads the file
+    back to an equal :class:`Scenario` (see the module docstring for the angles).
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    data = scenario_to_dict(scenario)
+    head = "".join(f"# {line}\n" for line in (comment or "").splitlines())
+    lines = [f"name: {yaml.safe_dump(data['name'], default_flow_style=True).splitlines()[0]}"]
+    for key in ("room", "robot", "goal"):
+        lines.append(f"{key}: {_flow(data[key])}")
+    lines.append("obstacles:" if data["obstacles"] else "obstacles: []")
+    lines.extend(f"  - {_flow(item)}" for item in data["obstacles"])
+    path.write_text(head + "\n".join(lines) + "\n", encoding="utf-8")
+    return path
+
+
+def _flow(value: Any) -> str:
+    """One YAML flow-style line (``{a: 1, b: [2, 3]}``), keys in insertion order."""
+    return yaml.safe_dump(value, default_flow_style=True, sort_keys=False, width=10_000).strip()
 
 
 def default_scenario_path() -> Path:
