@@ -16,22 +16,50 @@ planned on and, on the gaze schedule, gazed at.
     footprint, overlaps a ground-truth obstacle or wall: :func:`path_collides`),
     ``walk_collisions`` (with ``--walk``: seeds whose executed footprint overlapped an obstacle, the
     simulator's ground truth; 0 without walking), ``reached_goal`` (with ``--walk``: seeds whose robot
-    ended within 0.3 m of the goal; without: seeds whose final plan reaches the goal).
+    came within 0.3 m of the goal at the end of an iteration; without: seeds whose final plan reaches
+    the goal).
     Also recorded: ``path_entropy_mean`` per iteration, ``final_plan_status`` per seed,
     ``no_path_iterations`` per seed (iterations whose plan was empty or missing), and the run settings
     (``walk``, ``iteration_period_s``, ``camera_rate_hz``, ``first_gaze_update``, ``gaze_period``,
     ``overrides``).
+    With ``--walk``: ``time_to_goal_ratio`` (``median``, ``p90``, ``n`` over the runs that reached the
+    goal: the simulated time from the first iteration's map to the first iteration at whose end the base
+    is within 0.3 m of the goal, one-iteration resolution, divided by the ground-truth route's walking
+    time) and ``reached_goal_fraction`` (of the runs in solvable rooms). The summary's
+    ``ground_truth_route`` is the scenario's shortest route (:func:`gaze_nav.sim.rooms.ground_truth_route`:
+    length [m], walking time [s] at the planner's ``velocity_mps``, waypoints).
 ``path_entropy.png``
     the paper's Fig. 9: median path entropy vs iteration per strategy, the seeds' range shaded, the
     gaze-decision iterations marked.
+``runs/<strategy>_<seed>.json``
+    every iteration of every run: base pose, plan status and reason, path length, gaze target and
+    source, collided, reached (to tell why a run failed).
 
 The seed drives the simulator's image noise and the random baseline. The first gaze iteration and the
 gaze period are the parameters file's (paper: 3 and 4), in iterations. Same command, same numbers.
+
+**Walking runs stop early**: ``--after-goal K`` (default 3) iterations after the iteration at which the
+base first reached the goal (``-1``: never); their entropy series are then shorter and padded with
+``null`` in the summary.
+
+**Generated rooms** (``--rooms N --room-seed S``, instead of ``--scenario``): rooms
+``S .. S+N-1`` of :func:`gaze_nav.sim.rooms.generate_room`, each saved as ``rooms/room_<seed>.yaml`` in
+the output folder and run once per strategy with the room seed as the simulator's noise seed and the
+random baseline's seed (``--seeds`` does not apply). A walking room runs
+``max(--iterations, ceil(1.5 x ground-truth walking time / --iteration-period))`` iterations (standing:
+``--iterations``). The summary (``"scenario": "rooms"``) then has, per strategy, the counts above over
+the rooms, ``solvable`` (rooms solvable on the ground truth: all generated rooms are), and ``rooms``:
+per room ``seed``, ``gt_length_m``, ``gt_time_s``, ``iterations``, ``reached``, ``collided``,
+``first_collision_iteration``, ``time_to_goal_s``, ``time_to_goal_ratio``, ``no_path_iterations``,
+``plan_status_counts``, ``final_plan_status``, ``last_no_path_reason``; the top level lists each
+room's ground-truth route (``rooms``). ``rooms.png`` shows, per strategy, goals reached and walk
+collisions, and the time-to-goal ratio of each room.
 
 Example::
 
     gaze-nav-experiment --scenario config/scenarios/paper.yaml --strategies active,target,random \\
         --seeds 10 --iterations 20 --out results/
+    gaze-nav-experiment --rooms 20 --room-seed 0 --walk --strategies active,target --out rooms/
 """
 
 from __future__ import annotations
@@ -42,7 +70,7 @@ import math
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -58,7 +86,11 @@ __all__ = [
     "parse_overrides",
     "path_collides",
     "plot_path_entropy",
+    "plot_rooms",
+    "prepare_rooms",
+    "room_iterations",
     "run_experiment",
+    "run_rooms",
     "summarize",
 ]
 
@@ -95,7 +127,13 @@ def path_collides(scene: Any, poses: np.ndarray | None, footprint_m: float = 0.6
 
 @dataclass(frozen=True, eq=False)
 class RunResult:
-    """One (strategy, seed) run, reduced to what the summary needs."""
+    """One (strategy, seed) run, reduced to what the summary needs.
+
+    ``time_to_goal_s``: simulated time [s] from the first iteration's map to the first iteration at whose
+    end the base was within 0.3 m of the goal (None: never); ``gt_time_s``: the ground-truth route's
+    walking time [s] (None: unknown or unsolvable); ``solvable``: the room is solvable on the ground
+    truth; ``iterations_run``: iterations actually run (walking runs stop early after the goal).
+    """
 
     strategy: str
     seed: int
@@ -107,24 +145,56 @@ class RunResult:
     reached_goal: bool
     no_path_iterations: int
     wall_time_s: float
+    time_to_goal_s: float | None = None
+    gt_time_s: float | None = None
+    gt_length_m: float | None = None
+    solvable: bool = True
+    iterations_run: int = 0
+    first_collision_iteration: int | None = None
+    plan_status_counts: Mapping[str, int] = field(default_factory=dict)
+    last_no_path_reason: str = ""
+
+    @property
+    def time_to_goal_ratio(self) -> float | None:
+        """``time_to_goal_s / gt_time_s``, or None when either is missing."""
+        if self.time_to_goal_s is None or not self.gt_time_s:
+            return None
+        return self.time_to_goal_s / self.gt_time_s
 
     @classmethod
     def from_records(cls, strategy: str, seed: int, records: Sequence[IterationRecord], scene: Any,
-                     walk: bool, footprint_m: float, wall_time_s: float) -> RunResult:
-        """Reduce a run's records: the final path is the newest one the planner published."""
+                     walk: bool, footprint_m: float, wall_time_s: float, route: Any = None) -> RunResult:
+        """Reduce a run's records: the final path is the newest one the planner published. ``route``: the
+        scenario's :class:`gaze_nav.sim.rooms.GroundTruthRoute` (None: unknown)."""
         planned = [r for r in records if r.path_poses is not None]
         final = planned[-1] if planned else None
         final_path = None if final is None else final.path_poses
         status = "none" if final is None else final.plan_status
         last = records[-1]
         reached = last.reached_goal if walk else (final is not None and status == "reached")
+        if walk:  # the goal counts as reached once the base got there
+            reached = any(r.reached_goal for r in records)
+        time_to_goal = None
+        if walk:
+            first = next((r for r in records if r.reached_goal), None)
+            if first is not None:
+                time_to_goal = (first.stamp_ns - records[0].stamp_ns) * 1e-9
+        no_path = [r for r in records if r.path_poses is None or len(r.path_poses) == 0]
+        counts: dict[str, int] = {}
+        for r in records:
+            counts[r.plan_status] = counts.get(r.plan_status, 0) + 1
+        collided_at = next((r.index for r in records if r.collided), None) if walk else None
+        solvable = True if route is None else bool(route.solvable)
         return cls(
             strategy=strategy, seed=seed, path_entropy=[r.path_entropy_bits for r in records],
             final_path=final_path, final_plan_status=status,
             final_path_collides=path_collides(scene, final_path, footprint_m),
             walk_collided=bool(walk and last.collided), reached_goal=bool(reached),
-            no_path_iterations=sum(1 for r in records if r.path_poses is None or len(r.path_poses) == 0),
-            wall_time_s=wall_time_s,
+            no_path_iterations=len(no_path), wall_time_s=wall_time_s, time_to_goal_s=time_to_goal,
+            gt_time_s=None if route is None or not route.solvable else float(route.time_s),
+            gt_length_m=None if route is None or not route.solvable else float(route.length_m),
+            solvable=solvable, iterations_run=len(records), first_collision_iteration=collided_at,
+            plan_status_counts=counts, last_no_path_reason=no_path[-1].plan_reason if no_path else "",
         )
 
 
@@ -141,24 +211,62 @@ def _column_stat(runs: np.ndarray, stat: Callable[..., np.ndarray]) -> list[floa
     return out
 
 
+def _ratio_stats(values: Sequence[float]) -> dict[str, Any]:
+    """``{"median", "p90", "n"}`` of time-to-goal ratios (None for no values)."""
+    if not values:
+        return {"median": None, "p90": None, "n": 0}
+    array = np.asarray(values, dtype=float)
+    return {"median": _json_number(float(np.median(array))), "p90": _json_number(float(np.percentile(array, 90))),
+            "n": int(array.size)}
+
+
+def _room_detail(r: RunResult) -> dict[str, Any]:
+    """The per-room record of a run in generated rooms (module docstring)."""
+    def num(value: float | None, digits: int = 3) -> float | None:
+        return None if value is None else round(float(value), digits)
+
+    return {"seed": r.seed, "gt_length_m": num(r.gt_length_m), "gt_time_s": num(r.gt_time_s, 2),
+            "solvable": r.solvable, "iterations": r.iterations_run, "reached": r.reached_goal,
+            "collided": r.walk_collided, "first_collision_iteration": r.first_collision_iteration,
+            "time_to_goal_s": num(r.time_to_goal_s, 2), "time_to_goal_ratio": num(r.time_to_goal_ratio),
+            "no_path_iterations": r.no_path_iterations, "plan_status_counts": dict(r.plan_status_counts),
+            "final_plan_status": r.final_plan_status, "last_no_path_reason": r.last_no_path_reason,
+            "wall_time_s": round(r.wall_time_s, 1)}
+
+
 def summarize(results: Sequence[RunResult], scenario_name: str, iterations: int, seeds: int,
-              extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
-    """The ``summary.json`` document of a set of runs (the issue's schema, plus the documented extras)."""
+              extra: Mapping[str, Any] | None = None, rooms: bool = False) -> dict[str, Any]:
+    """The ``summary.json`` document of a set of runs (the issue's schema, plus the documented extras).
+
+    ``iterations``: the length of the entropy series (shorter runs are padded with null). ``rooms``: the
+    runs are generated rooms (adds the per-room details).
+    """
     strategies: dict[str, Any] = {}
     for name in dict.fromkeys(r.strategy for r in results):
         runs = [r for r in results if r.strategy == name]
-        matrix = np.array([r.path_entropy for r in runs], dtype=float).reshape(len(runs), iterations)
+        matrix = np.full((len(runs), iterations), np.nan)
+        for row, run in zip(matrix, runs, strict=True):
+            values = np.asarray(run.path_entropy, dtype=float)[:iterations]
+            row[:values.size] = values
+        solvable = [r for r in runs if r.solvable]
+        reached = sum(r.reached_goal for r in solvable)
+        ratios = [r.time_to_goal_ratio for r in solvable if r.reached_goal and r.time_to_goal_ratio is not None]
         strategies[name] = {
             "path_entropy_median": _column_stat(matrix, np.median),
             "path_entropy_runs": [[_json_number(v) for v in row] for row in matrix],
             "final_path_collides": sum(r.final_path_collides for r in runs),
             "walk_collisions": sum(r.walk_collided for r in runs),
             "reached_goal": sum(r.reached_goal for r in runs),
+            "reached_goal_fraction": _json_number(reached / len(solvable)) if solvable else None,
+            "solvable": len(solvable),
+            "time_to_goal_ratio": _ratio_stats(ratios),
             "path_entropy_mean": _column_stat(matrix, np.mean),
             "final_plan_status": [r.final_plan_status for r in runs],
             "no_path_iterations": [r.no_path_iterations for r in runs],
             "wall_time_s": round(sum(r.wall_time_s for r in runs), 2),
         }
+        if rooms:
+            strategies[name]["rooms"] = [_room_detail(r) for r in runs]
     summary: dict[str, Any] = {"scenario": scenario_name, "iterations": iterations, "seeds": seeds,
                                "strategies": strategies}
     summary.update(extra or {})
@@ -232,23 +340,84 @@ def gaze_schedule(config: Path | None, overrides: Mapping[str, Mapping[str, Any]
     return int(values.get("first_gaze_update", 3)), int(values.get("gaze_period", 4))
 
 
+def _node_parameter(config: Path | None, overrides: Mapping[str, Mapping[str, Any]] | None, node: str,
+                    name: str, default: Any) -> Any:
+    """A node parameter's value in the run: the overrides', else the parameters file's, else ``default``."""
+    with open(config or default_config_path(), encoding="utf-8") as stream:
+        values = dict((yaml.safe_load(stream) or {}).get(node, {}).get("ros__parameters", {}))
+    values.update((overrides or {}).get(node, {}))
+    return values.get(name, default)
+
+
+def _record_json(record: IterationRecord) -> dict[str, Any]:
+    """One iteration of ``runs/<strategy>_<seed>.json``."""
+    path = record.path_poses
+    length = None
+    if path is not None and len(path) > 1:
+        length = round(float(np.sum(np.hypot(*np.diff(path[:, :2], axis=0).T))), 3)
+    return {"index": record.index, "stamp_ns": record.stamp_ns,
+            "base_pose": [round(float(v), 4) for v in record.base_pose],
+            "plan_status": record.plan_status, "plan_reason": record.plan_reason,
+            "path_poses": None if path is None else len(path), "path_length_m": length,
+            "path_entropy_bits": _json_number(record.path_entropy_bits),
+            "gaze_target": None if record.gaze_target is None else [round(float(v), 3) for v in record.gaze_target],
+            "gaze_source": record.gaze_source, "collided": record.collided, "reached_goal": record.reached_goal}
+
+
+def _run_one(settings: LockstepSettings, iterations: int, after_goal: int,
+             on_iteration: Callable[[IterationRecord], None]) -> tuple[list[IterationRecord], Any, float, str]:
+    """One lockstep run of up to ``iterations`` iterations; a walking run stops ``after_goal`` iterations
+    after the goal was first reached (``after_goal`` < 0: never). Returns the records, the scene, the
+    planner's footprint [m] and the scenario's name."""
+    with LockstepGraph(settings) as graph:
+        footprint = float(graph.nodes["planner_node"].params["footprint_m"])
+        reached_at = None
+        for _ in range(iterations):
+            record = graph.iteration()
+            on_iteration(record)
+            if settings.walk and after_goal >= 0:
+                if reached_at is None and record.reached_goal:
+                    reached_at = record.index
+                if reached_at is not None and record.index - reached_at >= after_goal:
+                    break
+        return list(graph.records), graph.simulator.scene, footprint, graph.scenario.name
+
+
+def _write_run(out: Path | None, strategy: str, seed: int, records: Sequence[IterationRecord]) -> None:
+    if out is None:
+        return
+    folder = out / "runs"
+    folder.mkdir(parents=True, exist_ok=True)
+    with open(folder / f"{strategy}_{seed}.json", "w", encoding="utf-8") as stream:
+        json.dump([_record_json(r) for r in records], stream, indent=0, allow_nan=False)
+
+
 def run_experiment(scenario: Path | None, strategies: Sequence[str], seeds: int, iterations: int,
                    walk: bool = False, iteration_period_s: float = 1.0, camera_rate_hz: float = 5.0,
                    config: Path | None = None, overrides: Mapping[str, Mapping[str, Any]] | None = None,
                    progress: Callable[[str, int, IterationRecord], None] | None = None,
+                   after_goal: int = 3, out: Path | None = None,
                    ) -> tuple[list[RunResult], dict[str, Any]]:
     """Run every (strategy, seed) for ``iterations`` iterations; returns the results and the run settings
     (for the summary).
 
     One iteration (the paper's: map, plan, gaze decision) spans ``iteration_period_s`` of simulated
     time and integrates ``iteration_period_s * camera_rate_hz`` stereo pairs (the first iteration: one);
-    the gaze schedule (``first_gaze_update``, ``gaze_period``) counts these iterations.
+    the gaze schedule (``first_gaze_update``, ``gaze_period``) counts these iterations. Walking runs stop
+    ``after_goal`` iterations after reaching the goal (< 0: never). ``out``: folder for the per-run
+    iteration records (``runs/``; None: not written).
     """
+    from gaze_nav.sim.rooms import ground_truth_route
+    from gaze_nav.sim.scenario import default_scenario_path, load_scenario
+
     first, period = gaze_schedule(config, overrides)
+    velocity = float(_node_parameter(config, overrides, "planner_node", "velocity_mps", 0.15))
+    route = ground_truth_route(load_scenario(scenario or default_scenario_path()), velocity_mps=velocity)
     node_overrides = {node: dict(values) for node, values in (overrides or {}).items()}
     results: list[RunResult] = []
     info: dict[str, Any] = {"walk": walk, "iteration_period_s": iteration_period_s,
                             "camera_rate_hz": camera_rate_hz, "first_gaze_update": first, "gaze_period": period,
+                            "after_goal": after_goal, "ground_truth_route": route.as_dict(),
                             "overrides": {n: dict(v) for n, v in (overrides or {}).items()}}
     for strategy in strategies:
         for seed in range(seeds):
@@ -261,14 +430,118 @@ def run_experiment(scenario: Path | None, strategies: Sequence[str], seeds: int,
                 if progress is not None:
                     progress(s, seed_, record)
 
-            with LockstepGraph(settings) as graph:
-                info.setdefault("scenario_name", graph.scenario.name)
-                footprint = float(graph.nodes["planner_node"].params["footprint_m"])
-                records = graph.run(iterations, on_iteration)
-                scene = graph.simulator.scene
+            records, scene, footprint, name = _run_one(settings, iterations, after_goal, on_iteration)
+            info.setdefault("scenario_name", name)
+            _write_run(out, strategy, seed, records)
             results.append(RunResult.from_records(strategy, seed, records, scene, walk, footprint,
-                                                  time.perf_counter() - started))
+                                                  time.perf_counter() - started, route))
     return results, info
+
+
+def room_iterations(route: Any, iterations: int, walk: bool, iteration_period_s: float) -> int:
+    """Iterations of a generated room's run: ``max(iterations, ceil(1.5 x route.time_s / period))`` when
+    walking a solvable room, else ``iterations``."""
+    if not walk or not route.solvable or not math.isfinite(route.time_s):
+        return int(iterations)
+    return max(int(iterations), math.ceil(1.5 * route.time_s / iteration_period_s - 1e-9))
+
+
+def prepare_rooms(room_seed: int, rooms: int, out: Path, velocity_mps: float = 0.15) -> list[tuple[int, Path, Any]]:
+    """Generate rooms ``room_seed .. room_seed + rooms - 1``, save each as ``out/rooms/room_<seed>.yaml``;
+    returns ``(seed, path, ground-truth route)`` per room."""
+    from gaze_nav.sim.rooms import generate_room, ground_truth_route
+    from gaze_nav.sim.scenario import save_scenario
+
+    prepared = []
+    for seed in range(room_seed, room_seed + rooms):
+        room = generate_room(seed)
+        route = ground_truth_route(room, velocity_mps=velocity_mps)
+        path = save_scenario(room, out / "rooms" / f"room_{seed}.yaml",
+                             comment=f"gaze_nav.sim.rooms.generate_room({seed}); ground-truth route "
+                                     f"{route.length_m:.2f} m, {route.time_s:.1f} s at {velocity_mps} m/s")
+        prepared.append((seed, path, route))
+    return prepared
+
+
+def run_rooms(prepared: Sequence[tuple[int, Path, Any]], strategies: Sequence[str], iterations: int,
+              walk: bool = False, iteration_period_s: float = 1.0, camera_rate_hz: float = 5.0,
+              config: Path | None = None, overrides: Mapping[str, Mapping[str, Any]] | None = None,
+              progress: Callable[[str, int, IterationRecord], None] | None = None,
+              after_goal: int = 3, out: Path | None = None,
+              ) -> tuple[list[RunResult], dict[str, Any]]:
+    """Run every (strategy, room) of :func:`prepare_rooms`' rooms, the room seed as the noise seed, for
+    :func:`room_iterations` iterations; returns the results and the run settings."""
+    first, period = gaze_schedule(config, overrides)
+    node_overrides = {node: dict(values) for node, values in (overrides or {}).items()}
+    results: list[RunResult] = []
+    info: dict[str, Any] = {
+        "walk": walk, "iteration_period_s": iteration_period_s, "camera_rate_hz": camera_rate_hz,
+        "first_gaze_update": first, "gaze_period": period, "after_goal": after_goal,
+        "min_iterations": iterations,
+        "rooms": [{"seed": seed, "file": f"rooms/{path.name}",
+                   "iterations": room_iterations(route, iterations, walk, iteration_period_s), **route.as_dict()}
+                  for seed, path, route in prepared],
+        "overrides": {n: dict(v) for n, v in (overrides or {}).items()},
+    }
+    for strategy in strategies:
+        for seed, path, route in prepared:
+            settings = LockstepSettings(scenario=path, strategy=strategy, seed=seed, walk=walk,
+                                        iteration_period_s=iteration_period_s, camera_rate_hz=camera_rate_hz,
+                                        config=config, overrides=node_overrides)
+            started = time.perf_counter()
+
+            def on_iteration(record: IterationRecord, s: str = strategy, seed_: int = seed) -> None:
+                if progress is not None:
+                    progress(s, seed_, record)
+
+            count = room_iterations(route, iterations, walk, iteration_period_s)
+            records, scene, footprint, _name = _run_one(settings, count, after_goal, on_iteration)
+            _write_run(out, strategy, seed, records)
+            results.append(RunResult.from_records(strategy, seed, records, scene, walk, footprint,
+                                                  time.perf_counter() - started, route))
+    return results, info
+
+
+def plot_rooms(summary: Mapping[str, Any], path: Path) -> None:
+    """Generated rooms: goals reached and walk collisions per strategy (bars, of the solvable rooms), and
+    the time-to-goal ratio of every room that reached the goal (dots, the median as a bar)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(summary["strategies"])
+    colors = {"active": "tab:blue", "target": "tab:green", "random": "tab:red"}
+    fig, (left, right) = plt.subplots(1, 2, figsize=(9.0, 3.8), dpi=120)
+    x = np.arange(len(names))
+    reached = [summary["strategies"][n]["reached_goal"] for n in names]
+    collided = [summary["strategies"][n]["walk_collisions"] for n in names]
+    solvable = max([summary["strategies"][n]["solvable"] for n in names] + [1])
+    left.bar(x - 0.2, reached, 0.4, color=[colors.get(n, "0.5") for n in names], label="reached the goal")
+    left.bar(x + 0.2, collided, 0.4, color="0.35", label="walked into an obstacle")
+    left.set_xticks(x, names)
+    left.set_ylim(0, solvable + 0.5)
+    left.set_ylabel(f"rooms (of {solvable} solvable)")
+    left.legend(fontsize=8)
+    left.grid(axis="y", alpha=0.3)
+    for i, name in enumerate(names):
+        ratios = [r["time_to_goal_ratio"] for r in summary["strategies"][name].get("rooms", [])
+                  if r.get("time_to_goal_ratio") is not None]
+        jitter = np.linspace(-0.15, 0.15, len(ratios)) if len(ratios) > 1 else np.zeros(len(ratios))
+        right.scatter(i + jitter, ratios, color=colors.get(name, "0.5"), s=16, zorder=3)
+        median = summary["strategies"][name]["time_to_goal_ratio"]["median"]
+        if median is not None:
+            right.hlines(median, i - 0.3, i + 0.3, color="k", linewidth=2, zorder=4)
+    right.axhline(1.0, color="0.6", linestyle=":", linewidth=1)
+    right.set_xticks(x, names)
+    right.set_xlim(-0.6, len(names) - 0.4)
+    right.set_ylabel("time to goal / ground-truth route time")
+    right.grid(axis="y", alpha=0.3)
+    fig.suptitle(f"{len(summary.get('rooms', []))} generated rooms" + (" (walking)" if summary.get("walk") else ""))
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -281,7 +554,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="scenario file (default: the installed config/scenarios/paper.yaml)")
     parser.add_argument("--strategies", default=",".join(STRATEGIES),
                         help="comma-separated gaze strategies (default: active,target,random)")
-    parser.add_argument("--seeds", type=int, default=10, help="seeds 0..N-1 per strategy (default 10)")
+    parser.add_argument("--seeds", type=int, default=None,
+                        help="seeds 0..N-1 per strategy (default 10; not with --rooms)")
     parser.add_argument("--iterations", type=int, default=20,
                         help="iterations (map, plan, gaze) per run (default 20)")
     parser.add_argument("--walk", action="store_true", help="the simulated robot walks along the planned path")
@@ -297,6 +571,13 @@ def build_parser() -> argparse.ArgumentParser:
                         help="parameters file (default: the installed config/gaze_nav.yaml)")
     parser.add_argument("--set", action="append", default=[], metavar="NODE.PARAM=VALUE",
                         help="override a node parameter for every run (repeatable; recorded in the summary)")
+    parser.add_argument("--rooms", type=int, default=None, metavar="N",
+                        help="run N generated rooms instead of --scenario (gaze_nav.sim.rooms; each room's seed is "
+                             "also its noise seed)")
+    parser.add_argument("--room-seed", type=int, default=0, metavar="S",
+                        help="first generated room: rooms S..S+N-1 (default 0)")
+    parser.add_argument("--after-goal", type=int, default=3, metavar="K",
+                        help="a walking run stops K iterations after first reaching the goal (-1: never; default 3)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
 
@@ -309,7 +590,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     unknown = [s for s in strategies if s not in STRATEGIES]
     if not strategies or unknown:
         parser.error(f"--strategies: unknown {unknown}; expected a comma-separated subset of {list(STRATEGIES)}")
-    if args.seeds < 1 or args.iterations < 1:
+    if args.rooms is not None:
+        if args.scenario is not None:
+            parser.error("--rooms and --scenario exclude each other")
+        if args.seeds is not None:
+            parser.error("--seeds does not apply to --rooms (each room runs once, its seed as the noise seed)")
+        if args.rooms < 1 or args.room_seed < 0:
+            parser.error("--rooms must be >= 1 and --room-seed >= 0")
+    seeds = 10 if args.seeds is None else args.seeds
+    if seeds < 1 or args.iterations < 1:
         parser.error("--seeds and --iterations must be >= 1")
     try:
         LockstepSettings(iteration_period_s=args.iteration_period, camera_rate_hz=args.camera_rate)
@@ -324,41 +613,66 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     from tqdm import tqdm
 
-    total = len(strategies) * args.seeds * args.iterations
+    started = time.perf_counter()
+    args.out.mkdir(parents=True, exist_ok=True)
+    prepared: list[tuple[int, Path, Any]] = []
+    if args.rooms is not None:
+        velocity = float(_node_parameter(args.config, overrides, "planner_node", "velocity_mps", 0.15))
+        prepared = prepare_rooms(args.room_seed, args.rooms, args.out, velocity)
+        total = len(strategies) * sum(room_iterations(route, args.iterations, args.walk, args.iteration_period)
+                                      for _seed, _path, route in prepared)
+    else:
+        total = len(strategies) * seeds * args.iterations
     bar = tqdm(total=total, unit="iteration", disable=args.no_progress, file=sys.stderr)
 
     def progress(strategy: str, seed: int, record: IterationRecord) -> None:
-        bar.set_postfix_str(f"{strategy} seed {seed} H={record.path_entropy_bits:.3f}")
+        bar.set_postfix_str(f"{strategy} {'room' if prepared else 'seed'} {seed} H={record.path_entropy_bits:.3f}")
         bar.update(1)
 
-    started = time.perf_counter()
     try:
-        results, info = run_experiment(args.scenario, strategies, args.seeds, args.iterations, args.walk,
-                                       args.iteration_period, args.camera_rate, args.config, overrides,
-                                       progress)
+        if prepared:
+            results, info = run_rooms(prepared, strategies, args.iterations, args.walk, args.iteration_period,
+                                      args.camera_rate, args.config, overrides, progress, args.after_goal, args.out)
+        else:
+            results, info = run_experiment(args.scenario, strategies, seeds, args.iterations, args.walk,
+                                           args.iteration_period, args.camera_rate, args.config, overrides,
+                                           progress, args.after_goal, args.out)
     except Exception as error:  # a stage timed out, a node rejected its configuration, ...
         bar.close()
         print(f"gaze-nav-experiment: error: {type(error).__name__}: {error}", file=sys.stderr)
         return 1
     bar.close()
     wall = time.perf_counter() - started
-    scenario_name = info.pop("scenario_name", "unknown")
-    summary = summarize(results, scenario_name, args.iterations, args.seeds,
-                        {**info, "wall_time_s": round(wall, 1)})
-    args.out.mkdir(parents=True, exist_ok=True)
+    if prepared:
+        length = max([args.iterations] + [len(r.path_entropy) for r in results])
+        summary = summarize(results, "rooms", length, 1,
+                            {**info, "room_seed": args.room_seed, "room_count": args.rooms,
+                             "wall_time_s": round(wall, 1)}, rooms=True)
+    else:
+        scenario_name = info.pop("scenario_name", "unknown")
+        summary = summarize(results, scenario_name, args.iterations, seeds, {**info, "wall_time_s": round(wall, 1)})
     with open(args.out / "summary.json", "w", encoding="utf-8") as stream:
-        json.dump(summary, stream, indent=1)
+        json.dump(summary, stream, indent=1, allow_nan=False)
     plot_path_entropy(summary, args.out / "path_entropy.png")
+    written = [args.out / "summary.json", args.out / "path_entropy.png"]
+    if prepared:
+        plot_rooms(summary, args.out / "rooms.png")
+        written.append(args.out / "rooms.png")
     print(format_report(summary))
-    print(f"wrote {args.out / 'summary.json'} and {args.out / 'path_entropy.png'} in {wall:.0f} s")
+    print(f"wrote {', '.join(str(p) for p in written)} in {wall:.0f} s")
     return 0
 
 
 def format_report(summary: Mapping[str, Any]) -> str:
-    """A few lines per strategy: entropy at the first iterations, collisions, goal reached."""
+    """A few lines per strategy: entropy at the first iterations, collisions, goal reached (and, walking,
+    the time-to-goal ratio; in generated rooms, one line per room)."""
     iterations = int(summary["iterations"])
-    lines = [f"scenario {summary['scenario']}, {summary['seeds']} seeds x {iterations} iterations"
-             + (", walking" if summary.get("walk") else "")]
+    rooms = summary["scenario"] == "rooms"
+    if rooms:
+        head = f"{len(summary.get('rooms', []))} generated rooms from seed {summary.get('room_seed')}"
+    else:
+        head = f"scenario {summary['scenario']}, {summary['seeds']} seeds x {iterations} iterations"
+    lines = [head + (", walking" if summary.get("walk") else "")]
     for name, data in summary["strategies"].items():
         def at(iteration: int, data: Mapping[str, Any] = data) -> str:
             values = data["path_entropy_mean"]
@@ -366,11 +680,24 @@ def format_report(summary: Mapping[str, Any]) -> str:
                 return "-"
             return f"{values[iteration - 1]:.3f}"
 
+        ratio = data.get("time_to_goal_ratio") or {}
+        timing = ""
+        if summary.get("walk") and ratio.get("n"):
+            timing = f" | time to goal / GT route median {ratio['median']:.2f} p90 {ratio['p90']:.2f}"
         lines.append(
             f"  {name:7s} mean path entropy i1 {at(1)} i3 {at(3)} i7 {at(7)} i{iterations} "
             f"{at(iterations)} | final path collides {data['final_path_collides']}"
             f" | walk collisions {data['walk_collisions']} | reached goal {data['reached_goal']}"
+            f" of {data.get('solvable', '?')} solvable{timing}"
             f" | iterations without a path {sum(data['no_path_iterations'])}")
+        for room in data.get("rooms", []):
+            ratio_text = "-" if room["time_to_goal_ratio"] is None else f"{room['time_to_goal_ratio']:.2f}"
+            lines.append(
+                f"    room {room['seed']:3d}: GT {room['gt_length_m']} m / {room['gt_time_s']} s, "
+                f"{room['iterations']} iterations, reached {room['reached']} (ratio {ratio_text}), "
+                f"collided {room['collided']}"
+                + (f" at iteration {room['first_collision_iteration']}" if room['collided'] else "")
+                + f", no path {room['no_path_iterations']}, status {room['plan_status_counts']}")
     return "\n".join(lines)
 
 
