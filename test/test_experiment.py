@@ -8,7 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from gaze_nav.sim.scenario import parse_scenario
+from gaze_nav.sim.rooms import generate_room, ground_truth_route
+from gaze_nav.sim.scenario import load_scenario, parse_scenario
 from gaze_nav.sim.scene import Scene
 from gaze_nav.tools.experiment import (
     RunResult,
@@ -16,8 +17,11 @@ from gaze_nav.tools.experiment import (
     parse_overrides,
     path_collides,
     plot_path_entropy,
+    plot_rooms,
+    room_iterations,
     summarize,
 )
+from gaze_nav.tools.lockstep import IterationRecord
 
 #: A 6 m room with one 0.40 m box at (2, 0): a robot (0.60 m square) passing it at y = 0 hits it.
 ROOM = parse_scenario({
@@ -138,3 +142,117 @@ def test_cli_runs_the_pipeline_and_writes_summary_and_figure(tmp_path, capsys) -
     assert 0.9 < active["path_entropy_median"][0] <= 1.0
     assert (out / "path_entropy.png").stat().st_size > 0
     assert "active" in capsys.readouterr().out
+
+
+def _record(index: int, reached: bool, collided: bool = False, status: str = "reached",
+            poses: np.ndarray | None = None) -> IterationRecord:
+    path = np.zeros((3, 3)) if poses is None else poses
+    return IterationRecord(index=index, stamp_ns=1_000_000_000 * (index + 1), pairs=5, path_entropy_bits=0.5,
+                           path_poses=None if status == "missing" else path, plan_status=status,
+                           plan_reason=f"reason {index}", gaze_target=None, gaze_source=None,
+                           base_pose=(0.0, 0.0, 0.0), neck_angles=(0.0, 0.0), collided=collided,
+                           reached_goal=reached)
+
+
+class _Route:
+    solvable, time_s, length_m = True, 20.0, 3.0
+
+
+def test_a_walking_run_reports_its_time_to_the_goal_from_the_first_map() -> None:
+    scene = Scene.from_scenario(ROOM)
+    records = [_record(1, False), _record(2, False, status="missing"), _record(3, False, collided=True),
+               _record(4, False, status="no_path", poses=np.zeros((0, 3))), _record(5, True, collided=True),
+               _record(6, True, collided=True)]
+    result = RunResult.from_records("active", 4, records, scene, walk=True, footprint_m=0.6, wall_time_s=2.0,
+                                    route=_Route())
+    assert result.reached_goal and result.walk_collided
+    assert result.time_to_goal_s == 4.0  # the map of iteration 5 is 4 s after the first one
+    assert result.time_to_goal_ratio == 0.2 and result.gt_time_s == 20.0 and result.gt_length_m == 3.0
+    assert (result.first_collision_iteration, result.no_path_iterations, result.iterations_run) == (3, 2, 6)
+    assert result.plan_status_counts == {"reached": 4, "missing": 1, "no_path": 1}
+    assert result.last_no_path_reason == "reason 4"
+    standing = RunResult.from_records("active", 4, records, scene, walk=False, footprint_m=0.6, wall_time_s=2.0)
+    assert standing.time_to_goal_s is None and not standing.walk_collided and standing.time_to_goal_ratio is None
+
+
+def test_room_summary_pads_short_runs_and_reports_reached_collisions_and_time_ratios() -> None:
+    def run(seed: int, ratio: float | None, collided: bool = False, solvable: bool = True,
+            length: int = 3) -> RunResult:
+        return RunResult(strategy="active", seed=seed, path_entropy=[0.5] * length, final_path=None,
+                         final_plan_status="reached", final_path_collides=False, walk_collided=collided,
+                         reached_goal=ratio is not None, no_path_iterations=seed, wall_time_s=1.0,
+                         time_to_goal_s=None if ratio is None else 10.0 * ratio, gt_time_s=10.0, gt_length_m=1.5,
+                         solvable=solvable, iterations_run=length)
+
+    results = [run(0, 1.2), run(1, 1.5, length=2), run(2, None, collided=True), run(3, 2.0), run(4, 1.4),
+               run(5, None, solvable=False)]
+    summary = summarize(results, "rooms", iterations=3, seeds=1, rooms=True)
+    data = summary["strategies"]["active"]
+    assert data["path_entropy_runs"][1] == [0.5, 0.5, None]  # stopped after the goal: padded
+    assert (data["reached_goal"], data["solvable"], data["reached_goal_fraction"]) == (4, 5, 0.8)
+    assert data["walk_collisions"] == 1
+    assert data["time_to_goal_ratio"] == {"median": 1.45, "p90": 1.85, "n": 4}
+    assert data["no_path_iterations"] == [0, 1, 2, 3, 4, 5]
+    assert [room["seed"] for room in data["rooms"]] == [0, 1, 2, 3, 4, 5]
+    assert data["rooms"][2]["collided"] is True and data["rooms"][2]["reached"] is False
+    assert (data["rooms"][0]["time_to_goal_ratio"], data["rooms"][0]["gt_time_s"]) == (1.2, 10.0)
+    json.dumps(summary, allow_nan=False)
+
+
+def test_rooms_figure_is_written(tmp_path) -> None:
+    runs = [RunResult(strategy=name, seed=seed, path_entropy=[0.5], final_path=None, final_plan_status="reached",
+                      final_path_collides=False, walk_collided=seed == 1, reached_goal=seed != 1,
+                      no_path_iterations=0, wall_time_s=1.0, time_to_goal_s=12.0 + seed, gt_time_s=10.0)
+            for name in ("active", "target") for seed in range(3)]
+    summary = summarize(runs, "rooms", iterations=1, seeds=1, extra={"rooms": [{}, {}, {}], "walk": True},
+                        rooms=True)
+    plot_rooms(summary, tmp_path / "rooms.png")
+    assert (tmp_path / "rooms.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_walking_rooms_run_long_enough_for_the_route() -> None:
+    class Route:
+        solvable, time_s = True, 27.5
+
+    assert room_iterations(Route(), 20, walk=True, iteration_period_s=1.0) == 42  # ceil(41.25)
+    assert room_iterations(Route(), 50, walk=True, iteration_period_s=1.0) == 50
+    assert room_iterations(Route(), 20, walk=True, iteration_period_s=2.0) == 21
+    assert room_iterations(Route(), 20, walk=False, iteration_period_s=1.0) == 20
+
+
+def test_cli_rooms_exclude_scenario_and_seeds(capsys) -> None:
+    for extra, message in ((["--scenario", "x.yaml"], "exclude each other"), (["--seeds", "2"], "--seeds")):
+        with pytest.raises(SystemExit) as exit_info:
+            main(["--rooms", "1", *extra])
+        assert exit_info.value.code == 2
+        assert message in capsys.readouterr().err
+
+
+def test_cli_runs_a_generated_room_and_writes_it_with_its_ground_truth_route(tmp_path, capsys) -> None:
+    out = tmp_path / "rooms"
+    code = main(["--rooms", "1", "--room-seed", "4", "--strategies", "active", "--iterations", "3",
+                 "--out", str(out), "--no-progress"])
+    assert code == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert (summary["scenario"], summary["room_seed"], summary["room_count"], summary["iterations"]) == (
+        "rooms", 4, 1, 3)
+    room = generate_room(4)
+    route = ground_truth_route(room)
+    assert load_scenario(out / "rooms" / "room_4.yaml") == room
+    (listed,) = summary["rooms"]
+    assert (listed["seed"], listed["file"], listed["iterations"]) == (4, "rooms/room_4.yaml", 3)  # standing: 3
+    assert listed["solvable"] and listed["length_m"] == round(route.length_m, 3)
+    assert listed["time_s"] == round(route.time_s, 2) and len(listed["waypoints"]) >= 2
+    data = summary["strategies"]["active"]
+    for key in ("reached_goal", "reached_goal_fraction", "solvable", "walk_collisions", "time_to_goal_ratio",
+                "no_path_iterations", "rooms", "path_entropy_median"):
+        assert key in data
+    assert data["solvable"] == 1 and data["walk_collisions"] == 0 and len(data["path_entropy_runs"][0]) == 3
+    (detail,) = data["rooms"]
+    assert (detail["seed"], detail["gt_length_m"], detail["iterations"]) == (4, round(route.length_m, 3), 3)
+    assert sum(detail["plan_status_counts"].values()) == 3
+    runs = json.loads((out / "runs" / "active_4.json").read_text())
+    assert [r["index"] for r in runs] == [1, 2, 3] and runs[0]["base_pose"] == [0.0, 0.0, 0.0]
+    for name in ("path_entropy.png", "rooms.png"):
+        assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "room   4: GT" in capsys.readouterr().out
