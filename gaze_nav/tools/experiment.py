@@ -521,6 +521,7 @@ def plot_rooms(summary: Mapping[str, Any], path: Path) -> None:
     left.bar(x + 0.2, collided, 0.4, color="0.35", label="walked into an obstacle")
     left.set_xticks(x, names)
     left.set_ylim(0, solvable + 0.5)
+    left.yaxis.get_major_locator().set_params(integer=True)
     left.set_ylabel(f"rooms (of {solvable} solvable)")
     left.legend(fontsize=8)
     left.grid(axis="y", alpha=0.3)
