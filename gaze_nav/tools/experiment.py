@@ -38,7 +38,9 @@ planned on and, on the gaze schedule, gazed at.
 The seed drives the simulator's image noise and the random baseline. The first gaze iteration and the
 gaze period are the parameters file's (paper: 3 and 4), in iterations. Same command, same numbers.
 
-**Walking runs stop early**: ``--after-goal K`` (default 3) iterations after the iteration at which the
+**Walking runs are long enough for the route**: at least ``ceil(1.5 x ground-truth walking time /
+--iteration-period)`` iterations (``--iterations`` if more; the summary's ``iterations`` is the count
+used), and they stop early ``--after-goal K`` (default 3) iterations after the iteration at which the
 base first reached the goal (``-1``: never); their entropy series are then shorter and padded with
 ``null`` in the summary.
 
@@ -398,8 +400,9 @@ def run_experiment(scenario: Path | None, strategies: Sequence[str], seeds: int,
                    progress: Callable[[str, int, IterationRecord], None] | None = None,
                    after_goal: int = 3, out: Path | None = None,
                    ) -> tuple[list[RunResult], dict[str, Any]]:
-    """Run every (strategy, seed) for ``iterations`` iterations; returns the results and the run settings
-    (for the summary).
+    """Run every (strategy, seed) for ``iterations`` iterations (walking: at least 1.5 x the ground-truth
+    route's walking time, :func:`room_iterations`); returns the results and the run settings (for the
+    summary; ``iterations`` holds the count used).
 
     One iteration (the paper's: map, plan, gaze decision) spans ``iteration_period_s`` of simulated
     time and integrates ``iteration_period_s * camera_rate_hz`` stereo pairs (the first iteration: one);
@@ -413,11 +416,13 @@ def run_experiment(scenario: Path | None, strategies: Sequence[str], seeds: int,
     first, period = gaze_schedule(config, overrides)
     velocity = float(_node_parameter(config, overrides, "planner_node", "velocity_mps", 0.15))
     route = ground_truth_route(load_scenario(scenario or default_scenario_path()), velocity_mps=velocity)
+    iterations = room_iterations(route, iterations, walk, iteration_period_s)
     node_overrides = {node: dict(values) for node, values in (overrides or {}).items()}
     results: list[RunResult] = []
     info: dict[str, Any] = {"walk": walk, "iteration_period_s": iteration_period_s,
                             "camera_rate_hz": camera_rate_hz, "first_gaze_update": first, "gaze_period": period,
                             "after_goal": after_goal, "ground_truth_route": route.as_dict(),
+                            "iterations": iterations,
                             "overrides": {n: dict(v) for n, v in (overrides or {}).items()}}
     for strategy in strategies:
         for seed in range(seeds):
@@ -623,7 +628,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         total = len(strategies) * sum(room_iterations(route, args.iterations, args.walk, args.iteration_period)
                                       for _seed, _path, route in prepared)
     else:
-        total = len(strategies) * seeds * args.iterations
+        total = len(strategies) * seeds * args.iterations  # walking: the route may need more (bar grows)
     bar = tqdm(total=total, unit="iteration", disable=args.no_progress, file=sys.stderr)
 
     def progress(strategy: str, seed: int, record: IterationRecord) -> None:
@@ -651,7 +656,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                              "wall_time_s": round(wall, 1)}, rooms=True)
     else:
         scenario_name = info.pop("scenario_name", "unknown")
-        summary = summarize(results, scenario_name, args.iterations, seeds, {**info, "wall_time_s": round(wall, 1)})
+        summary = summarize(results, scenario_name, info.pop("iterations"), seeds,
+                            {**info, "wall_time_s": round(wall, 1)})
     with open(args.out / "summary.json", "w", encoding="utf-8") as stream:
         json.dump(summary, stream, indent=1, allow_nan=False)
     plot_path_entropy(summary, args.out / "path_entropy.png")
