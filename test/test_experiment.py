@@ -256,3 +256,28 @@ def test_cli_runs_a_generated_room_and_writes_it_with_its_ground_truth_route(tmp
     for name in ("path_entropy.png", "rooms.png"):
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "room   4: GT" in capsys.readouterr().out
+
+
+def test_cli_walking_run_stops_after_the_goal_and_times_it(tmp_path) -> None:
+    # an empty room, the goal 1.2 m ahead: ground truth 0.9 m (to within 0.3 m of it), 6 s at 0.15 m/s
+    scenario = tmp_path / "near.yaml"
+    scenario.write_text("name: near\nroom: {size_m: [6.0, 6.0]}\nrobot: {x: 0.0, y: 0.0}\ngoal: {x: 1.2, y: 0.0}\n")
+    out = tmp_path / "walk"
+    code = main(["--scenario", str(scenario), "--strategies", "target", "--seeds", "1", "--iterations", "16",
+                 "--walk", "--after-goal", "1", "--out", str(out), "--no-progress"])
+    assert code == 0
+    summary = json.loads((out / "summary.json").read_text())
+    route = summary["ground_truth_route"]
+    assert route["solvable"] and route["length_m"] == pytest.approx(0.9, abs=0.06)
+    assert summary["iterations"] == 16  # more than 1.5 x the route's 6 s
+    data = summary["strategies"]["target"]
+    assert data["reached_goal"] == 1 and data["walk_collisions"] == 0
+    runs = json.loads((out / "runs" / "target_0.json").read_text())
+    first = next(r for r in runs if r["reached_goal"])
+    assert len(runs) == first["index"] + 1 < 16  # stopped one iteration after reaching the goal
+    ratio = data["time_to_goal_ratio"]
+    assert ratio["n"] == 1 and ratio["median"] == ratio["p90"]
+    # the time to the goal is the reaching iteration's map stamp less the first one's (time_s: to 0.01 s)
+    assert ratio["median"] == pytest.approx((first["stamp_ns"] - runs[0]["stamp_ns"]) * 1e-9 / route["time_s"],
+                                            rel=2e-3)
+    assert len(data["path_entropy_runs"][0]) == 16 and data["path_entropy_runs"][0][-1] is None  # padded

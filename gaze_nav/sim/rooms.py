@@ -17,9 +17,10 @@ simulator's ground truth. Pure numpy / scipy.
   thin legs: ``type: table``) and low stools (cylinders of radius 0.15–0.20 m, 0.25–0.35 m high, written
   as ``type: cylinder``). About 40 % of the obstacles (at least one) stand near the straight segment from
   start to goal (along 25–85 % of it, up to 0.5 m to either side), the others anywhere in the room;
-  stools stand 0.8–1.9 m from the start within ±25° of the goal's bearing and must be **invisible in the
-  head's initial view** (neck level, both cameras: no pixel ray of the default
-  :class:`~gaze_nav.sim.render.StereoRig` hits them; level cameras at 1.25 m with a 47° vertical field
+  stools stand 1.2–1.9 m from the start within ±25° of the goal's bearing (their footprint ≥ 1 m
+  away: walking from the second iteration, the robot reaches one after the first gaze decision) and
+  must be **invisible in the head's initial view** (neck level, both cameras: no pixel ray of the
+  default :class:`~gaze_nav.sim.render.StereoRig` hits them; level cameras at 1.25 m with a 47° vertical field
   of view see the floor from ≈ 2.9 m, the top of a 0.3 m stool from ≈ 2.2 m), so only a gaze down finds
   them; a stool drawn where it is visible is drawn again;
 * obstacles do not overlap (their footprints' bounding circles keep 5 cm apart), stay inside the walls,
@@ -58,8 +59,10 @@ from gaze_nav.sim.scene import ROBOT_FOOTPRINT_M, ROBOT_HEIGHT_M
 __all__ = [
     "GroundTruthRoute",
     "clearance_m",
+    "describe_obstacle",
     "generate_room",
     "ground_truth_route",
+    "overlapping_obstacles",
     "room_name",
     "stool_visible",
 ]
@@ -294,6 +297,44 @@ def ground_truth_route(scenario: Scenario, resolution_m: float = GT_RESOLUTION_M
     )
 
 
+def overlapping_obstacles(scenario: Scenario, poses: np.ndarray, size_m: float = ROBOT_FOOTPRINT_M) -> list[int]:
+    """Indices of the obstacles the square footprint (side ``size_m``) overlaps somewhere along the poses
+    (N, 3) x, y, yaw (swept each 2 cm / 2°, as the simulator), in the order first met; ``-1`` stands for
+    a wall."""
+    from gaze_nav.sim.scene import Scene
+
+    poses = np.asarray(poses, dtype=float).reshape(-1, 3)
+    samples = [poses[0]]
+    for a, b in zip(poses[:-1], poses[1:], strict=True):
+        delta = b - a
+        delta[2] = math.atan2(math.sin(delta[2]), math.cos(delta[2]))
+        n = max(1, math.ceil(math.hypot(delta[0], delta[1]) / 0.02), math.ceil(abs(delta[2]) / math.radians(2.0)))
+        samples.extend(a + delta * (k / n) for k in range(1, n + 1))
+    singles = [Scenario(scenario.name, scenario.room_size_m, scenario.wall_height_m, scenario.robot_start,
+                        scenario.goal, (ob,), scenario.room_center_m) for ob in scenario.obstacles]
+    scenes = [Scene.from_scenario(s) for s in singles]
+    walls = Scene.from_scenario(Scenario(scenario.name, scenario.room_size_m, scenario.wall_height_m,
+                                         scenario.robot_start, scenario.goal, (), scenario.room_center_m))
+    found: list[int] = []
+    for x, y, yaw in samples:
+        for index, scene in enumerate(scenes):
+            if index not in found and scene.footprint_overlaps(x, y, yaw, size_m=size_m):
+                found.append(index)
+        if -1 not in found and walls.footprint_overlaps(x, y, yaw, size_m=size_m):
+            found.append(-1)
+    return found
+
+
+def describe_obstacle(scenario: Scenario, index: int) -> dict:
+    """``{"index", "type", "height_m"}`` of obstacle ``index`` (``type`` ``stool`` for a cylinder at most
+    0.35 m high, ``wall`` for index -1)."""
+    if index < 0:
+        return {"index": -1, "type": "wall", "height_m": float(scenario.wall_height_m)}
+    ob = scenario.obstacles[index]
+    kind = "stool" if ob.type == "cylinder" and ob.top_m <= 0.35 + 1e-9 else ob.type
+    return {"index": int(index), "type": kind, "height_m": round(float(ob.top_m), 3)}
+
+
 # ------------------------------------------------------------------------------------------ stools
 def stool_visible(scenario: Scenario, index: int) -> bool:
     """True when obstacle ``index`` is hit by a pixel ray of either camera of the default rig in the
@@ -366,7 +407,7 @@ def _draw_room(rng: np.random.Generator, seed: int) -> tuple[Scenario, list[int]
         kind = kinds[int(rng.choice(len(kinds), p=weights / weights.sum()))]
         for _ in range(_MAX_PLACEMENT_TRIES):
             if kind == "stool":
-                r = rng.uniform(0.8, 1.9)
+                r = rng.uniform(1.2, 1.9)
                 a = bearing + math.radians(rng.uniform(-25.0, 25.0))
                 x, y = r * math.cos(a), r * math.sin(a)
             elif k < near:

@@ -134,7 +134,9 @@ class RunResult:
     ``time_to_goal_s``: simulated time [s] from the first iteration's map to the first iteration at whose
     end the base was within 0.3 m of the goal (None: never); ``gt_time_s``: the ground-truth route's
     walking time [s] (None: unknown or unsolvable); ``solvable``: the room is solvable on the ground
-    truth; ``iterations_run``: iterations actually run (walking runs stop early after the goal).
+    truth; ``iterations_run``: iterations actually run (walking runs stop early after the goal);
+    ``collided_with``: the obstacles the footprint overlapped between the last iteration before the
+    collision and the first one after it (:func:`gaze_nav.sim.rooms.describe_obstacle`).
     """
 
     strategy: str
@@ -155,6 +157,7 @@ class RunResult:
     first_collision_iteration: int | None = None
     plan_status_counts: Mapping[str, int] = field(default_factory=dict)
     last_no_path_reason: str = ""
+    collided_with: tuple[Mapping[str, Any], ...] = ()
 
     @property
     def time_to_goal_ratio(self) -> float | None:
@@ -186,6 +189,14 @@ class RunResult:
         for r in records:
             counts[r.plan_status] = counts.get(r.plan_status, 0) + 1
         collided_at = next((r.index for r in records if r.collided), None) if walk else None
+        collided_with: tuple[Mapping[str, Any], ...] = ()
+        if collided_at is not None:
+            from gaze_nav.sim.rooms import describe_obstacle, overlapping_obstacles
+
+            poses = np.array([r.base_pose for r in records[max(0, collided_at - 2):collided_at]])
+            scenario = scene.scenario
+            collided_with = tuple(describe_obstacle(scenario, i)
+                                  for i in overlapping_obstacles(scenario, poses, footprint_m))
         solvable = True if route is None else bool(route.solvable)
         return cls(
             strategy=strategy, seed=seed, path_entropy=[r.path_entropy_bits for r in records],
@@ -197,6 +208,7 @@ class RunResult:
             gt_length_m=None if route is None or not route.solvable else float(route.length_m),
             solvable=solvable, iterations_run=len(records), first_collision_iteration=collided_at,
             plan_status_counts=counts, last_no_path_reason=no_path[-1].plan_reason if no_path else "",
+            collided_with=collided_with,
         )
 
 
@@ -230,6 +242,7 @@ def _room_detail(r: RunResult) -> dict[str, Any]:
     return {"seed": r.seed, "gt_length_m": num(r.gt_length_m), "gt_time_s": num(r.gt_time_s, 2),
             "solvable": r.solvable, "iterations": r.iterations_run, "reached": r.reached_goal,
             "collided": r.walk_collided, "first_collision_iteration": r.first_collision_iteration,
+            "collided_with": [dict(c) for c in r.collided_with],
             "time_to_goal_s": num(r.time_to_goal_s, 2), "time_to_goal_ratio": num(r.time_to_goal_ratio),
             "no_path_iterations": r.no_path_iterations, "plan_status_counts": dict(r.plan_status_counts),
             "final_plan_status": r.final_plan_status, "last_no_path_reason": r.last_no_path_reason,
@@ -259,6 +272,7 @@ def summarize(results: Sequence[RunResult], scenario_name: str, iterations: int,
             "final_path_collides": sum(r.final_path_collides for r in runs),
             "walk_collisions": sum(r.walk_collided for r in runs),
             "reached_goal": sum(r.reached_goal for r in runs),
+            "reached_goal_without_collision": sum(r.reached_goal and not r.walk_collided for r in runs),
             "reached_goal_fraction": _json_number(reached / len(solvable)) if solvable else None,
             "solvable": len(solvable),
             "time_to_goal_ratio": _ratio_stats(ratios),
@@ -703,7 +717,8 @@ def format_report(summary: Mapping[str, Any]) -> str:
                 f"    room {room['seed']:3d}: GT {room['gt_length_m']} m / {room['gt_time_s']} s, "
                 f"{room['iterations']} iterations, reached {room['reached']} (ratio {ratio_text}), "
                 f"collided {room['collided']}"
-                + (f" at iteration {room['first_collision_iteration']}" if room['collided'] else "")
+                + (f" at iteration {room['first_collision_iteration']} with "
+                   + ",".join(c["type"] for c in room["collided_with"]) if room["collided"] else "")
                 + f", no path {room['no_path_iterations']}, status {room['plan_status_counts']}")
     return "\n".join(lines)
 
