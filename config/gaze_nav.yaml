@@ -49,6 +49,12 @@ occupancy_node:
 planner_node:
   ros__parameters:
     footprint_m: 0.60         # paper: robot approx. 60 x 60 cm
+    footprint_model: disc     # disc (inscribed radius footprint_m / 2) | square (the paper's window)
+    costmap_in_odom: true     # costmap on the odom-aligned lattice: head yaw does not change the blocked cells
+    inflation_cost_scale: 1.0 # extra cost per metre just beyond the inscribed radius (0: the paper's cost)
+    inflation_radius_m: 0.6   # no inflation cost farther than this from a lethal cell
+    inflation_decay_m: 0.1    # e-folding distance of the inflation cost
+    goal_search_radius_m: 1.0 # a blocked / unreachable goal moves to the nearest reachable walkable cell this near
     p_walkable: 0.65          # > 0.5: unknown (prior 0.5) stays walkable; < 0.7: seen once occupied blocks
     cost_gain: 5.0            # motion cost = sum over crossed cells of length_m * exp(cost_gain * p)
     max_turn_deg: 30.0

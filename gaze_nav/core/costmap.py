@@ -6,10 +6,37 @@ probability in the robot's area around that cell", so that the robot is a point 
 
 - Input values follow ``nav_msgs/OccupancyGrid``: 0..100 = probability in percent, -1 = never
   observed. Never-observed cells count as the prior ``unknown_p`` (paper: 0.5).
-- Footprint: a square of side ``footprint_m`` centred on the cell's centre; the cells it overlaps are
-  the offsets ``-r..r`` in x and y with ``r = ceil(footprint_m / (2 resolution_m) + 1/2) - 1`` (for
-  0.60 m on 0.15 m cells: r = 2, a 5 x 5 window, since the outer cells are half covered).
 - Outside the grid nothing is known, so cells there count as ``unknown_p`` too.
+
+Footprint models (``footprint_model``)
+    ``disc`` (default): probabilistic dilation by distance. The dilated value of a cell is the highest
+    probability among the cells whose centre lies within the footprint's inscribed radius
+    ``footprint_m / 2`` of its centre (a disc max filter: ``ndimage.maximum_filter`` with a disc
+    footprint), so a cell is blocked (``p >= p_walkable``) when a likely-occupied cell lies within the
+    inscribed radius. A disc is rotation-invariant: on a grid aligned with odom (:func:`align_to_odom`)
+    the blocked world cells do not depend on where the head looks. For 0.60 m on 0.15 m cells the disc
+    has radius 2 cells (13 cells), so a 1.1 m gap between two obstacles keeps 3 walkable cells (the
+    square window keeps 2, fewer at a head yaw of 45 deg, where its corners reach 0.53 m).
+    ``square``: the paper's window, a square of side ``footprint_m`` centred on the cell's centre; the
+    cells it overlaps are the offsets ``-r..r`` in x and y with ``r = ceil(footprint_m / (2
+    resolution_m) + 1/2) - 1`` (0.60 m on 0.15 m: r = 2, a 5 x 5 window).
+
+Inflation cost (Nav2 ``inflation_layer`` style, both models)
+    Beyond the blocked band, a cost per metre decays with the distance ``d`` [m] from the cell's centre
+    to the nearest *lethal* cell centre (raw ``p >= p_walkable``, before dilation):
+    ``extra(d) = inflation_cost_scale * exp(-(d - r_inscribed) / inflation_decay_m)`` for
+    ``r_inscribed < d <= inflation_radius_m``, 0 beyond (``scipy.ndimage.distance_transform_edt``).
+    The planner adds it to the paper's ``exp(cost_gain p)``, so paths keep off walls where there is
+    room and still pass gaps where there is not; it never blocks (``P_walkable`` keeps its meaning).
+    ``inflation_cost_scale = 0`` gives the paper's cost.
+
+World alignment
+    The egocentric grid turns with the head. :func:`align_to_odom` puts its cells back on a lattice
+    aligned with odom whose cell centres are the integer multiples of the resolution (the occupancy
+    store's own lattice, :mod:`gaze_nav.core.occupancy`): each egocentric cell goes to the lattice cell
+    nearest its centre, which is exactly the store cell it was sampled from, so the values are the
+    store's, bit for bit. The few lattice cells inside the grid that no egocentric cell sampled (at a
+    yaw of 45 deg about 17 % of them) take the value of the egocentric cell that covers their centre.
 
 Pure numpy/scipy, arrays indexed ``[iy, ix]`` (x along the width), no ROS.
 """
@@ -22,10 +49,24 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
-__all__ = ["Costmap", "build_costmap", "dilate", "footprint_radius_cells", "values_to_probability"]
+__all__ = [
+    "FOOTPRINT_MODELS",
+    "Costmap",
+    "InflationConfig",
+    "align_to_odom",
+    "build_costmap",
+    "dilate",
+    "dilate_disc",
+    "disc_offsets",
+    "footprint_radius_cells",
+    "inflation_cost",
+    "values_to_probability",
+]
 
 #: Prior occupancy probability of a never-observed cell (paper: p(O) = 0.5).
 UNKNOWN_P = 0.5
+#: The selectable footprint models (see the module docstring).
+FOOTPRINT_MODELS = ("disc", "square")
 
 
 def values_to_probability(values: np.ndarray, unknown_p: float = UNKNOWN_P) -> np.ndarray:
@@ -44,17 +85,28 @@ def values_to_probability(values: np.ndarray, unknown_p: float = UNKNOWN_P) -> n
     return p
 
 
+def _check_sizes(footprint_m: float, resolution_m: float) -> None:
+    if not (math.isfinite(footprint_m) and footprint_m > 0.0):
+        raise ValueError(f"footprint_m must be finite and > 0, got {footprint_m}")
+    if not (math.isfinite(resolution_m) and resolution_m > 0.0):
+        raise ValueError(f"resolution_m must be finite and > 0, got {resolution_m}")
+
+
 def footprint_radius_cells(footprint_m: float, resolution_m: float) -> int:
     """Half-width ``r`` [cells] of the window of cells a ``footprint_m`` square centred on a cell overlaps.
 
     A cell at offset ``o`` spans ``[(o - 1/2) res, (o + 1/2) res]``; it overlaps the open square
     ``(-f/2, f/2)`` iff ``(o - 1/2) res < f/2``.
     """
-    if not (math.isfinite(footprint_m) and footprint_m > 0.0):
-        raise ValueError(f"footprint_m must be finite and > 0, got {footprint_m}")
-    if not (math.isfinite(resolution_m) and resolution_m > 0.0):
-        raise ValueError(f"resolution_m must be finite and > 0, got {resolution_m}")
+    _check_sizes(footprint_m, resolution_m)
     return max(0, int(math.ceil(footprint_m / (2.0 * resolution_m) + 0.5 - 1e-9)) - 1)
+
+
+def disc_offsets(radius_m: float, resolution_m: float) -> np.ndarray:
+    """(2R+1, 2R+1) bool disc: the offsets whose centre lies within ``radius_m`` of the centre cell's."""
+    reach = int(math.floor(radius_m / resolution_m + 1e-9))
+    o = np.arange(-reach, reach + 1, dtype=np.float64)
+    return np.hypot(o[None, :], o[:, None]) * resolution_m <= radius_m + 1e-9
 
 
 def dilate(probability: np.ndarray, radius_cells: int, outside_p: float = UNKNOWN_P) -> np.ndarray:
@@ -67,6 +119,62 @@ def dilate(probability: np.ndarray, radius_cells: int, outside_p: float = UNKNOW
     )
 
 
+def dilate_disc(probability: np.ndarray, radius_m: float, resolution_m: float,
+                outside_p: float = UNKNOWN_P) -> np.ndarray:
+    """Max of ``probability`` over the cells whose centre lies within ``radius_m`` (outside = ``outside_p``)."""
+    disc = disc_offsets(radius_m, resolution_m)
+    if disc.shape[0] <= 1:
+        return np.array(probability, dtype=np.float64, copy=True)
+    return ndimage.maximum_filter(
+        np.asarray(probability, dtype=np.float64), footprint=disc, mode="constant", cval=outside_p
+    )
+
+
+@dataclass(frozen=True)
+class InflationConfig:
+    """The decaying cost beyond the blocked band (module docstring, "Inflation cost").
+
+    Attributes:
+        p_lethal: raw probability from which a cell is an obstacle the cost keeps off (the planner's
+            ``p_walkable``).
+        cost_scale: extra cost per metre right at the inscribed radius [cost units per m]; 0: none.
+        radius_m: no extra cost beyond this distance from a lethal cell centre [m].
+        decay_m: e-folding distance of the extra cost [m].
+    """
+
+    p_lethal: float = 0.65
+    cost_scale: float = 0.0
+    radius_m: float = 0.6
+    decay_m: float = 0.1
+
+    def __post_init__(self) -> None:
+        checks = (
+            ("p_lethal", 0.0 < self.p_lethal <= 1.0),
+            ("cost_scale", math.isfinite(self.cost_scale) and self.cost_scale >= 0.0),
+            ("radius_m", math.isfinite(self.radius_m) and self.radius_m >= 0.0),
+            ("decay_m", math.isfinite(self.decay_m) and self.decay_m > 0.0),
+        )
+        for name, ok in checks:
+            if not ok:
+                raise ValueError(f"InflationConfig.{name} out of range: {getattr(self, name)!r}")
+
+
+def inflation_cost(probability: np.ndarray, resolution_m: float, inscribed_m: float,
+                   config: InflationConfig) -> np.ndarray:
+    """(height, width) extra cost per metre [cost units / m] of each cell (0 where none; formula above).
+
+    Distances are between cell centres, to the nearest cell with raw ``p >= config.p_lethal``; cells
+    within ``inscribed_m`` get ``cost_scale`` (they are blocked by the dilation anyway).
+    """
+    lethal = np.asarray(probability) >= config.p_lethal
+    if config.cost_scale == 0.0 or not np.any(lethal):
+        return np.zeros(lethal.shape, dtype=np.float64)
+    distance = ndimage.distance_transform_edt(~lethal) * resolution_m
+    extra = config.cost_scale * np.exp(-np.maximum(distance - inscribed_m, 0.0) / config.decay_m)
+    extra[distance > config.radius_m + 1e-9] = 0.0
+    return extra
+
+
 @dataclass(frozen=True)
 class Costmap:
     """A dilated probability map ready for planning.
@@ -76,12 +184,18 @@ class Costmap:
             ``[iy, ix]``; cell ``(ix, iy)`` covers ``[ix, ix+1) x [iy, iy+1)`` cells (times
             ``resolution_m``) of the grid's corner frame (origin at cell (0, 0)'s corner).
         resolution_m: cell side [m].
-        footprint_radius_cells: the dilation half-width used.
+        footprint_radius_cells: the dilation's reach [cells] (half-width of the square, or the disc's
+            radius rounded down).
+        extra_cost_per_m: (height, width) float64 inflation cost added to ``exp(cost_gain p)`` per metre
+            (:func:`inflation_cost`), or None (none).
+        footprint_model: ``"disc"`` or ``"square"``.
     """
 
     probability: np.ndarray
     resolution_m: float
     footprint_radius_cells: int
+    extra_cost_per_m: np.ndarray | None = None
+    footprint_model: str = "square"
 
     @property
     def width(self) -> int:
@@ -93,20 +207,95 @@ class Costmap:
         """Number of cells along y."""
         return int(self.probability.shape[0])
 
+    def cost_per_m(self, cost_gain: float) -> np.ndarray:
+        """(height, width) cost per metre of each cell: ``exp(cost_gain p) + extra_cost_per_m`` (>= 1)."""
+        cost = np.exp(cost_gain * self.probability)
+        if self.extra_cost_per_m is not None:
+            cost = cost + self.extra_cost_per_m
+        return cost
+
 
 def build_costmap(
-    values: np.ndarray, resolution_m: float, footprint_m: float, unknown_p: float = UNKNOWN_P
+    values: np.ndarray, resolution_m: float, footprint_m: float, unknown_p: float = UNKNOWN_P,
+    footprint_model: str = "disc", inflation: InflationConfig | None = None,
 ) -> Costmap:
-    """OccupancyGrid values (height, width) → :class:`Costmap` (unknown → prior, then dilation).
+    """OccupancyGrid values (height, width) → :class:`Costmap` (unknown → prior, dilation, inflation).
+
+    ``footprint_model``: ``"disc"`` (by distance, within the inscribed radius ``footprint_m / 2``; the
+    default, as planner_node's) or ``"square"`` (the paper's window). ``inflation``: the decaying extra cost (None: none).
 
     Raises:
-        ValueError: for a non-2-D or empty array, values outside -1..100, or a bad size/resolution.
+        ValueError: for a non-2-D or empty array, values outside -1..100, a bad size/resolution or an
+            unknown footprint model.
     """
     values = np.asarray(values)
     if values.ndim != 2 or values.size == 0:
         raise ValueError(f"occupancy values must be a non-empty 2-D array, got shape {values.shape}")
-    radius = footprint_radius_cells(footprint_m, resolution_m)
+    if footprint_model not in FOOTPRINT_MODELS:
+        raise ValueError(f"footprint_model must be one of {FOOTPRINT_MODELS}, got {footprint_model!r}")
+    _check_sizes(footprint_m, resolution_m)
     p = values_to_probability(values, unknown_p)
-    dilated = dilate(p, radius, outside_p=unknown_p)
+    inscribed = footprint_m / 2.0
+    if footprint_model == "square":
+        radius = footprint_radius_cells(footprint_m, resolution_m)
+        dilated = dilate(p, radius, outside_p=unknown_p)
+    else:
+        radius = int(math.floor(inscribed / resolution_m + 1e-9))
+        dilated = dilate_disc(p, inscribed, resolution_m, outside_p=unknown_p)
     dilated.setflags(write=False)
-    return Costmap(probability=dilated, resolution_m=float(resolution_m), footprint_radius_cells=radius)
+    extra = None
+    if inflation is not None and inflation.cost_scale > 0.0:
+        extra = inflation_cost(p, resolution_m, inscribed, inflation)
+        extra.setflags(write=False)
+    return Costmap(probability=dilated, resolution_m=float(resolution_m), footprint_radius_cells=radius,
+                   extra_cost_per_m=extra, footprint_model=footprint_model)
+
+
+def align_to_odom(values: np.ndarray, resolution_m: float, odom_from_corner: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """The grid's values on the odom-aligned lattice (cell centres at integer multiples of the resolution).
+
+    Args:
+        values: (height, width) OccupancyGrid values of a grid whose corner frame is ``odom_from_corner``
+            (4 x 4, z-rotation and translation) in odom.
+        resolution_m: cell side [m] (the same on the lattice).
+
+    Returns:
+        ``(aligned, odom_from_aligned_corner)``: the (H', W') int16 values on the lattice's bounding box
+        of the grid (each egocentric cell at the lattice cell nearest its centre, max where two land on
+        one; lattice cells no egocentric cell landed on: the egocentric cell covering their centre, or
+        -1 outside the grid), and the 4 x 4 pose of its corner in odom (identity rotation). A grid
+        whose axes are already those of odom is returned as it is (values and pose unchanged).
+    """
+    values = np.asarray(values)
+    height, width = values.shape
+    res = float(resolution_m)
+    rot = np.asarray(odom_from_corner, dtype=np.float64)[:2, :2]
+    trans = np.asarray(odom_from_corner, dtype=np.float64)[:2, 3]
+    if np.allclose(rot, np.eye(2), rtol=0.0, atol=1e-12):  # already aligned with odom
+        return values, np.asarray(odom_from_corner, dtype=np.float64)
+    ix, iy = np.meshgrid(np.arange(width), np.arange(height))
+    local = np.stack([(ix + 0.5) * res, (iy + 0.5) * res], axis=-1)
+    odom = local @ rot.T + trans
+    lattice = np.rint(odom / res)
+    on_lattice = np.allclose(odom / res, lattice, atol=1e-6)
+    g = lattice.astype(np.int64)
+    gx0, gy0 = int(g[..., 0].min()), int(g[..., 1].min())
+    out_w, out_h = int(g[..., 0].max()) - gx0 + 1, int(g[..., 1].max()) - gy0 + 1
+    pose = np.eye(4)
+    pose[:2, 3] = ((gx0 - 0.5) * res, (gy0 - 0.5) * res)
+    flat = (g[..., 1] - gy0) * out_w + (g[..., 0] - gx0)
+    aligned = np.full(out_h * out_w, -2, dtype=np.int16)
+    np.maximum.at(aligned, flat.ravel(), values.astype(np.int16).ravel())
+    aligned = aligned.reshape(out_h, out_w)
+    if on_lattice and np.all(aligned > -2):
+        return aligned, pose
+    hy, hx = np.nonzero(aligned == -2)
+    centres = np.stack([(hx + gx0) * res, (hy + gy0) * res], axis=-1)
+    back = (centres - trans) @ rot / res  # into the corner frame [cells]
+    cx, cy = np.floor(back[:, 0]).astype(np.int64), np.floor(back[:, 1]).astype(np.int64)
+    inside = (cx >= 0) & (cx < width) & (cy >= 0) & (cy < height)
+    fill = np.full(len(hx), -1, dtype=np.int16)
+    fill[inside] = values[cy[inside], cx[inside]]
+    aligned[hy, hx] = fill
+    return aligned, pose

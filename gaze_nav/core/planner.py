@@ -91,7 +91,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy import ndimage, sparse
+from scipy import sparse
 from scipy.sparse import csgraph
 
 from gaze_nav.core import search
@@ -153,6 +153,9 @@ class PlannerConfig:
             fewest and smallest turns instead of an arbitrary zigzag.
         turn_rate_dps: how fast the robot turns on the spot [deg/s]: the time a turn in place takes in
             the timed path (the start's turn-in-place fallback and the escape step's heading change).
+        goal_search_radius_m: a goal in or near an obstacle (or not reachable) is moved to the nearest
+            reachable walkable cell within this distance of it [m] (status REACHED, ``goal_adjusted``);
+            farther, the path approaches the reachable cell closest to it (APPROACHED).
     """
 
     motions: MotionSet
@@ -164,6 +167,7 @@ class PlannerConfig:
     max_expansions: int = 200_000
     turn_cost_per_rad: float = 0.05
     turn_rate_dps: float = 30.0
+    goal_search_radius_m: float = 1.0
 
     def __post_init__(self) -> None:
         checks = (
@@ -175,6 +179,7 @@ class PlannerConfig:
             ("max_expansions", self.max_expansions > 0),
             ("turn_cost_per_rad", math.isfinite(self.turn_cost_per_rad) and self.turn_cost_per_rad >= 0.0),
             ("turn_rate_dps", math.isfinite(self.turn_rate_dps) and self.turn_rate_dps > 0.0),
+            ("goal_search_radius_m", math.isfinite(self.goal_search_radius_m) and self.goal_search_radius_m >= 0.0),
         )
         for name, ok in checks:
             if not ok:
@@ -204,8 +209,10 @@ class PlanResult:
         closed_cells: (M, 2) int ``(ix, iy)`` of the cells of expanded states (paper Fig. 2, cyan).
         expansions: number of expanded states.
         target_m: (x, y) the search aimed at [m, corner frame] (the goal, or the substitute cell).
-        goal_adjusted: True when the goal was outside the grid or in a blocked cell.
+        goal_adjusted: True when the goal was outside the grid, in a blocked cell or not reachable.
         planning_time_s: wall-clock time of the request [s].
+        moved_goal_m: (x, y) [m, corner frame] where the goal was moved (the reachable walkable cell nearest
+            it, ``goal_search_radius_m``), or None; the caller reports it in the goal's own frame.
     """
 
     status: PlanStatus
@@ -218,6 +225,7 @@ class PlanResult:
     target_m: tuple[float, float]
     goal_adjusted: bool
     planning_time_s: float
+    moved_goal_m: tuple[float, float] | None = None
 
     @property
     def length_m(self) -> float:
@@ -356,43 +364,58 @@ class Planner:
         return cached
 
     def motion_table(self, costmap: Costmap) -> np.ndarray:
-        """(height*width, num_headings) cost [m-equivalent] of one step from each cell along each heading.
+        """(height*width, num_headings) least cost [m-equivalent] a step from each cell along each heading
+        can have: ``step_m`` times the cheapest cost per metre among the walkable cells it can cross from
+        anywhere in the cell (its swept cells); ``inf`` where the cell itself is blocked.
 
-        ``inf`` where a cell the step can cross is blocked (``p >= p_walkable``) or outside the grid.
+        A lower bound of :meth:`step_cost` from any position in the cell (the edge weights of
+        :meth:`cell_graph`); the search itself checks and costs every step exactly.
         """
         cfg = self.config
         geometry = self.heading_geometry(costmap.resolution_m)
         p = costmap.probability
         height, width = p.shape
         pad = 1 + max(max(abs(ox), abs(oy)) for g in geometry for ox, oy in g.swept)
-        walk = np.zeros((height + 2 * pad, width + 2 * pad), dtype=bool)
-        walk[pad : pad + height, pad : pad + width] = p < cfg.p_walkable
-        cost_per_m = np.zeros_like(walk, dtype=np.float64)
-        cost_per_m[pad : pad + height, pad : pad + width] = np.exp(cfg.cost_gain * p)
+        walk = p < cfg.p_walkable
+        cheap = np.full((height + 2 * pad, width + 2 * pad), np.inf)
+        cheap[pad : pad + height, pad : pad + width] = np.where(walk, costmap.cost_per_m(cfg.cost_gain), np.inf)
         table = np.empty((height, width, len(geometry)), dtype=np.float64)
         for k, geo in enumerate(geometry):
-            ok = np.ones((height, width), dtype=bool)
+            least = np.full((height, width), np.inf)
             for ox, oy in geo.swept:
-                ok &= walk[pad + oy : pad + oy + height, pad + ox : pad + ox + width]
-            cost = np.zeros((height, width), dtype=np.float64)
-            for ox, oy, length_cells in geo.centre:
-                cost += (length_cells * costmap.resolution_m) * cost_per_m[
-                    pad + oy : pad + oy + height, pad + ox : pad + ox + width
-                ]
-            table[:, :, k] = np.where(ok, cost, np.inf)
+                np.minimum(least, cheap[pad + oy : pad + oy + height, pad + ox : pad + ox + width], out=least)
+            table[:, :, k] = np.where(walk, least * cfg.motions.step_m, np.inf)
         return table.reshape(height * width, len(geometry))
+
+    def step_cost(self, costmap: Costmap, x_m: float, y_m: float, heading: int) -> float:
+        """Cost of one step from (x_m, y_m) [corner frame] along discrete ``heading`` (no turn cost).
+
+        ``sum_i l_i (exp(cost_gain p_i) + extra_i)`` over the cells the step crosses from exactly that
+        position (``l_i`` [m]); ``inf`` if it crosses a blocked cell or leaves the grid. The search's own
+        rule (:func:`gaze_nav.core.search.segment_cost`).
+        """
+        tables = self._tables(costmap)
+        res = costmap.resolution_m
+        geo = self.heading_geometry(res)[heading]
+        x, y = x_m / res, y_m / res
+        return float(search.segment_cost(tables.walk, tables.cost, costmap.width, costmap.height, x, y,
+                                         x + geo.dx_cells, y + geo.dy_cells, self.config.motions.step_m))
 
     def cell_graph(self, costmap: Costmap, table: np.ndarray) -> sparse.csr_matrix:
         """Cells as a graph: an edge ``A -> A + o`` for each cell ``A + o`` a step from ``A`` can end in.
 
-        Its weight is ``min_k {table[A, k] : o in end_k}``, the cheapest step from ``A`` that can land
-        there. Returned **reversed** (row = end cell, column = start cell), as Dijkstra towards the
+        Its weight is ``min_k {table[A, k] : o in end_k}``, a lower bound of every step from ``A`` that can
+        land there (:meth:`motion_table`). A diagonal neighbour ``o = (+-1, +-1)`` whose two side cells are
+        both blocked has no edge: a straight step can only reach it through the corner point. So every
+        step the search can take is an edge (the graph is the search's reachability pre-check and lower
+        bound), and a one-cell gap a straight step passes is passable in both. Returned **reversed** (row = end cell, column = start cell), as Dijkstra towards the
         target needs it; ``.T`` is the forward graph. Built as CSR by
         :func:`gaze_nav.core.search.cell_graph_kernel` (compiled, without the GIL).
         """
         size = costmap.width * costmap.height
-        data, indices, indptr = search.cell_graph_kernel(np.ascontiguousarray(table), costmap.width, costmap.height,
-                                                         *self._end_offsets(costmap.resolution_m))
+        walk = np.ascontiguousarray((costmap.probability < self.config.p_walkable).ravel())
+        data, indices, indptr = search.cell_graph_kernel(np.ascontiguousarray(table), walk, costmap.width,
+                                                         costmap.height, *self._end_offsets(costmap.resolution_m))
         return sparse.csr_matrix((data, indices, indptr), shape=(size, size))
 
     def cell_lower_bound(
@@ -469,13 +492,13 @@ class Planner:
         tables = self._tables(costmap)
         request, heuristics = self._heuristics(costmap, tables, request)
         result = self._search(costmap, tables, heuristics, request, cancel, t0, cpu_deadline)
-        if result.status is PlanStatus.NO_PATH:
+        if result.status is PlanStatus.NO_PATH or (result.status is PlanStatus.APPROACHED and not request.approach):
             # A humanoid turns on the spot: facing a dead end (an obstacle seen late ahead), the path may
             # start with a turn in place. Tried only when the motions alone find nothing, so a path that
             # exists never takes a turn sharper than max_turn_deg.
             turned = self._search(costmap, tables, heuristics, request, cancel, t0, cpu_deadline,
                                   turn_in_place=True)
-            if turned.status.ok:
+            if turned.status is PlanStatus.REACHED or (turned.status.ok and not result.status.ok):
                 return replace(turned, reason=f"turns in place at the start; {turned.reason}")
         return result
 
@@ -537,7 +560,15 @@ class Planner:
     def _prepare(
         self, costmap: Costmap, start: tuple[float, float, float], goal: tuple[float, float], t0: float
     ) -> _Request | PlanResult:
-        """Check the start, classify the goal (inside / blocked / outside / unconnected), pick the target."""
+        """Check the start, classify the goal (reachable / blocked / unreachable / outside), pick the target.
+
+        "Reachable" is the cell graph's (:meth:`cell_graph`): the cells a sequence of motions may reach
+        from the start cell, the same steps the search takes. A goal whose cell is blocked or not
+        reachable aims at the reachable walkable cell nearest it: within ``goal_tolerance_m`` the search
+        ends within the tolerance of the goal; within ``goal_search_radius_m`` the goal is moved there
+        (REACHED, ``goal_adjusted``); farther, the path approaches it (APPROACHED) if that brings the
+        robot closer. Messages give distances only (positions are the caller's to give, in its frame).
+        """
         cfg = self.config
         res = costmap.resolution_m
         height, width = costmap.height, costmap.width
@@ -557,11 +588,14 @@ class Planner:
                 PlanStatus.NO_PATH,
                 f"start cell ({six}, {siy}) is blocked (p = {p[siy, six]:.2f} >= {cfg.p_walkable})",
             )
-        labels, _ = ndimage.label(walkable, structure=np.ones((3, 3), dtype=bool))
-        connected = labels == labels[siy, six]
+        tables = self._tables(costmap)
+        order = csgraph.breadth_first_order(tables.forward, siy * width + six, directed=True,
+                                            return_predecessors=False)
+        connected = np.zeros(width * height, dtype=bool)
+        connected[order] = True
+        connected = connected.reshape(height, width) & walkable
         dist = np.hypot((np.arange(width) + 0.5)[None, :] - gx, (np.arange(height) + 0.5)[:, None] - gy)
         gix, giy = math.floor(gx), math.floor(gy)
-        where = "the goal"  # positions in messages are the caller's to give, in the user's frame
         common = dict(start=(sx, sy, start[2]), goal=(gx, gy), connected=connected)
         if not (0 <= gix < width and 0 <= giy < height):
             iy, ix = np.unravel_index(int(np.argmin(np.where(connected, dist, np.inf))), dist.shape)
@@ -569,47 +603,48 @@ class Planner:
                 target=(ix + 0.5, iy + 0.5, tol),
                 partial=True,
                 adjusted=True,
-                note=_outside_note(int(ix), int(iy), float(dist[iy, ix] * res)),
+                approach=True,
+                note=_outside_note(float(dist[iy, ix] * res)),
                 **common,
             )
-        if walkable[giy, gix]:
-            if not connected[giy, gix]:
-                return _no_path(
-                    t0,
-                    PlanStatus.NO_PATH,
-                    f"{where}: cell ({gix}, {giy}) is not connected to the start through walkable cells",
-                    target=goal,
-                )
+        if connected[giy, gix]:
             return _Request(
                 target=(gx, gy, tol), partial=False, adjusted=False, note="goal reached", **common
             )
-        near = walkable & (dist <= tol + _EPS)
-        if not np.any(near):
-            return _no_path(
-                t0,
-                PlanStatus.NO_PATH,
-                f"{where} is in an obstacle (p = {p[giy, gix]:.2f}) with no walkable cell within "
-                f"goal_tolerance_m = {cfg.goal_tolerance_m} m",
-                target=goal,
-                adjusted=True,
+        why = (f"the goal is in an obstacle (p = {p[giy, gix]:.2f})" if not walkable[giy, gix]
+               else "the goal cannot be reached from the start")
+        iy, ix = np.unravel_index(int(np.argmin(np.where(connected, dist, np.inf))), dist.shape)
+        best = float(dist[iy, ix])  # [cells] the reachable walkable cell centre nearest the goal
+        robot = math.hypot(sx - gx, sy - gy)
+        if best <= tol + _EPS:
+            return _Request(
+                target=(gx, gy, tol), partial=True, adjusted=True,
+                note=f"{why}: ending on a reachable walkable cell within goal_tolerance_m = {cfg.goal_tolerance_m} m "
+                f"of it (nearest: {best * res:.2f} m)",
+                **common,
             )
-        near &= connected
-        if not np.any(near):
-            return _no_path(
-                t0,
-                PlanStatus.NO_PATH,
-                f"{where} is in an obstacle and the walkable cells near it are not connected to the start",
-                target=goal,
-                adjusted=True,
+        # The search ends within one cell (or one step) of that cell centre's distance from the goal.
+        reach = best + max(1.0, cfg.motions.step_m / res)
+        moved = (ix + 0.5, iy + 0.5)
+        if best * res <= cfg.goal_search_radius_m + _EPS:
+            return _Request(
+                target=(gx, gy, reach), partial=True, adjusted=True,
+                note=f"{why}: goal moved {best * res:.2f} m to the nearest reachable walkable cell "
+                f"(goal_search_radius_m = {cfg.goal_search_radius_m} m)",
+                moved=moved, **common,
             )
-        iy, ix = np.unravel_index(int(np.argmin(np.where(near, dist, np.inf))), dist.shape)
-        return _Request(
-            target=(gx, gy, tol),
-            partial=False,
-            adjusted=True,
-            note=f"{where} is in an obstacle (p = {p[giy, gix]:.2f}): ending on a walkable cell within "
-            f"{cfg.goal_tolerance_m} m of it (nearest: ({ix}, {iy}), {dist[iy, ix] * res:.2f} m)",
-            **common,
+        if best < robot - _EPS:
+            return _Request(
+                target=(gx, gy, reach), partial=True, adjusted=True, approach=True,
+                note=f"{why}, and no reachable walkable cell lies within goal_search_radius_m = "
+                f"{cfg.goal_search_radius_m} m of it: approaching the reachable cell closest to it, "
+                f"{best * res:.2f} m from it",
+                moved=moved, **common,
+            )
+        return _no_path(
+            t0, PlanStatus.NO_PATH,
+            f"{why}, and no reachable pose is closer to it than the robot ({robot * res:.2f} m)",
+            target=goal, adjusted=True,
         )
 
     def _tables(self, costmap: Costmap) -> _Tables:
@@ -618,22 +653,24 @@ class Planner:
         if cached is not None and cached[0] is costmap:
             return cached[1]
         table = self.motion_table(costmap)
+        graph = self.cell_graph(costmap, table)
         tables = _Tables(
             table=table,
-            graph=self.cell_graph(costmap, table),
+            graph=graph,
+            forward=graph.T.tocsr(),
             walk=np.ascontiguousarray((costmap.probability < self.config.p_walkable).ravel()),
+            cost=np.ascontiguousarray(costmap.cost_per_m(self.config.cost_gain).ravel()),
         )
         self._tables_cache = (costmap, tables)
         return tables
 
     def _heuristics(self, costmap: Costmap, tables: _Tables, req: _Request) -> tuple[_Request, _Heuristics]:
-        """The target (for a goal outside the grid: the reachable cell closest to it) and both bounds."""
-        if req.partial:
-            req = self._reachable_target(costmap, tables.graph, req)
+        """Both lower bounds of the request's target (radial, per cell)."""
         res = costmap.resolution_m
         cfg = self.config
         radial = radial_heuristic(costmap.probability, req.connected, req.target, cfg.cost_gain, res,
-                                  step_cells=cfg.motions.step_m / res)
+                                  step_cells=cfg.motions.step_m / res,
+                                  cost_per_m=tables.cost.reshape(costmap.height, costmap.width))
         params = np.array([radial.bin_cells, radial.tol_cells, radial.step_cells, radial.step_cost,
                            cfg.turn_cost_per_rad])
         cell = self.cell_lower_bound(costmap, tables.table, req.target, tables.graph)
@@ -669,20 +706,13 @@ class Planner:
 
         if math.hypot(sx - tx, sy - ty) <= ttol:
             return finish(PlanStatus.REACHED, "", -1)
-        probability = costmap.probability
         first_k = np.array(range(n) if turn_in_place else motions.headings_within_turn(syaw), dtype=np.int64)
         first = np.empty((3, len(first_k)))
         for j, k in enumerate(first_k.tolist()):
-            # The table is conservative (a step from anywhere in its cell); the first step starts from the
-            # robot's known position, so it is costed on exactly the cells it crosses. A robot one cell
-            # from a blocked cell is not boxed in.
+            # Like every step: costed on exactly the cells it crosses from the robot's position.
             x2, y2 = sx + geometry[k].dx_cells, sy + geometry[k].dy_cells
-            total = 0.0
-            for ix, iy, length in _segment_cells(sx, sy, x2, y2):
-                if not (0 <= ix < width and 0 <= iy < height) or probability[iy, ix] >= cfg.p_walkable:
-                    total = math.inf
-                    break
-                total += length * res * math.exp(cfg.cost_gain * float(probability[iy, ix]))
+            total = float(search.segment_cost(tables.walk, tables.cost, width, height, sx, sy, x2, y2,
+                                              motions.step_m))
             turn = abs(math.remainder(motions.heading_rad(k) - syaw, 2.0 * math.pi))
             first[:, j] = (total + cfg.turn_cost_per_rad * turn, x2, y2)
         radial = heur.radial
@@ -699,9 +729,9 @@ class Planner:
         stop_at = _FIRST_CHUNK
         while True:
             code = search.astar_run(
-                tables.table, tables.walk, heur.cell, radial.base, radial.slope, heur.params, self._headings,
-                self._step_dx(res), self._step_dy(res), self._turn_dk, self._turn_cost, width, height,
-                _BIN_SUBDIVISION, tx, ty, ttol, gx, gy, req.partial, cfg.max_expansions, stop_at,
+                tables.cost, cfg.motions.step_m, tables.walk, heur.cell, radial.base, radial.slope, heur.params,
+                self._headings, self._step_dx(res), self._step_dy(res), self._turn_dk, self._turn_cost, width, height,
+                _BIN_SUBDIVISION, tx, ty, ttol, gx, gy, True, cfg.max_expansions, stop_at,
                 state.bin_state, state.bins, state.cell_expanded, state.heap, state.ints, state.floats)
             count = int(state.ints[search.I_COUNT])
             if code == search.HEAP_FULL:
@@ -721,10 +751,11 @@ class Planner:
                 return finish(PlanStatus.REACHED, "", int(state.ints[search.I_LAST]))
             elif code == search.BUDGET:
                 return finish(PlanStatus.BUDGET_EXCEEDED, f"max_expansions = {cfg.max_expansions} reached", None)
-            elif req.partial:
+            elif int(state.ints[search.I_CLOSEST]) >= 0:
                 return finish(
-                    PlanStatus.REACHED,
-                    "the motions cannot reach that cell: ending at the explored state closest to the goal",
+                    PlanStatus.APPROACHED,
+                    f"search exhausted after {count} expansions: the motions cannot get within the tolerance; "
+                    f"ending at the explored state closest to the goal",
                     int(state.ints[search.I_CLOSEST]),
                 )
             else:
@@ -758,23 +789,6 @@ class Planner:
             self._steps_cache[resolution_m] = cached
         return cached
 
-    def _reachable_target(self, costmap: Costmap, graph: sparse.csr_matrix, req: _Request) -> _Request:
-        """Goal outside the grid: aim at the cell closest to it that a sequence of motions can reach."""
-        width = costmap.width
-        start_cell = math.floor(req.start[1]) * width + math.floor(req.start[0])
-        reach = csgraph.dijkstra(graph.T, directed=True, indices=start_cell)
-        reach[start_cell] = 0.0
-        iy, ix = np.divmod(np.arange(reach.size), width)
-        dist = np.hypot(ix + 0.5 - req.goal[0], iy + 0.5 - req.goal[1])
-        best = int(np.argmin(np.where(np.isfinite(reach), dist, np.inf)))
-        by, bx = divmod(best, width)
-        res = costmap.resolution_m
-        return replace(
-            req,
-            target=(bx + 0.5, by + 0.5, req.target[2]),
-            note=_outside_note(bx, by, dist[best] * res),
-        )
-
     def _result(
         self,
         costmap: Costmap,
@@ -797,7 +811,8 @@ class Planner:
         n = cfg.motions.num_headings
         cells = np.flatnonzero(state.cell_expanded)
         closed_cells = np.stack([cells % width, cells // width], axis=1)
-        target_m = (req.target[0] * res, req.target[1] * res)
+        aim = req.moved if req.moved is not None else req.target
+        target_m = (aim[0] * res, aim[1] * res)
         expansions = int(state.ints[search.I_EXPANDED])
         if last is None:
             return _no_path(
@@ -820,7 +835,7 @@ class Planner:
         times = np.arange(len(poses), dtype=np.float64) * cfg.step_time_s
         if turn_in_place and len(poses) > 1:
             times[1:] += cfg.turn_time_s(poses[1, 2] - poses[0, 2])
-        if req.partial:
+        if req.approach:
             status = PlanStatus.APPROACHED
         return PlanResult(
             status=status,
@@ -833,6 +848,7 @@ class Planner:
             target_m=target_m,
             goal_adjusted=req.adjusted,
             planning_time_s=time.perf_counter() - t0,
+            moved_goal_m=None if req.moved is None else (req.moved[0] * res, req.moved[1] * res),
         )
 
 
@@ -840,9 +856,11 @@ class Planner:
 class _Tables:
     """Per-map search tables (built once per costmap)."""
 
-    table: np.ndarray  # (cells, headings) step cost, inf where not walkable (Planner.motion_table)
+    table: np.ndarray  # (cells, headings) least step cost, inf where blocked (Planner.motion_table)
     graph: sparse.csr_matrix  # Planner.cell_graph (reversed)
+    forward: sparse.csr_matrix  # the forward cell graph (reachability from the start)
     walk: np.ndarray  # (cells,) bool, p < p_walkable
+    cost: np.ndarray  # (cells,) cost per metre, exp(cost_gain p) + inflation
 
 
 @dataclass(frozen=True, eq=False)
@@ -864,7 +882,9 @@ class _Request:
     partial: bool  # goal outside the grid: end at the closest explored state if the target is missed
     adjusted: bool
     note: str
-    connected: np.ndarray  # (height, width) bool: walkable cells 8-connected to the start cell
+    connected: np.ndarray  # (height, width) bool: walkable cells the cell graph reaches from the start cell
+    moved: tuple[float, float] | None = None  # the moved goal [cells] (reported as target_m)
+    approach: bool = False  # the path only approaches the goal (status APPROACHED)
 
 
 def walkable_remainder(path_xy_m: np.ndarray, robot_xy_m: tuple[float, float], costmap: Costmap,
@@ -896,12 +916,10 @@ def turn_lower_bound(heading_rad: float, dx: float, dy: float, tol: float, turn_
     return float(search.turn_bound(float(heading_rad), float(dx), float(dy), float(tol), float(turn_cost_per_rad)))
 
 
-def _outside_note(ix: int, iy: int, distance_m: float) -> str:
+def _outside_note(distance_m: float) -> str:
     """The diagnostics text of a goal outside the grid."""
-    return (
-        f"the goal is outside the grid: approaching through the reachable cell ({ix}, {iy}), "
-        f"{distance_m:.2f} m from it"
-    )
+    return (f"the goal is outside the grid: approaching through the reachable cell closest to it, "
+            f"{distance_m:.2f} m from it")
 
 
 def _no_path(
@@ -967,15 +985,15 @@ def radial_heuristic(
     resolution_m: float,
     bin_cells: float = _HEURISTIC_BIN_CELLS,
     step_cells: float | None = None,
+    cost_per_m: np.ndarray | None = None,
 ) -> RadialHeuristic:
     """Admissible cost-to-go as a function of the distance to the target.
 
     Any path from distance ``D`` of the target to its tolerance disc (radius ``tol``) crosses every
     circle of radius ``r`` in ``[tol, D]``, each time moving at least ``|dr|``, inside an allowed cell.
-    With ``c_min(r)`` the least cost per metre ``exp(cost_gain p)`` of the allowed cells within reach
-    of radius ``r``, ``h(D) = integral_tol^D c_min(r) dr`` never overestimates. "Within reach" widens
-    each cell's distance range by half a cell diagonal, because a step is costed from its start cell's
-    centre. ``c_min`` is taken per radial bin (the minimum over the bin, so the piecewise-linear
+    With ``c_min(r)`` the least cost per metre ``exp(cost_gain p)`` of the allowed cells that reach
+    radius ``r``, ``h(D) = integral_tol^D c_min(r) dr`` never overestimates (every step is costed on
+    the cells it actually crosses). ``c_min`` is taken per radial bin (the minimum over the bin, so the piecewise-linear
     integral is a lower bound again). On a uniform map this is exactly ``c * (D - tol)``: the Euclidean
     distance times the cost per metre.
 
@@ -987,21 +1005,22 @@ def radial_heuristic(
         resolution_m: cell size [m] (the result is in the cost's metre-weighted units).
         bin_cells: radial bin width [cells].
         step_cells: the motions' step length [cells], for the whole-step term (None: without it).
+        cost_per_m: (height, width) cost per metre of each cell (None: ``exp(cost_gain p)``; the planner
+            passes :meth:`Costmap.cost_per_m`, which adds the inflation cost).
 
     Returns:
         The :class:`RadialHeuristic`, with bins up to (a little beyond) the farthest allowed cell.
     """
     tx, ty, tol = target
     iy, ix = np.nonzero(allowed)
-    cost = np.exp(cost_gain * probability[iy, ix])
-    # Distance range from the target to each allowed cell square, widened by the costing margin.
+    cost = (np.exp(cost_gain * probability[iy, ix]) if cost_per_m is None else np.asarray(cost_per_m)[iy, ix])
+    # Distance range from the target to each allowed cell square.
     ddx = np.maximum(np.maximum(ix - tx, tx - (ix + 1.0)), 0.0)
     ddy = np.maximum(np.maximum(iy - ty, ty - (iy + 1.0)), 0.0)
-    margin = math.sqrt(0.5)
-    d_lo = np.maximum(np.hypot(ddx, ddy) - margin, 0.0)
+    d_lo = np.hypot(ddx, ddy)
     far_x = np.maximum(np.abs(ix - tx), np.abs(ix + 1.0 - tx))
     far_y = np.maximum(np.abs(iy - ty), np.abs(iy + 1.0 - ty))
-    d_hi = np.hypot(far_x, far_y) + margin
+    d_hi = np.hypot(far_x, far_y)
     b_lo = np.floor(d_lo / bin_cells).astype(np.int64)
     b_hi = np.floor(d_hi / bin_cells).astype(np.int64)
     num_bins = int(b_hi.max()) + 4 if b_hi.size else 4  # spare bins: lookups just past the last cell

@@ -12,7 +12,8 @@ time budget (a compiled function cannot read a thread's CPU clock or call Python
 returns when the open list's arrays are full; the caller doubles them and goes on.
 
 Semantics are those documented in :mod:`gaze_nav.core.planner` (bins of half a cell and one heading,
-the exact position kept per bin, cost ``table[cell, heading] + turn_cost``, f = g + h with
+the exact position kept per bin, a step checked and costed on exactly the cells it crosses from that
+position (:func:`segment_cost`) plus its ``turn_cost``, f = g + h with
 ``h = max(radial bound, cell bound) + turn bound``). The open list is a binary heap ordered by
 ``(f, h, bin)`` lexicographically, so the expansion order is a pure function of the inputs: the same
 inputs always give the same path.
@@ -52,6 +53,7 @@ __all__ = [
     "cell_graph_kernel",
     "radial_bound",
     "remainder_2pi",
+    "segment_cost",
     "turn_bound",
     "warm_up",
 ]
@@ -122,6 +124,57 @@ def _turn_bound(heading_rad: float, dx: float, dy: float, d: float, tol: float, 
         return 0.0
     off = abs(remainder_2pi(math.atan2(dy, dx) - heading_rad)) - math.asin(tol / d)
     return turn_cost_per_rad * off if off > 0.0 else 0.0
+
+
+@numba.njit(cache=True, nogil=True)
+def segment_cost(walk: np.ndarray, cost: np.ndarray, width: int, height: int, x: float, y: float, x2: float,
+                 y2: float, length_m: float) -> float:
+    """Cost of the straight step (x, y) -> (x2, y2) [cells]: ``sum_i l_i cost[i]`` over the cells it
+    crosses (``l_i`` its length in cell i [m], ``sum l_i = length_m``); ``inf`` if it crosses a cell that
+    is not ``walk`` or leaves the grid.
+
+    Exact grid traversal (Amanatides-Woo) from the step's actual start; a cell only touched at an edge or
+    a corner (zero length inside) is not crossed. ``walk``/``cost``: (cells,) flat ``iy * width + ix``.
+    """
+    ix = int(math.floor(x))
+    iy = int(math.floor(y))
+    dx = x2 - x
+    dy = y2 - y
+    if dx > 0.0:
+        sx, tmx, tdx = 1, (ix + 1.0 - x) / dx, 1.0 / dx
+    elif dx < 0.0:
+        sx, tmx, tdx = -1, (x - ix) / -dx, -1.0 / dx
+    else:
+        sx, tmx, tdx = 0, np.inf, np.inf
+    if dy > 0.0:
+        sy, tmy, tdy = 1, (iy + 1.0 - y) / dy, 1.0 / dy
+    elif dy < 0.0:
+        sy, tmy, tdy = -1, (y - iy) / -dy, -1.0 / dy
+    else:
+        sy, tmy, tdy = 0, np.inf, np.inf
+    t = 0.0
+    total = 0.0
+    while True:
+        t_next = min(tmx, tmy, 1.0)
+        if t_next > t + 1e-12:
+            if ix < 0 or ix >= width or iy < 0 or iy >= height:
+                return np.inf
+            cell = iy * width + ix
+            if not walk[cell]:
+                return np.inf
+            total += (t_next - t) * length_m * cost[cell]
+        if t_next >= 1.0:
+            return total
+        t = t_next
+        if tmx <= tmy:
+            if tmy == tmx:  # through a corner: the two side cells are only touched
+                iy += sy
+                tmy += tdy
+            ix += sx
+            tmx += tdx
+        else:
+            iy += sy
+            tmy += tdy
 
 
 @dataclass(eq=False)
@@ -272,17 +325,18 @@ def astar_init(first_k: np.ndarray, first_c: np.ndarray, first_x: np.ndarray, fi
 
 
 @numba.njit(cache=True, nogil=True)
-def astar_run(table: np.ndarray, walk: np.ndarray, hcell: np.ndarray, h_base: np.ndarray, h_slope: np.ndarray,
-              h_params: np.ndarray, headings: np.ndarray, step_dx: np.ndarray, step_dy: np.ndarray,
-              turn_dk: np.ndarray, turn_cost: np.ndarray, width: int, height: int, sub: int, tx: float,
-              ty: float, ttol: float, gx: float, gy: float, partial: bool, max_expansions: int, stop_at: int,
+def astar_run(cost: np.ndarray, step_m: float, walk: np.ndarray, hcell: np.ndarray, h_base: np.ndarray,
+              h_slope: np.ndarray, h_params: np.ndarray, headings: np.ndarray, step_dx: np.ndarray,
+              step_dy: np.ndarray, turn_dk: np.ndarray, turn_cost: np.ndarray, width: int, height: int, sub: int,
+              tx: float, ty: float, ttol: float, gx: float, gy: float, partial: bool, max_expansions: int, stop_at: int,
               bin_state: np.ndarray, bins: np.ndarray, cell_expanded: np.ndarray, heap: np.ndarray,
               ints: np.ndarray, floats: np.ndarray) -> int:
     """Expand states until one reaches the target disc (tx, ty, ttol), the open list empties, the count
     reaches ``max_expansions`` (BUDGET) or ``stop_at`` (RUNNING), or the open list is full (HEAP_FULL).
 
-    ``table``: (cells, headings) step cost (inf: not walkable); ``walk``: (cells,) bool; ``hcell``:
-    (cells,) the cell bound; ``turn_dk`` / ``turn_cost``: heading change and turning cost per motion.
+    ``cost``: (cells,) cost per metre; ``step_m``: the step length [m]; a step is costed and checked
+    on exactly the cells it crosses from the state's position (:func:`segment_cost`); ``walk``: (cells,)
+    bool; ``hcell``: (cells,) the cell bound; ``turn_dk`` / ``turn_cost``: heading change and turning cost per motion.
     ``partial``: track the expanded state closest to the goal (gx, gy). Returns the code.
     """
     n = headings.shape[0]
@@ -327,18 +381,18 @@ def astar_run(table: np.ndarray, walk: np.ndarray, hcell: np.ndarray, h_base: np
         k = b % n
         for j in range(n_turns):
             k2 = (k + turn_dk[j]) % n
-            c = table[cell, k2]
+            x2 = x + step_dx[k2]
+            y2 = y + step_dy[k2]
+            c = segment_cost(walk, cost, width, height, x, y, x2, y2, step_m)
             if c == np.inf:
                 continue
             c += turn_cost[j]
-            x2 = x + step_dx[k2]
-            y2 = y + step_dy[k2]
-            ix2 = int(x2)
-            iy2 = int(y2)
-            if ix2 >= width or iy2 >= height:
-                continue
+            ix2 = int(math.floor(x2))
+            iy2 = int(math.floor(y2))
+            if ix2 < 0 or ix2 >= width or iy2 < 0 or iy2 >= height:
+                continue  # a step ending exactly on the grid's far edge
             cell2 = iy2 * width + ix2
-            if not walk[cell2]:
+            if not walk[cell2]:  # ending exactly on the edge of a blocked cell
                 continue
             hc = hcell[cell2]
             if hc == np.inf:
@@ -362,12 +416,14 @@ def astar_run(table: np.ndarray, walk: np.ndarray, hcell: np.ndarray, h_base: np
 
 
 @numba.njit(cache=True, nogil=True)
-def cell_graph_kernel(table: np.ndarray, width: int, height: int, end_xy: np.ndarray, end_start: np.ndarray,
-                      end_k: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def cell_graph_kernel(table: np.ndarray, walk: np.ndarray, width: int, height: int, end_xy: np.ndarray,
+                      end_start: np.ndarray, end_k: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """CSR ``(data, indices, indptr)`` of the reversed cell graph (row = end cell B, column = start A).
 
     Row B holds, per offset ``o = end_xy[j]`` in order, the edge from ``A = B - o`` (in the grid) weighted
-    ``min table[A, k]`` over the headings ``end_k[end_start[j]:end_start[j+1]]``, if finite.
+    ``min table[A, k]`` over the headings ``end_k[end_start[j]:end_start[j+1]]``, if finite; a diagonal
+    offset ``(+-1, +-1)`` only if one of its two side cells is ``walk`` (a step cannot pass between two
+    blocked cells that touch at a corner).
     """
     size = width * height
     n_off = end_xy.shape[0]
@@ -384,6 +440,11 @@ def cell_graph_kernel(table: np.ndarray, width: int, height: int, end_xy: np.nda
             if ax < 0 or ax >= width or ay < 0 or ay >= height:
                 continue
             a = ay * width + ax
+            ox = end_xy[j, 0]
+            oy = end_xy[j, 1]
+            if (ox == 1 or ox == -1) and (oy == 1 or oy == -1):
+                if not walk[ay * width + bx] and not walk[by * width + ax]:
+                    continue
             w = np.inf
             for t in range(end_start[j], end_start[j + 1]):
                 v = table[a, end_k[t]]
@@ -410,12 +471,13 @@ def warm_up() -> None:
     hcell = np.zeros(9)
     h_params = np.array([0.5, 0.0, 1.0, 0.15, 0.05])
     one = np.array([0, 1], dtype=np.int64)
-    cell_graph_kernel(table, 3, 3, np.array([[1, 0]], dtype=np.int64), one, np.array([0], dtype=np.int64))
+    cell_graph_kernel(table, walk, 3, 3, np.array([[1, 0]], dtype=np.int64), one, np.array([0], dtype=np.int64))
     state = SearchState.create(9, 9 * 4 * n, 4, 1.0)
     astar_init(np.array([0], dtype=np.int64), np.array([0.15]), np.array([2.5]), np.array([1.5]), walk, hcell,
                base, slope, h_params, headings, 3, 3, 2, 2.5, 2.5, state.bin_state, state.bins, state.heap,
                state.ints)
-    astar_run(table, walk, hcell, base, slope, h_params, headings, np.cos(headings), np.sin(headings),
+    segment_cost(walk, np.ones(9), 3, 3, 0.5, 0.5, 1.5, 1.5, 0.15)
+    astar_run(np.ones(9), 0.15, walk, hcell, base, slope, h_params, headings, np.cos(headings), np.sin(headings),
               np.array([-1, 0, 1], dtype=np.int64), np.zeros(3), 3, 3, 2, 2.5, 2.5, 0.5, 2.5, 2.5, True, 100,
               100, state.bin_state, state.bins, state.cell_expanded, state.heap, state.ints, state.floats)
 

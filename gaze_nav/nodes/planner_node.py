@@ -16,6 +16,14 @@ grids and goals (NaN/inf, unknown frame) are rejected (counted, throttled warnin
 ``transform_wait_s`` for its transform (:class:`~gaze_nav.ros.message_filter.MessageFilter`); the robot pose
 falls back to the newest sample. Goals come from publishers of any durability
 (:class:`~gaze_nav.ros.goal_subscription.GoalSubscription`).
+
+Costmap (:mod:`gaze_nav.core.costmap`): with ``costmap_in_odom`` (default) the egocentric grid's cells are put
+back on the odom-aligned lattice of the occupancy store (:func:`~gaze_nav.core.costmap.align_to_odom`) and the
+plan, ``/planner/costmap`` and ``/planner/explored`` are on that grid (frame ``odom_frame``), so the blocked
+world cells do not turn with the head; ``footprint_model`` ``disc`` (default; the inscribed radius) or
+``square`` (the paper's window); ``inflation_*`` the decaying cost near obstacles. A goal in or near an
+obstacle, or not reachable, is moved to the nearest reachable walkable cell within ``goal_search_radius_m``
+(``/diagnostics`` ``goal_moved_to``, in the goal's own frame), else approached.
 """
 
 from __future__ import annotations
@@ -28,11 +36,12 @@ from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import GridCells, OccupancyGrid, Path
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
+from std_msgs.msg import Header
 
 from gaze_nav.conversions.occupancy_grid import GridInfo, array_to_grid, grid_to_array
 from gaze_nav.conversions.occupancy_grid import probability_to_percent as percent
 from gaze_nav.conversions.time import stamp_to_ns
-from gaze_nav.core.costmap import build_costmap
+from gaze_nav.core.costmap import align_to_odom, build_costmap
 from gaze_nav.core.planner import Planner, PlanResult, walkable_remainder
 from gaze_nav.core.search import LatestOnlyWorker, warm_up
 from gaze_nav.geometry import invert, yaw_of
@@ -43,6 +52,7 @@ from gaze_nav.nodes.planner_support import (
     explored_msg,
     goal_problem,
     goal_text,
+    inflation_from,
     path_msg,
     planner_config_from,
 )
@@ -192,8 +202,17 @@ class PlannerNode(Node):
         odom_from_grid = self._grid_transform(info, stamp_ns)
         if odom_from_grid is None:
             return False
-        costmap = build_costmap(values, info.resolution_m, float(self.params["footprint_m"]))
-        self.costmap_pub.publish(array_to_grid(percent(costmap.probability), info, grid.header))
+        odom_from_corner = odom_from_grid @ info.origin
+        header = grid.header
+        if self.params["costmap_in_odom"]:  # world-fixed blocking: the costmap on the odom-aligned lattice
+            values, odom_from_corner = align_to_odom(values, info.resolution_m, odom_from_corner)
+            odom = self.params["odom_frame"]
+            info = GridInfo(info.resolution_m, values.shape[1], values.shape[0], odom_from_corner, odom)
+            header = Header(stamp=grid.header.stamp, frame_id=odom)
+        costmap = build_costmap(values, info.resolution_m, float(self.params["footprint_m"]),
+                                footprint_model=str(self.params["footprint_model"]),
+                                inflation=inflation_from(self.params))
+        self.costmap_pub.publish(array_to_grid(percent(costmap.probability), info, header))
         if self._goal_msg is None:
             self.health.count("grids_without_goal")
             return False
@@ -210,7 +229,6 @@ class PlannerNode(Node):
         except TransformLookupError as error:
             self.health.reject("robot_pose", f"no robot pose at the grid stamp: {error}")
             return False
-        odom_from_corner = odom_from_grid @ info.origin
         base, goal = invert(odom_from_corner) @ odom_from_base, invert(odom_from_corner) @ [*self._goal_odom, 1.0]
         start = (float(base[0, 3]), float(base[1, 3]), yaw_of(base[:3, :3]))
         self.worker.submit(PlanJob(self.planner, costmap, info, stamp_ns, odom_from_corner, start,
@@ -242,6 +260,19 @@ class PlannerNode(Node):
             self.health.count("robot_pose_latest_used")
             return self.history.lookup(odom, base, latest)
 
+    def _moved_goal_text(self, job: PlanJob, result: PlanResult) -> str | None:
+        """Where the planner moved the goal, in the goal's own frame (at the grid's stamp), or None."""
+        if result.moved_goal_m is None or self._goal_msg is None:
+            return None
+        point = job.odom_from_corner @ [result.moved_goal_m[0], result.moved_goal_m[1], 0.0, 1.0]
+        frame = self._goal_msg.header.frame_id
+        if frame != self.params["odom_frame"]:
+            try:
+                point = invert(self.history.lookup(self.params["odom_frame"], frame, job.stamp_ns)) @ point
+            except TransformLookupError:
+                frame = self.params["odom_frame"]
+        return f"({point[0]:.2f}, {point[1]:.2f}) m in {frame}"
+
     def _publish(self, job: PlanJob, result: PlanResult) -> None:
         """Path (odom: new, kept remainder or empty), explored cells (grid frame) and the diagnostics."""
         path = path_msg(result, job.odom_from_corner, job.stamp_ns, self.params["odom_frame"])
@@ -259,6 +290,10 @@ class PlannerNode(Node):
         self.path_pub.publish(path)
         self.explored_pub.publish(explored_msg(result, job.info, job.stamp_ns))
         reason = f"{result.reason} [{goal_text(self._goal_msg)}]" if result.reason else goal_text(self._goal_msg)
+        moved = self._moved_goal_text(job, result)
+        if moved:
+            reason = f"{reason}; goal moved to {moved}"
+        self.health.set("goal_moved_to", moved or "")
         for key, value in (("last_status", result.status.value), ("last_reason", reason),
                            ("goal_adjusted", result.goal_adjusted and result.status.ok),
                            ("expansions", result.expansions),

@@ -18,13 +18,13 @@ from std_msgs.msg import Header
 from gaze_nav.conversions.occupancy_grid import MAX_COORDINATE_M, GridInfo
 from gaze_nav.conversions.time import ns_to_stamp
 from gaze_nav.conversions.transforms import matrix_to_pose
-from gaze_nav.core.costmap import Costmap
+from gaze_nav.core.costmap import Costmap, InflationConfig
 from gaze_nav.core.motions import generate_motions
 from gaze_nav.core.planner import Planner, PlannerConfig, PlanResult
 from gaze_nav.geometry import rot_z
 from gaze_nav.ros.params import ParamSpec, check_frame_name
 
-__all__ = ["PARAMETERS", "check_all", "explored_msg", "path_msg", "planner_config_from"]
+__all__ = ["PARAMETERS", "check_all", "explored_msg", "inflation_from", "path_msg", "planner_config_from"]
 
 
 def _check_turn_step(value: float) -> str | None:
@@ -40,8 +40,25 @@ PARAMETERS = (
               validate=check_frame_name),
     ParamSpec("grid_frame", "gaze_grid", "Egocentric grid frame expected on /occupancy/grid.",
               validate=check_frame_name),
-    ParamSpec("footprint_m", 0.60, "Side of the robot's square footprint [m]; the map is dilated by the max over "
-              "it (paper: about 60 x 60 cm).", minimum=0.01, maximum=5.0),
+    ParamSpec("footprint_m", 0.60, "Side of the robot's square footprint [m] (paper: about 60 x 60 cm); the map "
+              "is dilated by the max over its inscribed disc or over the square (footprint_model).", minimum=0.01,
+              maximum=5.0),
+    ParamSpec("footprint_model", "disc", "How the map is dilated: 'disc' = max over the cells within the "
+              "inscribed radius footprint_m / 2 (rotation-invariant), 'square' = the paper's footprint_m square "
+              "window along the grid's axes.", choices=("disc", "square")),
+    ParamSpec("costmap_in_odom", True, "Build the costmap on a grid aligned with odom (the occupancy store's "
+              "lattice), so that the head's yaw does not change which world cells are blocked; false: on the "
+              "egocentric grid as received (the paper's)."),
+    ParamSpec("inflation_cost_scale", 1.0, "Extra cost per metre right beyond the inscribed radius, decaying "
+              "with the distance to the nearest lethal cell (Nav2 inflation style) [cost units / m]; 0 = the "
+              "paper's cost exp(g p) only.", minimum=0.0, maximum=100.0),
+    ParamSpec("inflation_radius_m", 0.6, "No inflation cost beyond this distance from a lethal cell [m].",
+              minimum=0.0, maximum=5.0),
+    ParamSpec("inflation_decay_m", 0.1, "E-folding distance of the inflation cost [m].", minimum=0.001,
+              maximum=5.0),
+    ParamSpec("goal_search_radius_m", 1.0, "A goal in or near an obstacle, or not reachable, is moved to the "
+              "nearest reachable walkable cell within this distance [m]; farther, the path only approaches it.",
+              minimum=0.0, maximum=10.0),
     ParamSpec("p_walkable", 0.65, "Cells with dilated occupancy probability >= this are never crossed (paper "
               "P_walkable). Above 0.5, so that never-observed space (the prior 0.5) stays walkable: at or below "
               "it the robot could only plan through cells it has already seen free.", minimum=0.51, maximum=1.0),
@@ -73,15 +90,22 @@ def planner_config_from(values: Any) -> PlannerConfig:
     """The :class:`PlannerConfig` of a parameter mapping (raises ValueError for an invalid one)."""
     motions = generate_motions(float(values["max_turn_deg"]), float(values["turn_step_deg"]), float(values["step_m"]))
     names = ("p_walkable", "cost_gain", "goal_tolerance_m", "velocity_mps", "max_planning_time_s",
-             "turn_cost_per_rad", "turn_rate_dps")
+             "turn_cost_per_rad", "turn_rate_dps", "goal_search_radius_m")
     return PlannerConfig(motions=motions, max_expansions=int(values["max_expansions"]),
                          **{name: float(values[name]) for name in names})
+
+
+def inflation_from(values: Any) -> InflationConfig:
+    """The costmap's :class:`InflationConfig` of a parameter mapping."""
+    return InflationConfig(p_lethal=float(values["p_walkable"]), cost_scale=float(values["inflation_cost_scale"]),
+                           radius_m=float(values["inflation_radius_m"]), decay_m=float(values["inflation_decay_m"]))
 
 
 def check_all(values: dict[str, Any]) -> str | None:
     """Reason the combination of parameter values is not a valid planner configuration, or None."""
     try:
         planner_config_from(values)
+        inflation_from(values)
     except (ValueError, TypeError) as error:
         return str(error)
     return None
