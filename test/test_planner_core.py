@@ -118,7 +118,7 @@ def test_footprint_radius_cells():
 def test_dilation_of_a_single_occupied_cell_covers_exactly_the_footprint(footprint_m, side_cells):
     values = np.zeros((15, 15), dtype=np.int8)
     values[7, 7] = 100
-    cm = build_costmap(values, RES, footprint_m)
+    cm = build_costmap(values, RES, footprint_m, footprint_model="square")
     half = side_cells // 2
     expected = np.zeros((15, 15), dtype=bool)
     expected[7 - half : 7 + half + 1, 7 - half : 7 + half + 1] = True
@@ -132,7 +132,7 @@ def test_dilation_takes_the_max_and_unknown_counts_as_prior():
     values = np.full((11, 11), 10, dtype=np.int8)
     values[2, 2] = -1  # never observed: 0.5 spreads over its footprint
     values[8, 8] = 40
-    cm = build_costmap(values, RES, 0.45)
+    cm = build_costmap(values, RES, 0.45, footprint_model="square")
     assert cm.probability[3, 3] == 0.5 and cm.probability[4, 4] == pytest.approx(0.1)
     assert cm.probability[7, 7] == pytest.approx(0.4) and cm.probability[6, 6] == pytest.approx(0.1)
     # The grid's border cells see the unknown outside (prior 0.5) within their footprint.
@@ -163,17 +163,24 @@ def test_step_geometry_swept_and_crossed_cells():
 def test_motion_cost_is_length_times_exp_gain_p():
     p = np.full((5, 8), 0.2)
     planner = make_planner(cost_gain=5.0)
-    table = planner.motion_table(costmap_of(p))
-    # From cell (2, 2) straight along x (k = 0): the step costs step_m * exp(5 * 0.2).
-    assert table[2 * 8 + 2, 0] == pytest.approx(RES * math.exp(1.0))
+    centre = cell_centre(2, 2)
+    # From the centre of cell (2, 2) straight along x (k = 0): the step costs step_m * exp(5 * 0.2).
+    assert planner.step_cost(costmap_of(p), *centre, 0) == pytest.approx(RES * math.exp(1.0))
+    assert planner.motion_table(costmap_of(p))[2 * 8 + 2, 0] == pytest.approx(RES * math.exp(1.0))
     # Half in a cell of 0.2, half in a cell of 0.6 (walkable: 0.6 < 0.65).
     p[2, 3] = 0.6
-    table = planner.motion_table(costmap_of(p))
-    assert table[2 * 8 + 2, 0] == pytest.approx(0.5 * RES * (math.exp(1.0) + math.exp(3.0)))
-    # A step that could touch a blocked cell, or leave the grid, is not allowed.
+    assert planner.step_cost(costmap_of(p), *centre, 0) == pytest.approx(0.5 * RES * (math.exp(1.0) + math.exp(3.0)))
+    # From the cell's left edge the step stays in cell (2, 2): the cells crossed from the exact position count.
+    assert planner.step_cost(costmap_of(p), 2.0 * RES + 1e-9, centre[1], 0) == pytest.approx(RES * math.exp(1.0))
+    # The table is the least cost from anywhere in the cell: step_m times the cheapest swept cell.
+    assert planner.motion_table(costmap_of(p))[2 * 8 + 2, 0] == pytest.approx(RES * math.exp(1.0))
+    # A step that crosses a blocked cell, or leaves the grid, is not allowed.
     p[2, 3] = 0.65
-    table = planner.motion_table(costmap_of(p))
-    assert table[2 * 8 + 2, 0] == math.inf and table[2 * 8 + 7, 0] == math.inf
+    assert planner.step_cost(costmap_of(p), *centre, 0) == math.inf
+    assert planner.step_cost(costmap_of(p), *cell_centre(7, 2), 0) == math.inf
+    # The table, a lower bound over the cell's positions, keeps the step.
+    assert planner.motion_table(costmap_of(p))[2 * 8 + 2, 0] == pytest.approx(RES * math.exp(1.0))
+    assert planner.motion_table(costmap_of(p))[2 * 8 + 3, 0] == math.inf  # from a blocked cell: none
 
 
 def test_radial_heuristic_is_the_scaled_euclidean_distance_on_a_uniform_map():
@@ -230,8 +237,13 @@ def test_a_once_seen_obstacle_blocks():
     p = np.full((21, 41), 0.5)
     p[:, 20] = 0.7  # paper P_occupied after one observation
     result = planner.plan(costmap_of(p), (*cell_centre(5, 10), 0.0), cell_centre(30, 10))
-    assert result.status is PlanStatus.NO_PATH and len(result.poses) == 0
-    assert "not connected" in result.reason
+    # No path crosses the wall; the robot approaches the goal up to it (the closest reachable cell is 1.65 m
+    # from the goal, beyond goal_search_radius_m = 1 m).
+    assert result.status is PlanStatus.APPROACHED and result.goal_adjusted
+    assert "cannot be reached" in result.reason
+    assert np.all(result.poses[:, 0] < 20 * RES)
+    assert result.moved_goal_m == pytest.approx(cell_centre(19, 10))
+    assert math.hypot(*(result.poses[-1, :2] - np.array(cell_centre(30, 10)))) <= 11 * RES + RES + 1e-9
 
 
 def test_wall_with_one_gap_path_goes_through_the_gap():
@@ -312,14 +324,16 @@ def test_heuristic_never_overestimates_along_the_found_path():
     assert result.status is PlanStatus.REACHED
     table = planner.motion_table(cm)
     geometry = planner.heading_geometry(RES)
-    # Cost of each step (the table entry of its start cell and heading).
+    # Cost of each step (from its exact start, along its heading); the table never exceeds it.
     costs = []
     for a, b in zip(result.poses[:-1], result.poses[1:], strict=True):
         k = round(b[2] / planner.config.motions.heading_step_rad) % 24
         assert (b[0] - a[0]) / RES == pytest.approx(geometry[k].dx_cells)
         cell = int(a[1] / RES) * 41 + int(a[0] / RES)
         turn = abs(wrap(b[2] - a[2]))
-        costs.append((table[cell, k], planner.config.turn_cost_per_rad * turn))
+        step = planner.step_cost(cm, a[0], a[1], k)
+        assert table[cell, k] <= step + 1e-12
+        costs.append((step, planner.config.turn_cost_per_rad * turn))
     assert sum(c + t for c, t in costs) == pytest.approx(result.cost)
     steps_to_go = np.concatenate([np.cumsum([c for c, _ in costs][::-1])[::-1], [0.0]])
     turns_to_go = np.concatenate([np.cumsum([t for _, t in costs][::-1])[::-1], [0.0]])
@@ -332,9 +346,12 @@ def test_heuristic_never_overestimates_along_the_found_path():
         assert lower[int(pose[1] / RES) * 41 + int(pose[0] / RES)] <= steps + 1e-9
         bound = turn_lower_bound(pose[2], (goal[0] - pose[0]) / RES, (goal[1] - pose[1]) / RES, 2.0, 0.05)
         assert bound <= turns + 1e-9
-    # Behind the block the obstacle-aware bound exceeds the radial one.
+    # Behind the block the obstacle-aware bound knows the way round it.
     behind = 20 * 41 + 20
-    assert lower[behind] > radial(math.hypot(20.5 - target[0], 20.5 - target[1]))
+    open_p = p.copy()
+    open_p[18:24, 22:26] = 0.1
+    open_cm = costmap_of(open_p)
+    assert lower[behind] > planner.cell_lower_bound(open_cm, planner.motion_table(open_cm), target)[behind] + 0.1
 
 
 # ---------------------------------------------------------------------------------------------- bad goals
@@ -344,7 +361,7 @@ def test_goal_outside_the_grid_is_approached_through_the_closest_reachable_cell(
     p[:, 30] = 1.0  # the border column facing the goal is blocked: closest reachable is column 29
     result = planner.plan(costmap_of(p), (*cell_centre(15, 15), 0.0), cell_centre(40, 15))
     assert result.status is PlanStatus.APPROACHED and result.goal_adjusted
-    assert "outside the grid" in result.reason and "(29, 15)" in result.reason
+    assert "outside the grid" in result.reason and "1.65 m" in result.reason  # no corner-frame positions
     assert result.target_m == pytest.approx(cell_centre(29, 15))
     assert math.hypot(*(result.poses[-1, :2] - np.array(cell_centre(29, 15)))) <= 0.3 + 1e-9
 
@@ -357,7 +374,7 @@ def test_goal_outside_aims_at_the_closest_cell_the_motions_can_reach():
     p[16:, 25:] = 0.1  # a pocket next to the goal, touching the robot's region only at a corner
     result = planner.plan(costmap_of(p), (*cell_centre(10, 10), 0.0), cell_centre(40, 20))
     assert result.status is PlanStatus.APPROACHED
-    assert "(24, 15)" in result.reason  # not the pocket's (30, 20): no motion gets in there
+    assert result.target_m == pytest.approx(cell_centre(24, 15))  # not the pocket's (30, 20): no motion gets in
     assert math.hypot(*(result.poses[-1, :2] - np.array(cell_centre(24, 15)))) <= 0.3 + 1e-9
 
 
@@ -372,10 +389,17 @@ def test_goal_in_an_obstacle_ends_within_tolerance_or_fails():
     last = result.poses[-1]
     assert math.hypot(last[0] - goal[0], last[1] - goal[1]) <= 0.3 + 1e-9
     assert p[int(last[1] / RES), int(last[0] / RES)] < 0.65
-    p[10:21, 20:31] = 0.9  # now nothing walkable within 0.3 m
-    failed = planner.plan(costmap_of(p), (*cell_centre(5, 15), 0.0), goal)
-    assert failed.status is PlanStatus.NO_PATH and "goal_tolerance_m" in failed.reason
-    assert len(failed.poses) == 0
+    p[10:21, 20:31] = 0.9  # now nothing walkable within 0.3 m: the goal moves to the nearest reachable cell
+    moved = planner.plan(costmap_of(p), (*cell_centre(5, 15), 0.0), goal)
+    assert moved.status is PlanStatus.REACHED and moved.goal_adjusted
+    assert "goal moved 0.90 m" in moved.reason
+    assert moved.moved_goal_m == pytest.approx(cell_centre(19, 15)) and moved.target_m == moved.moved_goal_m
+    end = moved.poses[-1]
+    assert math.hypot(end[0] - goal[0], end[1] - goal[1]) <= 0.90 + RES + 1e-9
+    # Beyond goal_search_radius_m the path still approaches it.
+    near = make_planner(goal_search_radius_m=0.5).plan(costmap_of(p), (*cell_centre(5, 15), 0.0), goal)
+    assert near.status is PlanStatus.APPROACHED and "goal_search_radius_m = 0.5 m" in near.reason
+    assert math.hypot(near.poses[-1, 0] - goal[0], near.poses[-1, 1] - goal[1]) <= 0.90 + RES + 1e-9
 
 
 def test_enclosed_goal_has_no_path():
@@ -384,8 +408,17 @@ def test_enclosed_goal_has_no_path():
     p[10:21, 10:21] = 1.0
     p[13:18, 13:18] = 0.1  # walkable pocket with no way in
     result = planner.plan(costmap_of(p), (*cell_centre(3, 3), 0.0), cell_centre(15, 15))
-    assert result.status is PlanStatus.NO_PATH and not result.status.ok
-    assert result.poses.shape == (0, 3) and result.times_s.shape == (0,)
+    # The pocket is not reachable: the goal moves to the nearest reachable cell, 0.90 m away ((15, 9) and (9, 15)
+    # tie, also in their distance to the robot: the first in row-major order).
+    assert result.status is PlanStatus.REACHED and "goal moved 0.90 m" in result.reason
+    assert result.moved_goal_m == pytest.approx(cell_centre(15, 9))
+    assert np.all(np.hypot(result.poses[:, 0] - 15.5 * RES, result.poses[:, 1] - 15.5 * RES) > 5 * RES)
+    # Farther than goal_search_radius_m, standing where no reachable pose is closer: no path.
+    stay = make_planner(goal_search_radius_m=0.5).plan(costmap_of(p), (*cell_centre(9, 15), 0.0),
+                                                       cell_centre(15, 15))
+    assert stay.status is PlanStatus.NO_PATH and not stay.status.ok
+    assert "no reachable pose is closer" in stay.reason
+    assert stay.poses.shape == (0, 3) and stay.times_s.shape == (0,)
 
 
 def test_regions_touching_at_a_corner_only_are_not_connected_by_motions():
@@ -394,8 +427,9 @@ def test_regions_touching_at_a_corner_only_are_not_connected_by_motions():
     p[2:11, 2:11] = 0.1
     p[11:19, 11:19] = 0.1  # touches the first square at the corner (10, 10) / (11, 11) only
     result = planner.plan(costmap_of(p), (*cell_centre(4, 4), 0.0), cell_centre(16, 16))
-    assert result.status is PlanStatus.NO_PATH
-    assert "no sequence of motions" in result.reason
+    # Neither the pre-check (cell graph) nor the search passes the corner: approached up to the corner.
+    assert result.status is PlanStatus.APPROACHED and "cannot be reached" in result.reason
+    assert np.all(result.poses[:, :2] < 11 * RES)
 
 
 def test_start_blocked_or_outside_and_nan_goal():

@@ -221,8 +221,9 @@ def build_costmap(
 ) -> Costmap:
     """OccupancyGrid values (height, width) → :class:`Costmap` (unknown → prior, dilation, inflation).
 
-    ``footprint_model``: ``"disc"`` (by distance, within the inscribed radius ``footprint_m / 2``; the
-    default, as planner_node's) or ``"square"`` (the paper's window). ``inflation``: the decaying extra cost (None: none).
+    ``footprint_model``: ``"disc"`` (by distance, within the inscribed radius ``footprint_m / 2``;
+    the default, as planner_node's) or ``"square"`` (the paper's window). ``inflation``: the decaying
+    extra cost (None: none).
 
     Raises:
         ValueError: for a non-2-D or empty array, values outside -1..100, a bad size/resolution or an

@@ -408,8 +408,8 @@ class Planner:
         land there (:meth:`motion_table`). A diagonal neighbour ``o = (+-1, +-1)`` whose two side cells are
         both blocked has no edge: a straight step can only reach it through the corner point. So every
         step the search can take is an edge (the graph is the search's reachability pre-check and lower
-        bound), and a one-cell gap a straight step passes is passable in both. Returned **reversed** (row = end cell, column = start cell), as Dijkstra towards the
-        target needs it; ``.T`` is the forward graph. Built as CSR by
+        bound), and a one-cell gap a straight step passes is passable in both. Returned **reversed**
+        (row = end cell, column = start cell), as Dijkstra towards the target needs it; ``.T`` is the forward graph. Built as CSR by
         :func:`gaze_nav.core.search.cell_graph_kernel` (compiled, without the GIL).
         """
         size = costmap.width * costmap.height
@@ -613,8 +613,11 @@ class Planner:
             )
         why = (f"the goal is in an obstacle (p = {p[giy, gix]:.2f})" if not walkable[giy, gix]
                else "the goal cannot be reached from the start")
-        iy, ix = np.unravel_index(int(np.argmin(np.where(connected, dist, np.inf))), dist.shape)
-        best = float(dist[iy, ix])  # [cells] the reachable walkable cell centre nearest the goal
+        best = float(np.min(np.where(connected, dist, np.inf)))  # [cells] nearest reachable walkable cell centre
+        # Of the cells that near (ties), the one nearest the robot; then the first in row-major order.
+        from_start = np.hypot((np.arange(width) + 0.5)[None, :] - sx, (np.arange(height) + 0.5)[:, None] - sy)
+        ties = connected & (dist <= best + 1e-9)
+        iy, ix = np.unravel_index(int(np.argmin(np.where(ties, from_start, np.inf))), dist.shape)
         robot = math.hypot(sx - gx, sy - gy)
         if best <= tol + _EPS:
             return _Request(
