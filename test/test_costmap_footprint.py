@@ -1,0 +1,234 @@
+"""The footprint-true, world-fixed costmap: disc dilation on the odom-aligned lattice, moved goals, one motion
+model for the pre-check and the search (perfect maps on the occupancy store's lattice, sampled into the
+egocentric grid at a head yaw the way the occupancy core does)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from gaze_nav.core.costmap import (
+    Costmap,
+    InflationConfig,
+    align_to_odom,
+    build_costmap,
+    disc_offsets,
+    inflation_cost,
+)
+from gaze_nav.core.motions import generate_motions
+from gaze_nav.core.planner import Planner, PlannerConfig, PlanStatus
+
+RES = 0.15
+N = 61  # the egocentric grid's side [cells]
+HEAD = (0.02, 0.01)  # the head's position in odom [m], off the lattice
+
+
+def make_planner(**overrides) -> Planner:
+    return Planner(PlannerConfig(motions=generate_motions(30.0, 15.0, RES), **overrides))
+
+
+def boxes(*rects: tuple[float, float, float, float]):
+    """A perfect map on the odom lattice (cell g centred at g RES): 100 in cells overlapping a rectangle
+    ``(x0, x1, y0, y1)`` [m], 0 (seen free) elsewhere."""
+
+    def world(gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
+        x, y = gx * RES, gy * RES
+        values = np.zeros(np.broadcast(gx, gy).shape, dtype=np.int8)
+        for x0, x1, y0, y1 in rects:
+            values[(x + RES / 2 > x0) & (x - RES / 2 < x1) & (y + RES / 2 > y0) & (y - RES / 2 < y1)] = 100
+        return values
+
+    return world
+
+
+def ego_view(world, yaw: float) -> tuple[np.ndarray, np.ndarray]:
+    """The egocentric grid at head yaw ``yaw``: each cell takes the lattice cell nearest its centre
+    (:mod:`gaze_nav.core.occupancy`); returns the values and the grid's corner pose in odom."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    ix, iy = np.meshgrid(np.arange(N), np.arange(N))
+    ex, ey = (ix - (N - 1) / 2) * RES, (iy - (N - 1) / 2) * RES
+    ox, oy = HEAD[0] + c * ex - s * ey, HEAD[1] + s * ex + c * ey
+    values = world(np.rint(ox / RES).astype(np.int64), np.rint(oy / RES).astype(np.int64))
+    pose = np.eye(4)
+    pose[:2, :2] = [[c, -s], [s, c]]
+    pose[:2, 3] = HEAD
+    corner = np.eye(4)
+    corner[:2, 3] = (-(N / 2) * RES, -(N / 2) * RES)
+    return values, pose @ corner
+
+
+def world_costmap(world, yaw: float, **kwargs) -> tuple[Costmap, np.ndarray]:
+    """The planner node's pipeline: egocentric view → odom-aligned lattice → costmap (disc by default)."""
+    values, odom_from_corner = ego_view(world, yaw)
+    aligned, odom_from_aligned = align_to_odom(values, RES, odom_from_corner)
+    return build_costmap(aligned, RES, 0.60, **kwargs), odom_from_aligned
+
+
+def to_corner(odom_from_corner: np.ndarray, xy: tuple[float, float]) -> tuple[float, float]:
+    local = np.linalg.inv(odom_from_corner) @ [xy[0], xy[1], 0.0, 1.0]
+    return float(local[0]), float(local[1])
+
+
+def blocked_world_cells(costmap: Costmap, odom_from_corner: np.ndarray, radius_m: float) -> set[tuple[int, int]]:
+    """Lattice indices of the blocked cells within ``radius_m`` of the head."""
+    gx0 = round(odom_from_corner[0, 3] / RES + 0.5)
+    gy0 = round(odom_from_corner[1, 3] / RES + 0.5)
+    iy, ix = np.nonzero(costmap.probability >= 0.65)
+    gx, gy = ix + gx0, iy + gy0
+    keep = np.hypot(gx * RES - HEAD[0], gy * RES - HEAD[1]) < radius_m
+    return set(zip(gx[keep].tolist(), gy[keep].tolist(), strict=True))
+
+
+# ---------------------------------------------------------------------------------------------- dilation
+def test_disc_dilation_blocks_within_the_inscribed_radius_only():
+    values = np.zeros((15, 15), dtype=np.int8)
+    values[7, 7] = 100
+    disc = build_costmap(values, RES, 0.60)  # disc is the default
+    iy, ix = np.nonzero(disc.probability == 1.0)
+    np.testing.assert_array_equal(np.hypot(ix - 7, iy - 7) <= 2.0, True)
+    assert len(ix) == 13 and disc.footprint_radius_cells == 2 and disc.footprint_model == "disc"
+    assert disc_offsets(0.30, RES).sum() == 13
+    # The paper's square window stays selectable: 5 x 5.
+    square = build_costmap(values, RES, 0.60, footprint_model="square")
+    assert np.count_nonzero(square.probability == 1.0) == 25
+    # Probabilities are kept: the dilated value is the highest probability within the radius.
+    values[7, 7] = 70
+    values[7, 8] = 40
+    p = build_costmap(values, RES, 0.60).probability
+    assert p[7, 9] == pytest.approx(0.70) and p[7, 10] == pytest.approx(0.40) and p[7, 11] == 0.0
+    with pytest.raises(ValueError, match="footprint_model"):
+        build_costmap(values, RES, 0.60, footprint_model="circle")
+
+
+def test_inflation_cost_decays_beyond_the_inscribed_radius():
+    p = np.zeros((1, 12))
+    p[0, 0] = 1.0
+    config = InflationConfig(p_lethal=0.65, cost_scale=2.0, radius_m=0.6, decay_m=0.1)
+    extra = inflation_cost(p, RES, 0.30, config)
+    distance = np.arange(12) * RES
+    expected = np.where(distance <= 0.6 + 1e-9, 2.0 * np.exp(-np.maximum(distance - 0.3, 0.0) / 0.1), 0.0)
+    np.testing.assert_allclose(extra[0], expected)
+    cm = build_costmap((p * 100).astype(np.int8), RES, 0.60, inflation=config)
+    np.testing.assert_allclose(cm.cost_per_m(5.0), np.exp(5.0 * cm.probability) + extra)
+    assert build_costmap((p * 100).astype(np.int8), RES, 0.60).extra_cost_per_m is None
+
+
+# ---------------------------------------------------------------------------------------------- world-fixed
+def test_align_to_odom_recovers_the_lattice_values_exactly_where_sampled():
+    world = boxes((0.5, 1.0, -0.3, 0.4), (-2.0, -1.5, 1.0, 2.0))
+    for deg in (0.0, 90.0, 180.0):
+        values, odom_from_corner = ego_view(world, math.radians(deg))
+        aligned, pose = align_to_odom(values, RES, odom_from_corner)
+        assert aligned.shape == (N, N)
+        np.testing.assert_allclose(pose[:2, :2], np.eye(2))
+        gx = np.arange(N) + round(pose[0, 3] / RES + 0.5)
+        gy = np.arange(N) + round(pose[1, 3] / RES + 0.5)
+        np.testing.assert_array_equal(aligned, world(gx[None, :], gy[:, None]))
+    # At 45 deg every lattice cell an egocentric cell sampled keeps its value; the rest of the grid's cells
+    # (about 17 %) take the egocentric cell covering their centre; outside the grid: -1.
+    values, odom_from_corner = ego_view(world, math.radians(45.0))
+    aligned, pose = align_to_odom(values, RES, odom_from_corner)
+    gx0, gy0 = round(pose[0, 3] / RES + 0.5), round(pose[1, 3] / RES + 0.5)
+    truth = world(np.arange(aligned.shape[1])[None, :] + gx0, np.arange(aligned.shape[0])[:, None] + gy0)
+    inside = aligned >= 0
+    assert 0.80 < np.mean(aligned[inside] == truth[inside]) < 1.0
+    assert np.count_nonzero(inside) == pytest.approx(N * N, rel=0.01)
+    # A grid whose axes are odom's is used as it is.
+    same, same_pose = align_to_odom(values, RES, np.eye(4))
+    assert same is values and np.array_equal(same_pose, np.eye(4))
+
+
+@pytest.mark.parametrize("yaw_deg", [0.0, 45.0])
+def test_a_1_1_m_gap_is_passable_for_the_0_6_m_footprint(yaw_deg):
+    # Two obstacles 1.1 m apart on a perfect map; the goal straight through the gap, 2.2 m ahead.
+    world = boxes((-1.5, -0.55, 0.9, 1.2), (0.55, 1.5, 0.9, 1.2))
+    costmap, odom_from_corner = world_costmap(world, math.radians(yaw_deg))
+    start = (*to_corner(odom_from_corner, (0.0, 0.0)), math.pi / 2 - 0.0)
+    goal = to_corner(odom_from_corner, (0.0, 2.2))
+    result = make_planner().plan(costmap, start, goal)
+    assert result.status is PlanStatus.REACHED
+    assert result.length_m <= 2.2 - 0.3 + RES + 1e-9  # straight through, no detour round the obstacles
+    odom = result.poses[:, :2] + odom_from_corner[:2, 3]
+    in_band = (odom[:, 1] > 0.9 - 0.3) & (odom[:, 1] < 1.2 + 0.3)
+    assert np.any(in_band) and np.all(np.abs(odom[in_band, 0]) < 0.55 - 0.25)
+
+
+def test_the_paper_square_on_the_egocentric_grid_turns_with_the_head():
+    # What the issue describes: the square window along the head-yawed grid's axes blocks farther at 45 deg.
+    world = boxes((-1.5, -0.55, 0.9, 1.2), (0.55, 1.5, 0.9, 1.2))
+    counts = {}
+    for deg in (0.0, 45.0):
+        values, _ = ego_view(world, math.radians(deg))
+        counts[deg] = int(np.count_nonzero(build_costmap(values, RES, 0.60, footprint_model="square").probability
+                                           >= 0.65))
+    assert counts[45.0] > 1.1 * counts[0.0]
+
+
+def test_blocked_world_cells_do_not_depend_on_the_head_yaw():
+    world = boxes((-1.5, -0.55, 0.9, 1.2), (0.55, 1.5, 0.9, 1.2), (1.0, 1.6, -1.7, -0.9), (-2.3, -1.9, -0.4, 0.5))
+    reference = blocked_world_cells(*world_costmap(world, 0.0), radius_m=3.5)
+    truth = build_costmap(world(np.arange(-30, 31)[None, :], np.arange(-30, 31)[:, None]), RES, 0.60)
+    assert reference == blocked_world_cells(truth, np.array([[1, 0, 0, -30.5 * RES], [0, 1, 0, -30.5 * RES],
+                                                             [0, 0, 1, 0], [0, 0, 0, 1.0]]), radius_m=3.5)
+    for deg in (90.0, 180.0, 270.0, -90.0):  # the lattice maps onto itself: exactly the same cells
+        assert blocked_world_cells(*world_costmap(world, math.radians(deg)), radius_m=3.5) == reference
+    for deg in (10.0, 30.0, 45.0, 60.0):
+        # Between those, the only differences come from the lattice cells no egocentric cell sampled (the
+        # message has no value for them): a few percent of the blocked cells, against ~25 % more blocked
+        # cells for the square window on the egocentric grid at 45 deg.
+        cells = blocked_world_cells(*world_costmap(world, math.radians(deg)), radius_m=3.5)
+        assert len(cells ^ reference) <= 0.08 * len(reference)
+
+
+# ---------------------------------------------------------------------------------------------- goals
+def test_a_goal_0_4_m_from_a_wall_gets_a_path():
+    # A wall at y = 2.0 m; stereo puts a few points 2-3 cm in front of it (the cells they fall in).
+    wall = boxes((-3.0, 3.0, 2.0, 2.3), (-0.3, 0.3, 1.97, 2.0))
+    planner = make_planner()
+    for deg in (0.0, 45.0):
+        costmap, odom_from_corner = world_costmap(wall, math.radians(deg))
+        start = (*to_corner(odom_from_corner, (0.0, 0.0)), math.pi / 2)
+        goal = to_corner(odom_from_corner, (0.0, 1.6))
+        result = planner.plan(costmap, start, goal)
+        assert result.status.ok and len(result.poses) > 1
+        end = result.poses[-1, :2]
+        assert math.hypot(end[0] - goal[0], end[1] - goal[1]) <= 0.3 + 1e-9
+    # On the paper's square window without the alignment, at 45 deg, the goal cell's surroundings are blocked;
+    # the goal still gets a path: it moves to the nearest reachable walkable cell.
+    values, odom_from_corner = ego_view(wall, math.radians(45.0))
+    square = build_costmap(values, RES, 0.60, footprint_model="square")
+    start = (*to_corner(odom_from_corner, (0.0, 0.0)), math.pi / 2 - math.radians(45.0))
+    result = planner.plan(square, start, to_corner(odom_from_corner, (0.0, 1.75)))
+    assert result.status.ok and len(result.poses) > 1 and result.goal_adjusted
+
+
+# ---------------------------------------------------------------------------------------------- one motion model
+def test_the_pre_check_and_the_search_agree_on_a_one_cell_gap():
+    planner = make_planner()
+    p = np.full((31, 31), 0.1)
+    p[15, :] = 1.0
+    p[15, 12] = 0.1  # a one-cell gap in a one-cell wall (an already-dilated map)
+    costmap = Costmap(probability=p, resolution_m=RES, footprint_radius_cells=0)
+    start, goal = (12.5 * RES, 5.5 * RES, math.pi / 2), (12.5 * RES, 25.5 * RES)
+    result = planner.plan(costmap, start, goal)
+    assert result.status is PlanStatus.REACHED and not result.goal_adjusted
+    cells = np.floor(result.poses[:, :2] / RES).astype(int)
+    assert np.any((cells[:, 0] == 12) & (cells[:, 1] == 15))  # through the gap
+    # The pre-check (the cell graph) has the gap's edges, as the search has its steps.
+    tables = planner._tables(costmap)
+    gap, below, above = 15 * 31 + 12, 14 * 31 + 12, 16 * 31 + 12
+    assert np.isfinite(tables.forward[below, gap]) and tables.forward[below, gap] > 0
+    assert tables.forward[gap, above] > 0
+    # A gap whose cells touch at a corner only: neither passes it.
+    p2 = np.full((31, 31), 0.1)
+    p2[15, :] = 1.0
+    p2[16, :] = 1.0
+    p2[15, 12] = 0.1
+    p2[16, 13] = 0.1
+    corner = Costmap(probability=p2, resolution_m=RES, footprint_radius_cells=0)
+    tables = planner._tables(corner)
+    assert tables.forward[15 * 31 + 12, 16 * 31 + 13] == 0
+    blocked = planner.plan(corner, start, goal)
+    assert blocked.status is PlanStatus.APPROACHED and np.all(blocked.poses[:, 1] < 15 * RES)
