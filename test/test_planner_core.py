@@ -242,7 +242,7 @@ def test_a_once_seen_obstacle_blocks():
     assert result.status is PlanStatus.APPROACHED and result.goal_adjusted
     assert "cannot be reached" in result.reason
     assert np.all(result.poses[:, 0] < 20 * RES)
-    assert result.moved_goal_m == pytest.approx(cell_centre(19, 10))
+    assert result.target_m == pytest.approx(cell_centre(19, 10))
     assert math.hypot(*(result.poses[-1, :2] - np.array(cell_centre(30, 10)))) <= 11 * RES + RES + 1e-9
 
 
@@ -393,7 +393,8 @@ def test_goal_in_an_obstacle_ends_within_tolerance_or_fails():
     moved = planner.plan(costmap_of(p), (*cell_centre(5, 15), 0.0), goal)
     assert moved.status is PlanStatus.REACHED and moved.goal_adjusted
     assert "goal moved 0.90 m" in moved.reason
-    assert moved.moved_goal_m == pytest.approx(cell_centre(19, 15)) and moved.target_m == moved.moved_goal_m
+    assert moved.moved_goal_m == pytest.approx(tuple(moved.poses[-1, :2]))  # where the path ends
+    assert moved.target_m == pytest.approx(cell_centre(19, 15))  # the nearest reachable cell it aimed at
     end = moved.poses[-1]
     assert math.hypot(end[0] - goal[0], end[1] - goal[1]) <= 0.90 + RES + 1e-9
     # Beyond goal_search_radius_m the path still approaches it.
@@ -411,7 +412,7 @@ def test_enclosed_goal_has_no_path():
     # The pocket is not reachable: the goal moves to the nearest reachable cell, 0.90 m away ((15, 9) and (9, 15)
     # tie, also in their distance to the robot: the first in row-major order).
     assert result.status is PlanStatus.REACHED and "goal moved 0.90 m" in result.reason
-    assert result.moved_goal_m == pytest.approx(cell_centre(15, 9))
+    assert result.target_m == pytest.approx(cell_centre(15, 9))
     assert np.all(np.hypot(result.poses[:, 0] - 15.5 * RES, result.poses[:, 1] - 15.5 * RES) > 5 * RES)
     # Farther than goal_search_radius_m, standing where no reachable pose is closer: no path.
     stay = make_planner(goal_search_radius_m=0.5).plan(costmap_of(p), (*cell_centre(9, 15), 0.0),

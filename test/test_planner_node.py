@@ -18,6 +18,7 @@ import yaml
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped, TransformStamped
 from nav_msgs.msg import GridCells, OccupancyGrid, Path
+from rclpy.parameter import Parameter
 from std_msgs.msg import Header
 
 from gaze_nav.conversions.occupancy_grid import GridInfo, array_to_grid, grid_to_array
@@ -171,10 +172,15 @@ def test_paper_goal_gives_a_timed_path_in_odom_from_the_robot_to_the_goal(harnes
 
     assert harness.ros.spin_until(lambda: harness.explored and harness.costmaps)
     explored = harness.explored[-1]
-    assert explored.header.frame_id == "gaze_grid" and len(explored.cells) > 0
+    # The costmap is on the odom-aligned lattice (costmap_in_odom): explored cells and costmap in odom.
+    assert explored.header.frame_id == "odom" and len(explored.cells) > 0
     assert explored.cell_width == pytest.approx(RES)
     values, info = grid_to_array(harness.costmaps[-1])
-    assert info.frame_id == "gaze_grid" and np.all(values == 50)  # unknown = prior 0.5, still walkable
+    assert info.frame_id == "odom" and np.all(values == 50)  # unknown = prior 0.5, still walkable
+    np.testing.assert_allclose(info.origin[:3, :3], np.eye(3), atol=1e-12)
+    lattice = info.origin[:2, 3] / RES + 0.5  # cell centres at integer multiples of the resolution
+    np.testing.assert_allclose(lattice - np.round(lattice), 0.0, atol=1e-5)  # float32 origin in the message
+    assert values.shape[0] > N and values.shape[1] > N  # the turned grid's bounding box
     snapshot = harness.node.health.snapshot()
     assert snapshot["plans"] == 1 and snapshot["last_status"] == "reached"
     assert harness.planner_status(lambda s: s.level == DiagnosticStatus.OK and "reached" in s.message)
@@ -193,34 +199,48 @@ def test_unreachable_goals_behave_as_specified(harness: Harness) -> None:
     assert snapshot["last_status"] == "approached"
     assert harness.planner_status(lambda s: "outside the grid" in s.message)
 
-    # 2. Inside an obstacle with no walkable cell within goal_tolerance_m: empty path, ERROR.
+    # 2. Inside an obstacle with no walkable cell within goal_tolerance_m: the goal moves to the nearest
+    # reachable walkable cell (within goal_search_radius_m), reported in the goal's frame.
     blocked = unknown.copy()
     iy, ix = cell(2.0, 1.0)
     blocked[iy - 3 : iy + 4, ix - 3 : ix + 4] = 100
     harness.send_grid(blocked, STAMP_NS + 1_000_000_000, expect_path=False)
     path = harness.send_goal(goal_msg(grid_point(2.0, 1.0)))
-    assert len(path.poses) == 0 and path.header.frame_id == "odom"
-    assert "goal_tolerance_m" in harness.node.health.snapshot()["last_reason"]
-    assert harness.planner_status(lambda s: s.level == DiagnosticStatus.ERROR and "no path" in s.message)
+    assert len(path.poses) > 0 and path.header.frame_id == "odom"
+    snapshot = harness.node.health.snapshot()
+    assert snapshot["last_status"] == "reached" and "goal moved" in snapshot["last_reason"]
+    moved = snapshot["goal_moved_to"]
+    assert moved.endswith(" m in odom") and moved in snapshot["last_reason"]
+    mx, my = (float(v) for v in moved[1 : moved.index(")")].split(","))
+    assert 0.3 < math.hypot(mx - grid_point(2.0, 1.0)[0], my - grid_point(2.0, 1.0)[1]) <= 1.0 + RES
+    np.testing.assert_allclose(xy(path.poses[-1]), [mx, my], atol=0.005 + 1e-9)  # the path's end, to the cm
+    assert harness.planner_status(lambda s: s.level == DiagnosticStatus.OK and "goal moved" in s.message)
 
-    # 3. Inside an obstacle but with walkable cells within tolerance: ends within it of the goal.
+    # 3. Inside an obstacle but with walkable cells within tolerance: ends within it of the goal. On the paper's
+    # square window on the egocentric grid (both stay selectable).
+    results = harness.node.set_parameters([Parameter("footprint_model", value="square"),
+                                           Parameter("costmap_in_odom", value=False)])
+    assert all(r.successful for r in results)
     edge = unknown.copy()
     edge[iy - 3 : iy + 4, ix + 2 : ix + 9] = 100  # dilated by 2 cells: the goal cell is just inside
     path = harness.send_grid(edge, STAMP_NS + 2_000_000_000)
     assert len(path.poses) > 0
     assert np.linalg.norm(xy(path.poses[-1]) - grid_point(2.0, 1.0)[:2]) <= 0.3 + 1e-6
     assert harness.node.health.snapshot()["goal_adjusted"] is True
+    assert grid_to_array(harness.costmaps[-1])[1].frame_id == "gaze_grid"
+    harness.node.set_parameters([Parameter("footprint_model", value="disc"), Parameter("costmap_in_odom", value=True)])
 
-    # 4. Enclosed goal: no path.
+    # 4. Enclosed goal, the ring's outside beyond goal_search_radius_m: the path approaches it.
     ring = unknown.copy()
     ring[iy - 8 : iy + 9, ix - 8 : ix + 9] = 100
     ring[iy - 5 : iy + 6, ix - 5 : ix + 6] = 0
     path = harness.send_grid(ring, STAMP_NS + 3_000_000_000)
-    assert len(path.poses) == 0
-    assert harness.node.health.snapshot()["plans_failed"] == 2
-    assert harness.planner_status(
-        lambda s: s.level == DiagnosticStatus.ERROR and "not connected" in s.message
-    )
+    assert len(path.poses) > 0
+    snapshot = harness.node.health.snapshot()
+    assert snapshot["last_status"] == "approached" and snapshot["plans_failed"] == 0
+    assert "cannot be reached" in snapshot["last_reason"]
+    end = np.linalg.norm(xy(path.poses[-1]) - grid_point(2.0, 1.0)[:2])
+    assert 8 * RES <= end <= (8 + 3 + 1) * RES  # outside the ring and its dilation, within a cell of the nearest
 
 
 def test_bad_inputs_are_rejected_and_change_nothing(harness: Harness) -> None:

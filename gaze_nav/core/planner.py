@@ -211,8 +211,9 @@ class PlanResult:
         target_m: (x, y) the search aimed at [m, corner frame] (the goal, or the substitute cell).
         goal_adjusted: True when the goal was outside the grid, in a blocked cell or not reachable.
         planning_time_s: wall-clock time of the request [s].
-        moved_goal_m: (x, y) [m, corner frame] where the goal was moved (the reachable walkable cell nearest
-            it, ``goal_search_radius_m``), or None; the caller reports it in the goal's own frame.
+        moved_goal_m: (x, y) [m, corner frame] where the goal was moved: the path's end, within one cell (or
+            step) of the distance to the goal of the reachable walkable cell nearest it (``goal_search_radius_m``),
+            or None; the caller reports it in the goal's own frame.
     """
 
     status: PlanStatus
@@ -409,8 +410,8 @@ class Planner:
         both blocked has no edge: a straight step can only reach it through the corner point. So every
         step the search can take is an edge (the graph is the search's reachability pre-check and lower
         bound), and a one-cell gap a straight step passes is passable in both. Returned **reversed**
-        (row = end cell, column = start cell), as Dijkstra towards the target needs it; ``.T`` is the forward graph. Built as CSR by
-        :func:`gaze_nav.core.search.cell_graph_kernel` (compiled, without the GIL).
+        (row = end cell, column = start cell), as Dijkstra towards the target needs it; ``.T`` is the forward
+        graph. Built as CSR by :func:`gaze_nav.core.search.cell_graph_kernel` (compiled, without the GIL).
         """
         size = costmap.width * costmap.height
         walk = np.ascontiguousarray((costmap.probability < self.config.p_walkable).ravel())
@@ -851,7 +852,7 @@ class Planner:
             target_m=target_m,
             goal_adjusted=req.adjusted,
             planning_time_s=time.perf_counter() - t0,
-            moved_goal_m=None if req.moved is None else (req.moved[0] * res, req.moved[1] * res),
+            moved_goal_m=None if req.moved is None else (float(poses[-1, 0]), float(poses[-1, 1])),
         )
 
 
