@@ -62,8 +62,8 @@ def ego_view(world, yaw: float) -> tuple[np.ndarray, np.ndarray]:
 def world_costmap(world, yaw: float, **kwargs) -> tuple[Costmap, np.ndarray]:
     """The planner node's pipeline: egocentric view → odom-aligned lattice → costmap (disc by default)."""
     values, odom_from_corner = ego_view(world, yaw)
-    aligned, odom_from_aligned = align_to_odom(values, RES, odom_from_corner)
-    return build_costmap(aligned, RES, 0.60, **kwargs), odom_from_aligned
+    aligned, odom_from_aligned, inside = align_to_odom(values, RES, odom_from_corner)
+    return build_costmap(aligned, RES, 0.60, inside=inside, **kwargs), odom_from_aligned
 
 
 def to_corner(odom_from_corner: np.ndarray, xy: tuple[float, float]) -> tuple[float, float]:
@@ -120,8 +120,8 @@ def test_align_to_odom_recovers_the_lattice_values_exactly_where_sampled():
     world = boxes((0.5, 1.0, -0.3, 0.4), (-2.0, -1.5, 1.0, 2.0))
     for deg in (0.0, 90.0, 180.0):
         values, odom_from_corner = ego_view(world, math.radians(deg))
-        aligned, pose = align_to_odom(values, RES, odom_from_corner)
-        assert aligned.shape == (N, N)
+        aligned, pose, inside = align_to_odom(values, RES, odom_from_corner)
+        assert aligned.shape == (N, N) and inside.all()
         np.testing.assert_allclose(pose[:2, :2], np.eye(2))
         gx = np.arange(N) + round(pose[0, 3] / RES + 0.5)
         gy = np.arange(N) + round(pose[1, 3] / RES + 0.5)
@@ -129,15 +129,18 @@ def test_align_to_odom_recovers_the_lattice_values_exactly_where_sampled():
     # At 45 deg every lattice cell an egocentric cell sampled keeps its value; the rest of the grid's cells
     # (about 17 %) take the egocentric cell covering their centre; outside the grid: -1.
     values, odom_from_corner = ego_view(world, math.radians(45.0))
-    aligned, pose = align_to_odom(values, RES, odom_from_corner)
+    aligned, pose, inside = align_to_odom(values, RES, odom_from_corner)
     gx0, gy0 = round(pose[0, 3] / RES + 0.5), round(pose[1, 3] / RES + 0.5)
     truth = world(np.arange(aligned.shape[1])[None, :] + gx0, np.arange(aligned.shape[0])[:, None] + gy0)
-    inside = aligned >= 0
+    np.testing.assert_array_equal(inside, aligned >= 0)  # the perfect map has no -1: -1 = outside the grid
     assert 0.80 < np.mean(aligned[inside] == truth[inside]) < 1.0
     assert np.count_nonzero(inside) == pytest.approx(N * N, rel=0.01)
+    # Outside the turned grid: not walkable (outside the map), as beyond the egocentric grid's border.
+    cm = build_costmap(aligned, RES, 0.60, inside=inside)
+    assert not np.any(cm.walkable(0.65)[~inside])
     # A grid whose axes are odom's is used as it is.
-    same, same_pose = align_to_odom(values, RES, np.eye(4))
-    assert same is values and np.array_equal(same_pose, np.eye(4))
+    same, same_pose, all_inside = align_to_odom(values, RES, np.eye(4))
+    assert same is values and np.array_equal(same_pose, np.eye(4)) and all_inside.all()
 
 
 @pytest.mark.parametrize("yaw_deg", [0.0, 45.0])

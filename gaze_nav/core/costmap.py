@@ -189,6 +189,9 @@ class Costmap:
         extra_cost_per_m: (height, width) float64 inflation cost added to ``exp(cost_gain p)`` per metre
             (:func:`inflation_cost`), or None (none).
         footprint_model: ``"disc"`` or ``"square"``.
+        inside: (height, width) bool, the cells that belong to the map (:func:`align_to_odom`: the
+            turned grid's cells inside its bounding box), or None (all); the others count as outside the
+            grid: never walkable.
     """
 
     probability: np.ndarray
@@ -196,6 +199,16 @@ class Costmap:
     footprint_radius_cells: int
     extra_cost_per_m: np.ndarray | None = None
     footprint_model: str = "square"
+    inside: np.ndarray | None = None
+
+    def walkable(self, p_walkable: float) -> np.ndarray:
+        """(height, width) bool: ``probability < p_walkable`` and inside the map."""
+        walk = self.probability < p_walkable
+        return walk if self.inside is None else walk & self.inside
+
+    def in_grid(self, ix: int, iy: int) -> bool:
+        """Whether cell (ix, iy) (inside the array) belongs to the map."""
+        return self.inside is None or bool(self.inside[iy, ix])
 
     @property
     def width(self) -> int:
@@ -217,13 +230,16 @@ class Costmap:
 
 def build_costmap(
     values: np.ndarray, resolution_m: float, footprint_m: float, unknown_p: float = UNKNOWN_P,
-    footprint_model: str = "disc", inflation: InflationConfig | None = None,
+    footprint_model: str = "disc", inflation: InflationConfig | None = None, disc_margin_m: float = 0.0,
+    inside: np.ndarray | None = None,
 ) -> Costmap:
     """OccupancyGrid values (height, width) → :class:`Costmap` (unknown → prior, dilation, inflation).
 
     ``footprint_model``: ``"disc"`` (by distance, within the inscribed radius ``footprint_m / 2``;
     the default, as planner_node's) or ``"square"`` (the paper's window). ``inflation``: the decaying
-    extra cost (None: none).
+    extra cost (None: none). ``disc_margin_m``: the disc's radius is ``footprint_m / 2 + disc_margin_m``
+    [m] (a margin for where in its cell an obstacle lies; 0: the inscribed radius). ``inside``: the
+    cells that belong to the map (:attr:`Costmap.inside`).
 
     Raises:
         ValueError: for a non-2-D or empty array, values outside -1..100, a bad size/resolution or an
@@ -236,24 +252,32 @@ def build_costmap(
         raise ValueError(f"footprint_model must be one of {FOOTPRINT_MODELS}, got {footprint_model!r}")
     _check_sizes(footprint_m, resolution_m)
     p = values_to_probability(values, unknown_p)
+    if not (math.isfinite(disc_margin_m) and disc_margin_m >= 0.0):
+        raise ValueError(f"disc_margin_m must be finite and >= 0, got {disc_margin_m}")
     inscribed = footprint_m / 2.0
     if footprint_model == "square":
         radius = footprint_radius_cells(footprint_m, resolution_m)
         dilated = dilate(p, radius, outside_p=unknown_p)
     else:
-        radius = int(math.floor(inscribed / resolution_m + 1e-9))
-        dilated = dilate_disc(p, inscribed, resolution_m, outside_p=unknown_p)
+        radius = int(math.floor((inscribed + disc_margin_m) / resolution_m + 1e-9))
+        dilated = dilate_disc(p, inscribed + disc_margin_m, resolution_m, outside_p=unknown_p)
     dilated.setflags(write=False)
     extra = None
     if inflation is not None and inflation.cost_scale > 0.0:
-        extra = inflation_cost(p, resolution_m, inscribed, inflation)
+        lethal_m = inscribed if footprint_model == "square" else inscribed + disc_margin_m
+        extra = inflation_cost(p, resolution_m, lethal_m, inflation)
         extra.setflags(write=False)
+    if inside is not None:
+        inside = np.asarray(inside, dtype=bool)
+        if inside.shape != values.shape:
+            raise ValueError(f"inside must have the values' shape {values.shape}, got {inside.shape}")
+        inside = None if inside.all() else inside
     return Costmap(probability=dilated, resolution_m=float(resolution_m), footprint_radius_cells=radius,
-                   extra_cost_per_m=extra, footprint_model=footprint_model)
+                   extra_cost_per_m=extra, footprint_model=footprint_model, inside=inside)
 
 
 def align_to_odom(values: np.ndarray, resolution_m: float, odom_from_corner: np.ndarray
-                  ) -> tuple[np.ndarray, np.ndarray]:
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The grid's values on the odom-aligned lattice (cell centres at integer multiples of the resolution).
 
     Args:
@@ -262,11 +286,13 @@ def align_to_odom(values: np.ndarray, resolution_m: float, odom_from_corner: np.
         resolution_m: cell side [m] (the same on the lattice).
 
     Returns:
-        ``(aligned, odom_from_aligned_corner)``: the (H', W') int16 values on the lattice's bounding box
+        ``(aligned, odom_from_aligned_corner, inside)``: the (H', W') int16 values on the lattice's bounding box
         of the grid (each egocentric cell at the lattice cell nearest its centre, max where two land on
         one; lattice cells no egocentric cell landed on: the egocentric cell covering their centre, or
-        -1 outside the grid), and the 4 x 4 pose of its corner in odom (identity rotation). A grid
-        whose axes are already those of odom is returned as it is (values and pose unchanged).
+        -1 outside the grid), the 4 x 4 pose of its corner in odom (identity rotation), and (H', W') bool
+        the lattice cells that belong to the grid (an egocentric cell landed there or covers their
+        centre). A grid whose axes are already those of odom is returned as it is (values and pose
+        unchanged, all inside).
     """
     values = np.asarray(values)
     height, width = values.shape
@@ -274,7 +300,7 @@ def align_to_odom(values: np.ndarray, resolution_m: float, odom_from_corner: np.
     rot = np.asarray(odom_from_corner, dtype=np.float64)[:2, :2]
     trans = np.asarray(odom_from_corner, dtype=np.float64)[:2, 3]
     if np.allclose(rot, np.eye(2), rtol=0.0, atol=1e-12):  # already aligned with odom
-        return values, np.asarray(odom_from_corner, dtype=np.float64)
+        return values, np.asarray(odom_from_corner, dtype=np.float64), np.ones(values.shape, dtype=bool)
     ix, iy = np.meshgrid(np.arange(width), np.arange(height))
     local = np.stack([(ix + 0.5) * res, (iy + 0.5) * res], axis=-1)
     odom = local @ rot.T + trans
@@ -290,7 +316,7 @@ def align_to_odom(values: np.ndarray, resolution_m: float, odom_from_corner: np.
     np.maximum.at(aligned, flat.ravel(), values.astype(np.int16).ravel())
     aligned = aligned.reshape(out_h, out_w)
     if on_lattice and np.all(aligned > -2):
-        return aligned, pose
+        return aligned, pose, np.ones(aligned.shape, dtype=bool)
     hy, hx = np.nonzero(aligned == -2)
     centres = np.stack([(hx + gx0) * res, (hy + gy0) * res], axis=-1)
     back = (centres - trans) @ rot / res  # into the corner frame [cells]
@@ -299,4 +325,6 @@ def align_to_odom(values: np.ndarray, resolution_m: float, odom_from_corner: np.
     fill = np.full(len(hx), -1, dtype=np.int16)
     fill[inside] = values[cy[inside], cx[inside]]
     aligned[hy, hx] = fill
-    return aligned, pose
+    belongs = np.ones(aligned.shape, dtype=bool)
+    belongs[hy[~inside], hx[~inside]] = False
+    return aligned, pose, belongs

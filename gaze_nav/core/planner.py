@@ -377,7 +377,7 @@ class Planner:
         p = costmap.probability
         height, width = p.shape
         pad = 1 + max(max(abs(ox), abs(oy)) for g in geometry for ox, oy in g.swept)
-        walk = p < cfg.p_walkable
+        walk = costmap.walkable(cfg.p_walkable)
         cheap = np.full((height + 2 * pad, width + 2 * pad), np.inf)
         cheap[pad : pad + height, pad : pad + width] = np.where(walk, costmap.cost_per_m(cfg.cost_gain), np.inf)
         table = np.empty((height, width, len(geometry)), dtype=np.float64)
@@ -414,7 +414,7 @@ class Planner:
         graph. Built as CSR by :func:`gaze_nav.core.search.cell_graph_kernel` (compiled, without the GIL).
         """
         size = costmap.width * costmap.height
-        walk = np.ascontiguousarray((costmap.probability < self.config.p_walkable).ravel())
+        walk = np.ascontiguousarray(costmap.walkable(self.config.p_walkable).ravel())
         data, indices, indptr = search.cell_graph_kernel(np.ascontiguousarray(table), walk, costmap.width,
                                                          costmap.height, *self._end_offsets(costmap.resolution_m))
         return sparse.csr_matrix((data, indices, indptr), shape=(size, size))
@@ -515,8 +515,8 @@ class Planner:
         six, siy = math.floor(start[0] / res), math.floor(start[1] / res)
         if not (0 <= six < costmap.width and 0 <= siy < costmap.height):
             return None
-        walkable = costmap.probability < self.config.p_walkable
-        if walkable[siy, six]:
+        walkable = costmap.walkable(self.config.p_walkable)
+        if walkable[siy, six] or not costmap.in_grid(six, siy):
             return None
         reach = costmap.footprint_radius_cells + 1
         x0, y0 = max(0, six - reach), max(0, siy - reach)
@@ -574,12 +574,12 @@ class Planner:
         res = costmap.resolution_m
         height, width = costmap.height, costmap.width
         p = costmap.probability
-        walkable = p < cfg.p_walkable
+        walkable = costmap.walkable(cfg.p_walkable)
         sx, sy = start[0] / res, start[1] / res
         gx, gy = goal[0] / res, goal[1] / res
         tol = cfg.goal_tolerance_m / res
         six, siy = math.floor(sx), math.floor(sy)
-        if not (0 <= six < width and 0 <= siy < height):
+        if not (0 <= six < width and 0 <= siy < height) or not costmap.in_grid(six, siy):
             return _no_path(
                 t0, PlanStatus.NO_PATH, "the start is outside the grid"
             )
@@ -598,7 +598,7 @@ class Planner:
         dist = np.hypot((np.arange(width) + 0.5)[None, :] - gx, (np.arange(height) + 0.5)[:, None] - gy)
         gix, giy = math.floor(gx), math.floor(gy)
         common = dict(start=(sx, sy, start[2]), goal=(gx, gy), connected=connected)
-        if not (0 <= gix < width and 0 <= giy < height):
+        if not (0 <= gix < width and 0 <= giy < height) or not costmap.in_grid(gix, giy):
             iy, ix = np.unravel_index(int(np.argmin(np.where(connected, dist, np.inf))), dist.shape)
             return _Request(
                 target=(ix + 0.5, iy + 0.5, tol),
@@ -662,7 +662,7 @@ class Planner:
             table=table,
             graph=graph,
             forward=graph.T.tocsr(),
-            walk=np.ascontiguousarray((costmap.probability < self.config.p_walkable).ravel()),
+            walk=np.ascontiguousarray(costmap.walkable(self.config.p_walkable).ravel()),
             cost=np.ascontiguousarray(costmap.cost_per_m(self.config.cost_gain).ravel()),
         )
         self._tables_cache = (costmap, tables)

@@ -203,15 +203,16 @@ class PlannerNode(Node):
         if odom_from_grid is None:
             return False
         odom_from_corner = odom_from_grid @ info.origin
-        header = grid.header
+        header, inside = grid.header, None
         if self.params["costmap_in_odom"]:  # world-fixed blocking: the costmap on the odom-aligned lattice
-            values, odom_from_corner = align_to_odom(values, info.resolution_m, odom_from_corner)
+            values, odom_from_corner, inside = align_to_odom(values, info.resolution_m, odom_from_corner)
             odom = self.params["odom_frame"]
             info = GridInfo(info.resolution_m, values.shape[1], values.shape[0], odom_from_corner, odom)
             header = Header(stamp=grid.header.stamp, frame_id=odom)
         costmap = build_costmap(values, info.resolution_m, float(self.params["footprint_m"]),
                                 footprint_model=str(self.params["footprint_model"]),
-                                inflation=inflation_from(self.params))
+                                inflation=inflation_from(self.params),
+                                disc_margin_m=float(self.params["disc_margin_m"]), inside=inside)
         self.costmap_pub.publish(array_to_grid(percent(costmap.probability), info, header))
         if self._goal_msg is None:
             self.health.count("grids_without_goal")
