@@ -15,18 +15,24 @@ State and motions
     position, so consecutive path poses are exactly ``step_m`` apart). The start state keeps the
     robot's exact yaw; its first motion goes to any discrete heading within ``max_turn_deg`` of it.
 
-Walkability
-    A motion from a state in cell c is allowed only if every cell it can cross has dilated
-    probability ``p < p_walkable`` and lies in the grid. "Can cross" is exact and conservative: the
-    cells overlapping the region swept by the step started anywhere in c (the Minkowski sum of the
-    cell and the step, precomputed once per heading as cell offsets). So no expanded state and no
-    path segment touches a cell with ``p >= p_walkable``.
+Walkability (one motion model)
+    A motion from a state is allowed only if every cell its step crosses *from the state's exact
+    position* has dilated probability ``p < p_walkable`` and lies in the map (an exact grid traversal,
+    :func:`gaze_nav.core.search.segment_cost`, the same for the first step, every later one and
+    :meth:`Planner.step_cost`); a cell only touched at an edge or a corner is not crossed. So no path
+    segment crosses a cell with ``p >= p_walkable``, and a one-cell gap is passable by a straight step
+    along it. The reachability pre-check and the cell lower bound use the cell graph
+    (:meth:`Planner.cell_graph`), which has an edge for every step the search can take (its weight a
+    lower bound of the step's cost), so the three agree on which steps exist. (Before, a step was
+    allowed only if every cell it could cross from *anywhere* in its cell was walkable: no step fitted
+    through a one-cell gap that the 8-connected pre-check passed.)
 
 Cost (documented formula)
-    ``cost(motion) = sum over the cells i crossed by the step of  l_i * exp(cost_gain * p_i)
+    ``cost(motion) = sum over the cells i crossed by the step of  l_i * (exp(cost_gain * p_i) + e_i)
     + turn_cost_per_rad * |turn|``
-    where ``l_i`` [m] is the length of the step inside cell i (computed once per heading for the step
-    started at the cell's centre, so ``sum l_i = step_m``) and ``p_i`` the dilated probability. The
+    where ``l_i`` [m] is the length of the step inside cell i (from the state's exact position, so
+    ``sum l_i = step_m``), ``p_i`` the dilated probability and ``e_i`` the costmap's inflation cost
+    (:func:`gaze_nav.core.costmap.inflation_cost`, 0 without it). The
     turn's small cost (default 0.05 per radian, about 1 % of a step on free
     space per 15 deg) only breaks ties between paths of equal length in favour of fewer and smaller
     turns instead of an arbitrary zigzag. With the defaults (cost_gain 5, p_walkable 0.65) a
@@ -42,8 +48,12 @@ Heuristic (admissible for that cost)
       cost per metre of the cells at each radius from the goal, plus the whole steps that are needed
       to get within the tolerance. On an all-unknown map it is ``e^2.5 * distance``: the search
       walks straight to the goal.
-    - :meth:`Planner.cell_lower_bound`: Dijkstra over cells with the motion table as edge costs,
-      so it knows the obstacles (a wall makes the search go round it, not flood the space before it).
+    - :meth:`Planner.cell_lower_bound`: Dijkstra over the cell graph, whose edge weights are the
+      least cost a step from anywhere in the cell can have (``step_m`` times the cheapest walkable
+      cell it may cross), so it knows the obstacles (a wall makes the search go round it, not flood
+      the space before it). It ignores the turn limit, and narrow staircase passages that the cells
+      allow but straight steps do not pass make it optimistic there (more expansions, never a wrong
+      path).
 
     Both are implemented once, in :mod:`gaze_nav.core.search` (:func:`~gaze_nav.core.search.radial_bound`,
     :func:`~gaze_nav.core.search.turn_bound`), and used by the search kernel and from Python alike.
@@ -57,23 +67,29 @@ Timing
     start's escape step each take ``|turn| / turn_rate_dps``, and every later pose is reached that
     much later, so pose stamps stay true.
 
-Goals that cannot be reached as given
-    - Outside the grid: the target becomes the cell connected to the start (8-connected walkable
-      cells) closest to the goal; status ``APPROACHED``. If the motions cannot reach it, the path
-      ends at the expanded state closest to the goal.
-    - In a blocked cell: the search stops at the first walkable state within ``goal_tolerance_m`` of
-      the goal (``goal_adjusted``); if no connected walkable cell centre lies within that distance the
-      plan fails at once.
-    - Not connected to the start (8-connected walkable cells, or no sequence of motions), budget
-      exhausted or cancelled: no path, with the reason.
+Goals that cannot be reached as given ("reachable" = the cell graph's cells from the start cell)
+    - Outside the grid: the target becomes the reachable walkable cell closest to the goal; status
+      ``APPROACHED``.
+    - In a blocked cell, or not reachable: with a reachable walkable cell centre within
+      ``goal_tolerance_m``, the search stops at the first state within the tolerance of the goal
+      (REACHED, ``goal_adjusted``). Else, with the nearest reachable walkable cell within
+      ``goal_search_radius_m``, the goal is moved there: the search stops at the first state within
+      that cell's distance from the goal plus one cell (or one step), REACHED, ``goal_adjusted`` and
+      :attr:`PlanResult.moved_goal_m` (the path's end; the caller reports it in the goal's frame).
+      Farther, while that cell is closer to the goal than the robot, the same, as APPROACHED; else
+      no path.
+    - A search that runs out of states before its target ends at the explored state closest to the
+      goal (APPROACHED), if one is closer than the robot; budget exhausted or cancelled: no path.
 
 Speed and budget
-    Per map, a numpy table ``cost[cell, heading]`` (``inf`` where the step is not walkable) is built
-    with one shifted-array operation per precomputed cell offset, and both heuristics are tabulated
+    Per map, a numpy table of the least step cost ``[cell, heading]`` (the cell graph's weights) is
+    built with one shifted-array operation per precomputed swept-cell offset, and both heuristics are
+    tabulated
     (per radial bin; per cell by Dijkstra in ``scipy.sparse.csgraph`` on a cell graph built by a
     compiled kernel); the last map's tables are reused for another request on the same
     :class:`Costmap`. The A* loop itself runs compiled (:mod:`gaze_nav.core.search`, numba, without
-    the GIL) in chunks of a few thousand expansions; between chunks the ``cancel`` callable is polled
+    the GIL, each step traversed exactly from its state's position) in chunks of a few thousand
+    expansions; between chunks the ``cancel`` callable is polled
     and the CPU-time budget ``max_planning_time_s`` is checked against ``time.thread_time`` (the
     planning thread's CPU time, so waiting for the CPU or the GIL never counts). The expansion order
     is a pure function of the inputs (the open list is ordered by ``(f, h, bin)``): the same request
