@@ -17,6 +17,11 @@ Footprint models (``footprint_model``)
     the blocked world cells do not depend on where the head looks. For 0.60 m on 0.15 m cells the disc
     has radius 2 cells (13 cells), so a 1.1 m gap between two obstacles keeps 3 walkable cells (the
     square window keeps 2, fewer at a head yaw of 45 deg, where its corners reach 0.53 m).
+    ``disc_margin_m`` widens the disc (planner_node: 0.075 m, half a cell: radius 0.375 m, 21 cells), a
+    margin for where in its cell an obstacle lies and for the square footprint's corners; the 1.1 m gap
+    keeps its 3 walkable cells. Measured in lockstep walks (active gaze, 2 seeds x 30 iterations): with
+    the bare inscribed radius the robot's square footprint touched an obstacle in 2 of 2 corridor and 2
+    of 2 clutter runs, with the margin in none (as with the square window on the odom-aligned grid).
     ``square``: the paper's window, a square of side ``footprint_m`` centred on the cell's centre; the
     cells it overlaps are the offsets ``-r..r`` in x and y with ``r = ceil(footprint_m / (2
     resolution_m) + 1/2) - 1`` (0.60 m on 0.15 m: r = 2, a 5 x 5 window).
@@ -36,7 +41,13 @@ World alignment
     store's own lattice, :mod:`gaze_nav.core.occupancy`): each egocentric cell goes to the lattice cell
     nearest its centre, which is exactly the store cell it was sampled from, so the values are the
     store's, bit for bit. The few lattice cells inside the grid that no egocentric cell sampled (at a
-    yaw of 45 deg about 17 % of them) take the value of the egocentric cell that covers their centre.
+    yaw of 45 deg about 17 % of them) take the value of the egocentric cell that covers their centre;
+    the message has no value for them, so at such yaws the blocked world cells can differ from those at
+    0 deg by a few percent (7.7 % of the blocked cells at 45 deg in the test's scene; at multiples of
+    90 deg they are the same). The lattice cells of the bounding box outside the turned grid are
+    outside the map (:attr:`Costmap.inside`: never walkable, as beyond the egocentric grid's border).
+    Exact world-fixed values everywhere would need the store's own top view (the occupancy node
+    publishing an odom-aligned grid); this alignment keeps ``/occupancy/grid`` the only map topic.
 
 Pure numpy/scipy, arrays indexed ``[iy, ix]`` (x along the width), no ROS.
 """
