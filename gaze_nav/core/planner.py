@@ -15,18 +15,24 @@ State and motions
     position, so consecutive path poses are exactly ``step_m`` apart). The start state keeps the
     robot's exact yaw; its first motion goes to any discrete heading within ``max_turn_deg`` of it.
 
-Walkability
-    A motion from a state in cell c is allowed only if every cell it can cross has dilated
-    probability ``p < p_walkable`` and lies in the grid. "Can cross" is exact and conservative: the
-    cells overlapping the region swept by the step started anywhere in c (the Minkowski sum of the
-    cell and the step, precomputed once per heading as cell offsets). So no expanded state and no
-    path segment touches a cell with ``p >= p_walkable``.
+Walkability (one motion model)
+    A motion from a state is allowed only if every cell its step crosses *from the state's exact
+    position* has dilated probability ``p < p_walkable`` and lies in the map (an exact grid traversal,
+    :func:`gaze_nav.core.search.segment_cost`, the same for the first step, every later one and
+    :meth:`Planner.step_cost`); a cell only touched at an edge or a corner is not crossed. So no path
+    segment crosses a cell with ``p >= p_walkable``, and a one-cell gap is passable by a straight step
+    along it. The reachability pre-check and the cell lower bound use the cell graph
+    (:meth:`Planner.cell_graph`), which has an edge for every step the search can take (its weight a
+    lower bound of the step's cost), so the three agree on which steps exist. (Before, a step was
+    allowed only if every cell it could cross from *anywhere* in its cell was walkable: no step fitted
+    through a one-cell gap that the 8-connected pre-check passed.)
 
 Cost (documented formula)
-    ``cost(motion) = sum over the cells i crossed by the step of  l_i * exp(cost_gain * p_i)
+    ``cost(motion) = sum over the cells i crossed by the step of  l_i * (exp(cost_gain * p_i) + e_i)
     + turn_cost_per_rad * |turn|``
-    where ``l_i`` [m] is the length of the step inside cell i (computed once per heading for the step
-    started at the cell's centre, so ``sum l_i = step_m``) and ``p_i`` the dilated probability. The
+    where ``l_i`` [m] is the length of the step inside cell i (from the state's exact position, so
+    ``sum l_i = step_m``), ``p_i`` the dilated probability and ``e_i`` the costmap's inflation cost
+    (:func:`gaze_nav.core.costmap.inflation_cost`, 0 without it). The
     turn's small cost (default 0.05 per radian, about 1 % of a step on free
     space per 15 deg) only breaks ties between paths of equal length in favour of fewer and smaller
     turns instead of an arbitrary zigzag. With the defaults (cost_gain 5, p_walkable 0.65) a
@@ -42,8 +48,12 @@ Heuristic (admissible for that cost)
       cost per metre of the cells at each radius from the goal, plus the whole steps that are needed
       to get within the tolerance. On an all-unknown map it is ``e^2.5 * distance``: the search
       walks straight to the goal.
-    - :meth:`Planner.cell_lower_bound`: Dijkstra over cells with the motion table as edge costs,
-      so it knows the obstacles (a wall makes the search go round it, not flood the space before it).
+    - :meth:`Planner.cell_lower_bound`: Dijkstra over the cell graph, whose edge weights are the
+      least cost a step from anywhere in the cell can have (``step_m`` times the cheapest walkable
+      cell it may cross), so it knows the obstacles (a wall makes the search go round it, not flood
+      the space before it). It ignores the turn limit, and narrow staircase passages that the cells
+      allow but straight steps do not pass make it optimistic there (more expansions, never a wrong
+      path).
 
     Both are implemented once, in :mod:`gaze_nav.core.search` (:func:`~gaze_nav.core.search.radial_bound`,
     :func:`~gaze_nav.core.search.turn_bound`), and used by the search kernel and from Python alike.
@@ -57,23 +67,29 @@ Timing
     start's escape step each take ``|turn| / turn_rate_dps``, and every later pose is reached that
     much later, so pose stamps stay true.
 
-Goals that cannot be reached as given
-    - Outside the grid: the target becomes the cell connected to the start (8-connected walkable
-      cells) closest to the goal; status ``APPROACHED``. If the motions cannot reach it, the path
-      ends at the expanded state closest to the goal.
-    - In a blocked cell: the search stops at the first walkable state within ``goal_tolerance_m`` of
-      the goal (``goal_adjusted``); if no connected walkable cell centre lies within that distance the
-      plan fails at once.
-    - Not connected to the start (8-connected walkable cells, or no sequence of motions), budget
-      exhausted or cancelled: no path, with the reason.
+Goals that cannot be reached as given ("reachable" = the cell graph's cells from the start cell)
+    - Outside the grid: the target becomes the reachable walkable cell closest to the goal; status
+      ``APPROACHED``.
+    - In a blocked cell, or not reachable: with a reachable walkable cell centre within
+      ``goal_tolerance_m``, the search stops at the first state within the tolerance of the goal
+      (REACHED, ``goal_adjusted``). Else, with the nearest reachable walkable cell within
+      ``goal_search_radius_m``, the goal is moved there: the search stops at the first state within
+      that cell's distance from the goal plus one cell (or one step), REACHED, ``goal_adjusted`` and
+      :attr:`PlanResult.moved_goal_m` (the path's end; the caller reports it in the goal's frame).
+      Farther, while that cell is closer to the goal than the robot, the same, as APPROACHED; else
+      no path.
+    - A search that runs out of states before its target ends at the explored state closest to the
+      goal (APPROACHED), if one is closer than the robot; budget exhausted or cancelled: no path.
 
 Speed and budget
-    Per map, a numpy table ``cost[cell, heading]`` (``inf`` where the step is not walkable) is built
-    with one shifted-array operation per precomputed cell offset, and both heuristics are tabulated
+    Per map, a numpy table of the least step cost ``[cell, heading]`` (the cell graph's weights) is
+    built with one shifted-array operation per precomputed swept-cell offset, and both heuristics are
+    tabulated
     (per radial bin; per cell by Dijkstra in ``scipy.sparse.csgraph`` on a cell graph built by a
     compiled kernel); the last map's tables are reused for another request on the same
     :class:`Costmap`. The A* loop itself runs compiled (:mod:`gaze_nav.core.search`, numba, without
-    the GIL) in chunks of a few thousand expansions; between chunks the ``cancel`` callable is polled
+    the GIL, each step traversed exactly from its state's position) in chunks of a few thousand
+    expansions; between chunks the ``cancel`` callable is polled
     and the CPU-time budget ``max_planning_time_s`` is checked against ``time.thread_time`` (the
     planning thread's CPU time, so waiting for the CPU or the GIL never counts). The expansion order
     is a pure function of the inputs (the open list is ordered by ``(f, h, bin)``): the same request
@@ -91,7 +107,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy import ndimage, sparse
+from scipy import sparse
 from scipy.sparse import csgraph
 
 from gaze_nav.core import search
@@ -153,6 +169,9 @@ class PlannerConfig:
             fewest and smallest turns instead of an arbitrary zigzag.
         turn_rate_dps: how fast the robot turns on the spot [deg/s]: the time a turn in place takes in
             the timed path (the start's turn-in-place fallback and the escape step's heading change).
+        goal_search_radius_m: a goal in or near an obstacle (or not reachable) is moved to the nearest
+            reachable walkable cell within this distance of it [m] (status REACHED, ``goal_adjusted``);
+            farther, the path approaches the reachable cell closest to it (APPROACHED).
     """
 
     motions: MotionSet
@@ -164,6 +183,7 @@ class PlannerConfig:
     max_expansions: int = 200_000
     turn_cost_per_rad: float = 0.05
     turn_rate_dps: float = 30.0
+    goal_search_radius_m: float = 1.0
 
     def __post_init__(self) -> None:
         checks = (
@@ -175,6 +195,7 @@ class PlannerConfig:
             ("max_expansions", self.max_expansions > 0),
             ("turn_cost_per_rad", math.isfinite(self.turn_cost_per_rad) and self.turn_cost_per_rad >= 0.0),
             ("turn_rate_dps", math.isfinite(self.turn_rate_dps) and self.turn_rate_dps > 0.0),
+            ("goal_search_radius_m", math.isfinite(self.goal_search_radius_m) and self.goal_search_radius_m >= 0.0),
         )
         for name, ok in checks:
             if not ok:
@@ -204,8 +225,11 @@ class PlanResult:
         closed_cells: (M, 2) int ``(ix, iy)`` of the cells of expanded states (paper Fig. 2, cyan).
         expansions: number of expanded states.
         target_m: (x, y) the search aimed at [m, corner frame] (the goal, or the substitute cell).
-        goal_adjusted: True when the goal was outside the grid or in a blocked cell.
+        goal_adjusted: True when the goal was outside the grid, in a blocked cell or not reachable.
         planning_time_s: wall-clock time of the request [s].
+        moved_goal_m: (x, y) [m, corner frame] where the goal was moved: the path's end, within one cell (or
+            step) of the distance to the goal of the reachable walkable cell nearest it (``goal_search_radius_m``),
+            or None; the caller reports it in the goal's own frame.
     """
 
     status: PlanStatus
@@ -218,6 +242,7 @@ class PlanResult:
     target_m: tuple[float, float]
     goal_adjusted: bool
     planning_time_s: float
+    moved_goal_m: tuple[float, float] | None = None
 
     @property
     def length_m(self) -> float:
@@ -356,43 +381,58 @@ class Planner:
         return cached
 
     def motion_table(self, costmap: Costmap) -> np.ndarray:
-        """(height*width, num_headings) cost [m-equivalent] of one step from each cell along each heading.
+        """(height*width, num_headings) least cost [m-equivalent] a step from each cell along each heading
+        can have: ``step_m`` times the cheapest cost per metre among the walkable cells it can cross from
+        anywhere in the cell (its swept cells); ``inf`` where the cell itself is blocked.
 
-        ``inf`` where a cell the step can cross is blocked (``p >= p_walkable``) or outside the grid.
+        A lower bound of :meth:`step_cost` from any position in the cell (the edge weights of
+        :meth:`cell_graph`); the search itself checks and costs every step exactly.
         """
         cfg = self.config
         geometry = self.heading_geometry(costmap.resolution_m)
         p = costmap.probability
         height, width = p.shape
         pad = 1 + max(max(abs(ox), abs(oy)) for g in geometry for ox, oy in g.swept)
-        walk = np.zeros((height + 2 * pad, width + 2 * pad), dtype=bool)
-        walk[pad : pad + height, pad : pad + width] = p < cfg.p_walkable
-        cost_per_m = np.zeros_like(walk, dtype=np.float64)
-        cost_per_m[pad : pad + height, pad : pad + width] = np.exp(cfg.cost_gain * p)
+        walk = costmap.walkable(cfg.p_walkable)
+        cheap = np.full((height + 2 * pad, width + 2 * pad), np.inf)
+        cheap[pad : pad + height, pad : pad + width] = np.where(walk, costmap.cost_per_m(cfg.cost_gain), np.inf)
         table = np.empty((height, width, len(geometry)), dtype=np.float64)
         for k, geo in enumerate(geometry):
-            ok = np.ones((height, width), dtype=bool)
+            least = np.full((height, width), np.inf)
             for ox, oy in geo.swept:
-                ok &= walk[pad + oy : pad + oy + height, pad + ox : pad + ox + width]
-            cost = np.zeros((height, width), dtype=np.float64)
-            for ox, oy, length_cells in geo.centre:
-                cost += (length_cells * costmap.resolution_m) * cost_per_m[
-                    pad + oy : pad + oy + height, pad + ox : pad + ox + width
-                ]
-            table[:, :, k] = np.where(ok, cost, np.inf)
+                np.minimum(least, cheap[pad + oy : pad + oy + height, pad + ox : pad + ox + width], out=least)
+            table[:, :, k] = np.where(walk, least * cfg.motions.step_m, np.inf)
         return table.reshape(height * width, len(geometry))
+
+    def step_cost(self, costmap: Costmap, x_m: float, y_m: float, heading: int) -> float:
+        """Cost of one step from (x_m, y_m) [corner frame] along discrete ``heading`` (no turn cost).
+
+        ``sum_i l_i (exp(cost_gain p_i) + extra_i)`` over the cells the step crosses from exactly that
+        position (``l_i`` [m]); ``inf`` if it crosses a blocked cell or leaves the grid. The search's own
+        rule (:func:`gaze_nav.core.search.segment_cost`).
+        """
+        tables = self._tables(costmap)
+        res = costmap.resolution_m
+        geo = self.heading_geometry(res)[heading]
+        x, y = x_m / res, y_m / res
+        return float(search.segment_cost(tables.walk, tables.cost, costmap.width, costmap.height, x, y,
+                                         x + geo.dx_cells, y + geo.dy_cells, self.config.motions.step_m))
 
     def cell_graph(self, costmap: Costmap, table: np.ndarray) -> sparse.csr_matrix:
         """Cells as a graph: an edge ``A -> A + o`` for each cell ``A + o`` a step from ``A`` can end in.
 
-        Its weight is ``min_k {table[A, k] : o in end_k}``, the cheapest step from ``A`` that can land
-        there. Returned **reversed** (row = end cell, column = start cell), as Dijkstra towards the
-        target needs it; ``.T`` is the forward graph. Built as CSR by
-        :func:`gaze_nav.core.search.cell_graph_kernel` (compiled, without the GIL).
+        Its weight is ``min_k {table[A, k] : o in end_k}``, a lower bound of every step from ``A`` that can
+        land there (:meth:`motion_table`). A diagonal neighbour ``o = (+-1, +-1)`` whose two side cells are
+        both blocked has no edge: a straight step can only reach it through the corner point. So every
+        step the search can take is an edge (the graph is the search's reachability pre-check and lower
+        bound), and a one-cell gap a straight step passes is passable in both. Returned **reversed**
+        (row = end cell, column = start cell), as Dijkstra towards the target needs it; ``.T`` is the forward
+        graph. Built as CSR by :func:`gaze_nav.core.search.cell_graph_kernel` (compiled, without the GIL).
         """
         size = costmap.width * costmap.height
-        data, indices, indptr = search.cell_graph_kernel(np.ascontiguousarray(table), costmap.width, costmap.height,
-                                                         *self._end_offsets(costmap.resolution_m))
+        walk = np.ascontiguousarray(costmap.walkable(self.config.p_walkable).ravel())
+        data, indices, indptr = search.cell_graph_kernel(np.ascontiguousarray(table), walk, costmap.width,
+                                                         costmap.height, *self._end_offsets(costmap.resolution_m))
         return sparse.csr_matrix((data, indices, indptr), shape=(size, size))
 
     def cell_lower_bound(
@@ -469,13 +509,13 @@ class Planner:
         tables = self._tables(costmap)
         request, heuristics = self._heuristics(costmap, tables, request)
         result = self._search(costmap, tables, heuristics, request, cancel, t0, cpu_deadline)
-        if result.status is PlanStatus.NO_PATH:
+        if result.status is PlanStatus.NO_PATH or (result.status is PlanStatus.APPROACHED and not request.approach):
             # A humanoid turns on the spot: facing a dead end (an obstacle seen late ahead), the path may
             # start with a turn in place. Tried only when the motions alone find nothing, so a path that
             # exists never takes a turn sharper than max_turn_deg.
             turned = self._search(costmap, tables, heuristics, request, cancel, t0, cpu_deadline,
                                   turn_in_place=True)
-            if turned.status.ok:
+            if turned.status is PlanStatus.REACHED or (turned.status.ok and not result.status.ok):
                 return replace(turned, reason=f"turns in place at the start; {turned.reason}")
         return result
 
@@ -491,8 +531,8 @@ class Planner:
         six, siy = math.floor(start[0] / res), math.floor(start[1] / res)
         if not (0 <= six < costmap.width and 0 <= siy < costmap.height):
             return None
-        walkable = costmap.probability < self.config.p_walkable
-        if walkable[siy, six]:
+        walkable = costmap.walkable(self.config.p_walkable)
+        if walkable[siy, six] or not costmap.in_grid(six, siy):
             return None
         reach = costmap.footprint_radius_cells + 1
         x0, y0 = max(0, six - reach), max(0, siy - reach)
@@ -537,17 +577,25 @@ class Planner:
     def _prepare(
         self, costmap: Costmap, start: tuple[float, float, float], goal: tuple[float, float], t0: float
     ) -> _Request | PlanResult:
-        """Check the start, classify the goal (inside / blocked / outside / unconnected), pick the target."""
+        """Check the start, classify the goal (reachable / blocked / unreachable / outside), pick the target.
+
+        "Reachable" is the cell graph's (:meth:`cell_graph`): the cells a sequence of motions may reach
+        from the start cell, the same steps the search takes. A goal whose cell is blocked or not
+        reachable aims at the reachable walkable cell nearest it: within ``goal_tolerance_m`` the search
+        ends within the tolerance of the goal; within ``goal_search_radius_m`` the goal is moved there
+        (REACHED, ``goal_adjusted``); farther, the path approaches it (APPROACHED) if that brings the
+        robot closer. Messages give distances only (positions are the caller's to give, in its frame).
+        """
         cfg = self.config
         res = costmap.resolution_m
         height, width = costmap.height, costmap.width
         p = costmap.probability
-        walkable = p < cfg.p_walkable
+        walkable = costmap.walkable(cfg.p_walkable)
         sx, sy = start[0] / res, start[1] / res
         gx, gy = goal[0] / res, goal[1] / res
         tol = cfg.goal_tolerance_m / res
         six, siy = math.floor(sx), math.floor(sy)
-        if not (0 <= six < width and 0 <= siy < height):
+        if not (0 <= six < width and 0 <= siy < height) or not costmap.in_grid(six, siy):
             return _no_path(
                 t0, PlanStatus.NO_PATH, "the start is outside the grid"
             )
@@ -557,59 +605,66 @@ class Planner:
                 PlanStatus.NO_PATH,
                 f"start cell ({six}, {siy}) is blocked (p = {p[siy, six]:.2f} >= {cfg.p_walkable})",
             )
-        labels, _ = ndimage.label(walkable, structure=np.ones((3, 3), dtype=bool))
-        connected = labels == labels[siy, six]
+        tables = self._tables(costmap)
+        order = csgraph.breadth_first_order(tables.forward, siy * width + six, directed=True,
+                                            return_predecessors=False)
+        connected = np.zeros(width * height, dtype=bool)
+        connected[order] = True
+        connected = connected.reshape(height, width) & walkable
         dist = np.hypot((np.arange(width) + 0.5)[None, :] - gx, (np.arange(height) + 0.5)[:, None] - gy)
         gix, giy = math.floor(gx), math.floor(gy)
-        where = "the goal"  # positions in messages are the caller's to give, in the user's frame
         common = dict(start=(sx, sy, start[2]), goal=(gx, gy), connected=connected)
-        if not (0 <= gix < width and 0 <= giy < height):
+        if not (0 <= gix < width and 0 <= giy < height) or not costmap.in_grid(gix, giy):
             iy, ix = np.unravel_index(int(np.argmin(np.where(connected, dist, np.inf))), dist.shape)
             return _Request(
                 target=(ix + 0.5, iy + 0.5, tol),
                 partial=True,
                 adjusted=True,
-                note=_outside_note(int(ix), int(iy), float(dist[iy, ix] * res)),
+                approach=True,
+                note=_outside_note(float(dist[iy, ix] * res)),
                 **common,
             )
-        if walkable[giy, gix]:
-            if not connected[giy, gix]:
-                return _no_path(
-                    t0,
-                    PlanStatus.NO_PATH,
-                    f"{where}: cell ({gix}, {giy}) is not connected to the start through walkable cells",
-                    target=goal,
-                )
+        if connected[giy, gix]:
             return _Request(
                 target=(gx, gy, tol), partial=False, adjusted=False, note="goal reached", **common
             )
-        near = walkable & (dist <= tol + _EPS)
-        if not np.any(near):
-            return _no_path(
-                t0,
-                PlanStatus.NO_PATH,
-                f"{where} is in an obstacle (p = {p[giy, gix]:.2f}) with no walkable cell within "
-                f"goal_tolerance_m = {cfg.goal_tolerance_m} m",
-                target=goal,
-                adjusted=True,
+        why = (f"the goal is in an obstacle (p = {p[giy, gix]:.2f})" if not walkable[giy, gix]
+               else "the goal cannot be reached from the start")
+        best = float(np.min(np.where(connected, dist, np.inf)))  # [cells] nearest reachable walkable cell centre
+        # Of the cells that near (ties), the one nearest the robot; then the first in row-major order.
+        from_start = np.hypot((np.arange(width) + 0.5)[None, :] - sx, (np.arange(height) + 0.5)[:, None] - sy)
+        ties = connected & (dist <= best + 1e-9)
+        iy, ix = np.unravel_index(int(np.argmin(np.where(ties, from_start, np.inf))), dist.shape)
+        robot = math.hypot(sx - gx, sy - gy)
+        if best <= tol + _EPS:
+            return _Request(
+                target=(gx, gy, tol), partial=True, adjusted=True,
+                note=f"{why}: ending on a reachable walkable cell within goal_tolerance_m = {cfg.goal_tolerance_m} m "
+                f"of it (nearest: {best * res:.2f} m)",
+                **common,
             )
-        near &= connected
-        if not np.any(near):
-            return _no_path(
-                t0,
-                PlanStatus.NO_PATH,
-                f"{where} is in an obstacle and the walkable cells near it are not connected to the start",
-                target=goal,
-                adjusted=True,
+        # The search ends within one cell (or one step) of that cell centre's distance from the goal.
+        reach = best + max(1.0, cfg.motions.step_m / res)
+        moved = (ix + 0.5, iy + 0.5)
+        if best * res <= cfg.goal_search_radius_m + _EPS:
+            return _Request(
+                target=(gx, gy, reach), partial=True, adjusted=True,
+                note=f"{why}: goal moved {best * res:.2f} m to the nearest reachable walkable cell "
+                f"(goal_search_radius_m = {cfg.goal_search_radius_m} m)",
+                moved=moved, **common,
             )
-        iy, ix = np.unravel_index(int(np.argmin(np.where(near, dist, np.inf))), dist.shape)
-        return _Request(
-            target=(gx, gy, tol),
-            partial=False,
-            adjusted=True,
-            note=f"{where} is in an obstacle (p = {p[giy, gix]:.2f}): ending on a walkable cell within "
-            f"{cfg.goal_tolerance_m} m of it (nearest: ({ix}, {iy}), {dist[iy, ix] * res:.2f} m)",
-            **common,
+        if best < robot - _EPS:
+            return _Request(
+                target=(gx, gy, reach), partial=True, adjusted=True, approach=True,
+                note=f"{why}, and no reachable walkable cell lies within goal_search_radius_m = "
+                f"{cfg.goal_search_radius_m} m of it: approaching the reachable cell closest to it, "
+                f"{best * res:.2f} m from it",
+                moved=moved, **common,
+            )
+        return _no_path(
+            t0, PlanStatus.NO_PATH,
+            f"{why}, and no reachable pose is closer to it than the robot ({robot * res:.2f} m)",
+            target=goal, adjusted=True,
         )
 
     def _tables(self, costmap: Costmap) -> _Tables:
@@ -618,22 +673,24 @@ class Planner:
         if cached is not None and cached[0] is costmap:
             return cached[1]
         table = self.motion_table(costmap)
+        graph = self.cell_graph(costmap, table)
         tables = _Tables(
             table=table,
-            graph=self.cell_graph(costmap, table),
-            walk=np.ascontiguousarray((costmap.probability < self.config.p_walkable).ravel()),
+            graph=graph,
+            forward=graph.T.tocsr(),
+            walk=np.ascontiguousarray(costmap.walkable(self.config.p_walkable).ravel()),
+            cost=np.ascontiguousarray(costmap.cost_per_m(self.config.cost_gain).ravel()),
         )
         self._tables_cache = (costmap, tables)
         return tables
 
     def _heuristics(self, costmap: Costmap, tables: _Tables, req: _Request) -> tuple[_Request, _Heuristics]:
-        """The target (for a goal outside the grid: the reachable cell closest to it) and both bounds."""
-        if req.partial:
-            req = self._reachable_target(costmap, tables.graph, req)
+        """Both lower bounds of the request's target (radial, per cell)."""
         res = costmap.resolution_m
         cfg = self.config
         radial = radial_heuristic(costmap.probability, req.connected, req.target, cfg.cost_gain, res,
-                                  step_cells=cfg.motions.step_m / res)
+                                  step_cells=cfg.motions.step_m / res,
+                                  cost_per_m=tables.cost.reshape(costmap.height, costmap.width))
         params = np.array([radial.bin_cells, radial.tol_cells, radial.step_cells, radial.step_cost,
                            cfg.turn_cost_per_rad])
         cell = self.cell_lower_bound(costmap, tables.table, req.target, tables.graph)
@@ -669,20 +726,13 @@ class Planner:
 
         if math.hypot(sx - tx, sy - ty) <= ttol:
             return finish(PlanStatus.REACHED, "", -1)
-        probability = costmap.probability
         first_k = np.array(range(n) if turn_in_place else motions.headings_within_turn(syaw), dtype=np.int64)
         first = np.empty((3, len(first_k)))
         for j, k in enumerate(first_k.tolist()):
-            # The table is conservative (a step from anywhere in its cell); the first step starts from the
-            # robot's known position, so it is costed on exactly the cells it crosses. A robot one cell
-            # from a blocked cell is not boxed in.
+            # Like every step: costed on exactly the cells it crosses from the robot's position.
             x2, y2 = sx + geometry[k].dx_cells, sy + geometry[k].dy_cells
-            total = 0.0
-            for ix, iy, length in _segment_cells(sx, sy, x2, y2):
-                if not (0 <= ix < width and 0 <= iy < height) or probability[iy, ix] >= cfg.p_walkable:
-                    total = math.inf
-                    break
-                total += length * res * math.exp(cfg.cost_gain * float(probability[iy, ix]))
+            total = float(search.segment_cost(tables.walk, tables.cost, width, height, sx, sy, x2, y2,
+                                              motions.step_m))
             turn = abs(math.remainder(motions.heading_rad(k) - syaw, 2.0 * math.pi))
             first[:, j] = (total + cfg.turn_cost_per_rad * turn, x2, y2)
         radial = heur.radial
@@ -699,9 +749,9 @@ class Planner:
         stop_at = _FIRST_CHUNK
         while True:
             code = search.astar_run(
-                tables.table, tables.walk, heur.cell, radial.base, radial.slope, heur.params, self._headings,
-                self._step_dx(res), self._step_dy(res), self._turn_dk, self._turn_cost, width, height,
-                _BIN_SUBDIVISION, tx, ty, ttol, gx, gy, req.partial, cfg.max_expansions, stop_at,
+                tables.cost, cfg.motions.step_m, tables.walk, heur.cell, radial.base, radial.slope, heur.params,
+                self._headings, self._step_dx(res), self._step_dy(res), self._turn_dk, self._turn_cost, width, height,
+                _BIN_SUBDIVISION, tx, ty, ttol, gx, gy, True, cfg.max_expansions, stop_at,
                 state.bin_state, state.bins, state.cell_expanded, state.heap, state.ints, state.floats)
             count = int(state.ints[search.I_COUNT])
             if code == search.HEAP_FULL:
@@ -721,10 +771,11 @@ class Planner:
                 return finish(PlanStatus.REACHED, "", int(state.ints[search.I_LAST]))
             elif code == search.BUDGET:
                 return finish(PlanStatus.BUDGET_EXCEEDED, f"max_expansions = {cfg.max_expansions} reached", None)
-            elif req.partial:
+            elif int(state.ints[search.I_CLOSEST]) >= 0:
                 return finish(
-                    PlanStatus.REACHED,
-                    "the motions cannot reach that cell: ending at the explored state closest to the goal",
+                    PlanStatus.APPROACHED,
+                    f"search exhausted after {count} expansions: the motions cannot get within the tolerance; "
+                    f"ending at the explored state closest to the goal",
                     int(state.ints[search.I_CLOSEST]),
                 )
             else:
@@ -758,23 +809,6 @@ class Planner:
             self._steps_cache[resolution_m] = cached
         return cached
 
-    def _reachable_target(self, costmap: Costmap, graph: sparse.csr_matrix, req: _Request) -> _Request:
-        """Goal outside the grid: aim at the cell closest to it that a sequence of motions can reach."""
-        width = costmap.width
-        start_cell = math.floor(req.start[1]) * width + math.floor(req.start[0])
-        reach = csgraph.dijkstra(graph.T, directed=True, indices=start_cell)
-        reach[start_cell] = 0.0
-        iy, ix = np.divmod(np.arange(reach.size), width)
-        dist = np.hypot(ix + 0.5 - req.goal[0], iy + 0.5 - req.goal[1])
-        best = int(np.argmin(np.where(np.isfinite(reach), dist, np.inf)))
-        by, bx = divmod(best, width)
-        res = costmap.resolution_m
-        return replace(
-            req,
-            target=(bx + 0.5, by + 0.5, req.target[2]),
-            note=_outside_note(bx, by, dist[best] * res),
-        )
-
     def _result(
         self,
         costmap: Costmap,
@@ -797,7 +831,8 @@ class Planner:
         n = cfg.motions.num_headings
         cells = np.flatnonzero(state.cell_expanded)
         closed_cells = np.stack([cells % width, cells // width], axis=1)
-        target_m = (req.target[0] * res, req.target[1] * res)
+        aim = req.moved if req.moved is not None else req.target
+        target_m = (aim[0] * res, aim[1] * res)
         expansions = int(state.ints[search.I_EXPANDED])
         if last is None:
             return _no_path(
@@ -820,7 +855,7 @@ class Planner:
         times = np.arange(len(poses), dtype=np.float64) * cfg.step_time_s
         if turn_in_place and len(poses) > 1:
             times[1:] += cfg.turn_time_s(poses[1, 2] - poses[0, 2])
-        if req.partial:
+        if req.approach:
             status = PlanStatus.APPROACHED
         return PlanResult(
             status=status,
@@ -833,6 +868,7 @@ class Planner:
             target_m=target_m,
             goal_adjusted=req.adjusted,
             planning_time_s=time.perf_counter() - t0,
+            moved_goal_m=None if req.moved is None else (float(poses[-1, 0]), float(poses[-1, 1])),
         )
 
 
@@ -840,9 +876,11 @@ class Planner:
 class _Tables:
     """Per-map search tables (built once per costmap)."""
 
-    table: np.ndarray  # (cells, headings) step cost, inf where not walkable (Planner.motion_table)
+    table: np.ndarray  # (cells, headings) least step cost, inf where blocked (Planner.motion_table)
     graph: sparse.csr_matrix  # Planner.cell_graph (reversed)
+    forward: sparse.csr_matrix  # the forward cell graph (reachability from the start)
     walk: np.ndarray  # (cells,) bool, p < p_walkable
+    cost: np.ndarray  # (cells,) cost per metre, exp(cost_gain p) + inflation
 
 
 @dataclass(frozen=True, eq=False)
@@ -864,7 +902,9 @@ class _Request:
     partial: bool  # goal outside the grid: end at the closest explored state if the target is missed
     adjusted: bool
     note: str
-    connected: np.ndarray  # (height, width) bool: walkable cells 8-connected to the start cell
+    connected: np.ndarray  # (height, width) bool: walkable cells the cell graph reaches from the start cell
+    moved: tuple[float, float] | None = None  # the moved goal [cells] (reported as target_m)
+    approach: bool = False  # the path only approaches the goal (status APPROACHED)
 
 
 def walkable_remainder(path_xy_m: np.ndarray, robot_xy_m: tuple[float, float], costmap: Costmap,
@@ -896,12 +936,10 @@ def turn_lower_bound(heading_rad: float, dx: float, dy: float, tol: float, turn_
     return float(search.turn_bound(float(heading_rad), float(dx), float(dy), float(tol), float(turn_cost_per_rad)))
 
 
-def _outside_note(ix: int, iy: int, distance_m: float) -> str:
+def _outside_note(distance_m: float) -> str:
     """The diagnostics text of a goal outside the grid."""
-    return (
-        f"the goal is outside the grid: approaching through the reachable cell ({ix}, {iy}), "
-        f"{distance_m:.2f} m from it"
-    )
+    return (f"the goal is outside the grid: approaching through the reachable cell closest to it, "
+            f"{distance_m:.2f} m from it")
 
 
 def _no_path(
@@ -967,15 +1005,15 @@ def radial_heuristic(
     resolution_m: float,
     bin_cells: float = _HEURISTIC_BIN_CELLS,
     step_cells: float | None = None,
+    cost_per_m: np.ndarray | None = None,
 ) -> RadialHeuristic:
     """Admissible cost-to-go as a function of the distance to the target.
 
     Any path from distance ``D`` of the target to its tolerance disc (radius ``tol``) crosses every
     circle of radius ``r`` in ``[tol, D]``, each time moving at least ``|dr|``, inside an allowed cell.
-    With ``c_min(r)`` the least cost per metre ``exp(cost_gain p)`` of the allowed cells within reach
-    of radius ``r``, ``h(D) = integral_tol^D c_min(r) dr`` never overestimates. "Within reach" widens
-    each cell's distance range by half a cell diagonal, because a step is costed from its start cell's
-    centre. ``c_min`` is taken per radial bin (the minimum over the bin, so the piecewise-linear
+    With ``c_min(r)`` the least cost per metre ``exp(cost_gain p)`` of the allowed cells that reach
+    radius ``r``, ``h(D) = integral_tol^D c_min(r) dr`` never overestimates (every step is costed on
+    the cells it actually crosses). ``c_min`` is taken per radial bin (the minimum over the bin, so the piecewise-linear
     integral is a lower bound again). On a uniform map this is exactly ``c * (D - tol)``: the Euclidean
     distance times the cost per metre.
 
@@ -987,21 +1025,22 @@ def radial_heuristic(
         resolution_m: cell size [m] (the result is in the cost's metre-weighted units).
         bin_cells: radial bin width [cells].
         step_cells: the motions' step length [cells], for the whole-step term (None: without it).
+        cost_per_m: (height, width) cost per metre of each cell (None: ``exp(cost_gain p)``; the planner
+            passes :meth:`Costmap.cost_per_m`, which adds the inflation cost).
 
     Returns:
         The :class:`RadialHeuristic`, with bins up to (a little beyond) the farthest allowed cell.
     """
     tx, ty, tol = target
     iy, ix = np.nonzero(allowed)
-    cost = np.exp(cost_gain * probability[iy, ix])
-    # Distance range from the target to each allowed cell square, widened by the costing margin.
+    cost = (np.exp(cost_gain * probability[iy, ix]) if cost_per_m is None else np.asarray(cost_per_m)[iy, ix])
+    # Distance range from the target to each allowed cell square.
     ddx = np.maximum(np.maximum(ix - tx, tx - (ix + 1.0)), 0.0)
     ddy = np.maximum(np.maximum(iy - ty, ty - (iy + 1.0)), 0.0)
-    margin = math.sqrt(0.5)
-    d_lo = np.maximum(np.hypot(ddx, ddy) - margin, 0.0)
+    d_lo = np.hypot(ddx, ddy)
     far_x = np.maximum(np.abs(ix - tx), np.abs(ix + 1.0 - tx))
     far_y = np.maximum(np.abs(iy - ty), np.abs(iy + 1.0 - ty))
-    d_hi = np.hypot(far_x, far_y) + margin
+    d_hi = np.hypot(far_x, far_y)
     b_lo = np.floor(d_lo / bin_cells).astype(np.int64)
     b_hi = np.floor(d_hi / bin_cells).astype(np.int64)
     num_bins = int(b_hi.max()) + 4 if b_hi.size else 4  # spare bins: lookups just past the last cell
