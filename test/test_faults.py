@@ -295,7 +295,7 @@ def _clock_jump_graph(ros: Any) -> dict[str, Any]:
     from gaze_nav.nodes.gaze_node import GazeNode
     from gaze_nav.nodes.occupancy_node import OccupancyNode
     from gaze_nav.nodes.planner_node import PlannerNode
-    from gaze_nav.ros.qos import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, TRANSFORM_QOS
+    from gaze_nav.ros.qos import CLOUD_QOS, LATCHED_QOS, RELIABLE_QOS, TRANSFORM_QOS
 
     nodes = {
         "occupancy": ros.node(OccupancyNode, diagnostics_period_s=0.0),
@@ -305,7 +305,7 @@ def _clock_jump_graph(ros: Any) -> dict[str, Any]:
     io = {
         **nodes,
         "transforms": ros.publisher("/kobian_bridge/transforms", TransformStamped, TRANSFORM_QOS),
-        "clouds": ros.publisher("/stereo/points", PointCloud2, SENSOR_QOS),
+        "clouds": ros.publisher("/stereo/points", PointCloud2, CLOUD_QOS),
         "goal": ros.publisher("/goal_pose", PoseStamped, LATCHED_QOS),
         "grid_frames": ros.collect("/occupancy_node/transforms", TransformStamped, LATCHED_QOS),
         "paths": ros.collect("/planner/path", PathMsg, LATCHED_QOS),

@@ -44,7 +44,7 @@ from gaze_nav.conversions.pointcloud import read_fields
 from gaze_nav.conversions.time import ns_to_stamp, stamp_to_ns
 from gaze_nav.conversions.transforms import matrix_to_transform
 from gaze_nav.geometry import make_transform, planar_transform, rot_y
-from gaze_nav.ros.qos import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, TRANSFORM_QOS
+from gaze_nav.ros.qos import CLOUD_QOS, LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, TRANSFORM_QOS
 
 DEFAULT_COUNT = 100
 FULL_COUNT = 1000
@@ -380,7 +380,7 @@ def occupancy_case() -> NodeCase:
         name="occupancy_node",
         make=lambda ros: ros.node(OccupancyNode, diagnostics_period_s=0.2),
         topics=[
-            TopicCase("/stereo/points", PointCloud2, SENSOR_QOS, template=lambda: cloud(T0_NS),
+            TopicCase("/stereo/points", PointCloud2, CLOUD_QOS, template=lambda: cloud(T0_NS),
                       accepted=_counter("clouds_integrated"), rejected=_counter("clouds_dropped")),
             TopicCase("/kobian_bridge/transforms", TransformStamped, TRANSFORM_QOS, template=transforms,
                       accepted=lambda node: node_listener(node).received,

@@ -30,7 +30,7 @@ from gaze_nav.conversions.transforms import matrix_to_transform, transform_to_ma
 from gaze_nav.core.occupancy import OccupancyConfig
 from gaze_nav.geometry import invert, make_transform
 from gaze_nav.nodes.occupancy_node import CONFIG_PARAMETERS, PARAMETERS, OccupancyNode
-from gaze_nav.ros.qos import LATCHED_QOS, LATCHED_QUEUE_QOS, SENSOR_QOS, TRANSFORM_QOS
+from gaze_nav.ros.qos import CLOUD_QOS, LATCHED_QOS, LATCHED_QUEUE_QOS, TRANSFORM_QOS
 
 CAMERA = "camera_left_optical_frame"
 STAMP_NS = 2_000_000_000
@@ -52,7 +52,7 @@ class Harness:
         self.node: OccupancyNode = ros.node(OccupancyNode, parameter_overrides=overrides,
                                             diagnostics_period_s=0.2)
         self.transforms = ros.publisher("/kobian_bridge/transforms", TransformStamped, TRANSFORM_QOS)
-        self.clouds = ros.publisher("/stereo/points", PointCloud2, SENSOR_QOS)
+        self.clouds = ros.publisher("/stereo/points", PointCloud2, CLOUD_QOS)
         self.grids: list[OccupancyGrid] = ros.collect("/occupancy/grid", OccupancyGrid, LATCHED_QOS)
         self.entropies: list[OccupancyGrid] = ros.collect("/occupancy/entropy", OccupancyGrid, LATCHED_QOS)
         self.voxels: list[PointCloud2] = ros.collect("/occupancy/voxels", PointCloud2, LATCHED_QOS)

@@ -56,7 +56,6 @@ from geometry_msgs.msg import TransformStamped
 from nav_msgs.msg import OccupancyGrid
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
-from rclpy.qos import QoSProfile
 from sensor_msgs.msg import PointCloud2
 
 from gaze_nav.conversions.pointcloud import read_xyz
@@ -72,7 +71,7 @@ from gaze_nav.ros.diagnostics import Health
 from gaze_nav.ros.map_messages import MapMessages
 from gaze_nav.ros.message_filter import MessageFilter, PoseHistory
 from gaze_nav.ros.params import ParamSpec, check_frame_name, declare_parameters
-from gaze_nav.ros.qos import LATCHED_QOS, SENSOR_QOS
+from gaze_nav.ros.qos import CLOUD_QOS, LATCHED_QOS
 from gaze_nav.ros.runner import run_node
 from gaze_nav.ros.transform_listener import TransformListener
 from gaze_nav.transform_history import TransformLookupError
@@ -151,10 +150,6 @@ def _check_all(values: dict[str, Any]) -> str | None:
         return str(error)
     return None
 
-
-#: ``/stereo/points``: best effort like the sensor streams, deep enough for a short scheduling hiccup.
-CLOUD_QOS = QoSProfile(history=SENSOR_QOS.history, depth=10, reliability=SENSOR_QOS.reliability,
-                       durability=SENSOR_QOS.durability)
 
 
 @dataclass(frozen=True, eq=False)

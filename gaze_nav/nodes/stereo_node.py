@@ -51,7 +51,7 @@ from gaze_nav.core.stereo import (
 )
 from gaze_nav.ros.diagnostics import Health
 from gaze_nav.ros.params import ParamSpec, declare_parameters
-from gaze_nav.ros.qos import SENSOR_QOS
+from gaze_nav.ros.qos import CLOUD_QOS, SENSOR_QOS
 from gaze_nav.ros.runner import run_node
 from gaze_nav.stereo_pairer import StereoPairer, StereoSet
 
@@ -146,7 +146,7 @@ class StereoNode(Node):
         for key in ("pairs_processed", "pairs_dropped"):
             self.health.count(key, 0)
 
-        self.points_pub = self.create_publisher(PointCloud2, "/stereo/points", SENSOR_QOS)
+        self.points_pub = self.create_publisher(PointCloud2, "/stereo/points", CLOUD_QOS)
         self.disparity_pub = self.create_publisher(DisparityImage, "/stereo/disparity", SENSOR_QOS)
         image_topic = "image_raw" if self.params["rectify"] else "image_rect"
         group = MutuallyExclusiveCallbackGroup()  # matching never runs beside another pair's matching

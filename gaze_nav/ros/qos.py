@@ -11,6 +11,18 @@ from rclpy.qos import (
 #: Camera streams and the clouds derived from them: best effort, volatile, shallow.
 SENSOR_QOS = qos_profile_sensor_data
 
+#: ``/stereo/points``: reliable, volatile, keep last 10. A 320 x 240 cloud is ~650 kB, beyond Fast DDS's
+#: default shared-memory segment, so it crosses processes as ~10 UDP fragments; best effort loses the
+#: whole cloud with any fragment (about one in nine at 30 Hz on loopback), reliable resends the fragment.
+#: Keep-last never blocks the stereo node on a slow reader, and best-effort subscribers (RViz's sensor
+#: preset) still match.
+CLOUD_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
 #: Latest-state topics (map views, path, goal): reliable, transient local, depth 1; late joiners get
 #: the latest message.
 LATCHED_QOS = QoSProfile(

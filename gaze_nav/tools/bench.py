@@ -401,13 +401,29 @@ def figure_plan(bench: Bench) -> dict[str, Any]:
     motions = motions_mod.generate_motions(p.get("max_turn_deg", 30.0), p.get("turn_step_deg", 15.0),
                                            p.get("step_m", 0.15))
     planner = planner_mod.Planner(_config_from(planner_mod.PlannerConfig, p, motions=motions))
-    footprint_m = p.get("footprint_m", 0.60)
+    search_mod, support_mod = _require("gaze_nav.core.search", "gaze_nav.nodes.planner_support")
+    search_mod.warm_up()  # the kernels' JIT or cache load, as the node does at start-up
+    from gaze_nav.geometry import invert, planar_transform, yaw_of
+
+    inflation = support_mod.inflation_from(p)
     repeats = max(2, settings.plan_repeats // 5)
 
     def replan(i: int) -> Any:
+        """What planner_node does per map: the costmap on the odom lattice (``costmap_in_odom``), then plan."""
         case = cases[i % len(cases)]
-        return planner.plan(costmap_mod.build_costmap(case.values, case.resolution_m, footprint_m), case.start,
-                            case.goal)
+        values, start, goal, inside = case.values, case.start, case.goal, None
+        if p.get("costmap_in_odom", True):
+            values, odom_from_aligned, inside = costmap_mod.align_to_odom(values, case.resolution_m,
+                                                                        case.t_odom_corner)
+            aligned_from_corner = invert(odom_from_aligned) @ case.t_odom_corner
+            pose = aligned_from_corner @ planar_transform(*start)
+            start = (float(pose[0, 3]), float(pose[1, 3]), yaw_of(pose[:3, :3]))
+            g = aligned_from_corner @ np.array([goal[0], goal[1], 0.0, 1.0])
+            goal = (float(g[0]), float(g[1]))
+        costmap = costmap_mod.build_costmap(values, case.resolution_m, p.get("footprint_m", 0.60),
+                                            footprint_model=p.get("footprint_model", "disc"), inflation=inflation,
+                                            disc_margin_m=p.get("disc_margin_m", 0.0), inside=inside)
+        return planner.plan(costmap, start, goal)
 
     per_case, times = [], []
     for i, case in enumerate(cases):
@@ -422,7 +438,8 @@ def figure_plan(bench: Bench) -> dict[str, Any]:
                          "median_ms": float(np.median(case_times)), "path_length_m": result.length_m})
     ours = summarize(times, "ms")
     failed = [c["case"] for c in per_case if c["status"] not in ("reached", "approached")]
-    ours["label"] = (f"build_costmap + Planner.plan on {len(cases)} mapped grids (the three scenarios after "
+    ours["label"] = (f"align_to_odom + build_costmap + Planner.plan (planner_node's costmap settings) on "
+                     f"{len(cases)} mapped grids (the three scenarios after "
                      f"{cases_mod.DEFAULT_FRAMES[0]}..{cases_mod.DEFAULT_FRAMES[-1]} frames), scenario goals")
     baseline = {"status": "ok", "label": "camera frame period 1/30 s", "median": FRAME_PERIOD_MS,
                 "p90": FRAME_PERIOD_MS, "n": 1, "unit": "ms"}
