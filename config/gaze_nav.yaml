@@ -50,7 +50,7 @@ planner_node:
   ros__parameters:
     footprint_m: 0.60         # paper: robot approx. 60 x 60 cm
     footprint_model: disc     # disc (inscribed radius footprint_m / 2) | square (the paper's window)
-    disc_margin_m: 0.075      # disc radius = footprint_m / 2 + this (half a cell: walks without collisions)
+    disc_margin_m: 0.13       # disc radius = footprint_m / 2 + this = the square footprint's circumscribed radius
     costmap_in_odom: true     # costmap on the odom-aligned lattice: head yaw does not change the blocked cells
     inflation_cost_scale: 1.0 # extra cost per metre just beyond the inscribed radius (0: the paper's cost)
     inflation_radius_m: 0.6   # no inflation cost farther than this from a lethal cell

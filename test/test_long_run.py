@@ -89,7 +89,7 @@ def test_long_run_memory_and_queues_stay_bounded(long_run, tmp_path):
             "pairs_dropped": dropped[-1][1],
             "dropped_per_s_first": round(first_rate, 3),
             "dropped_per_s_rest": round(rest_rate, 3),
-            "bridge": {k: probe.value("kobian_bridge", k) for k in ("frames", "time_s", "ticks_skipped",
+            "bridge": {k: probe.value("kobian_bridge", k) for k in ("frames", "time_s", "frames_skipped",
                                                                     "reached_goal", "collided")},
             "rss_mib_every_30_s": {n: [round(s[n] / 1024, 1) for t, s in samples[::6] if s[n]] for n in NODES},
         }

@@ -46,9 +46,10 @@ PARAMETERS = (
     ParamSpec("footprint_model", "disc", "How the map is dilated: 'disc' = max over the cells within the "
               "inscribed radius footprint_m / 2 (rotation-invariant), 'square' = the paper's footprint_m square "
               "window along the grid's axes.", choices=("disc", "square")),
-    ParamSpec("disc_margin_m", 0.075, "The disc's radius is footprint_m / 2 + this [m]: a margin for where in its "
-              "cell an obstacle lies and for the square footprint's corners (default half a 0.15 m cell; 0: the "
-              "inscribed radius).", minimum=0.0, maximum=1.0),
+    ParamSpec("disc_margin_m", 0.13, "The disc's radius is footprint_m / 2 + this [m]: 0.13 makes it the square "
+              "footprint's circumscribed radius (0.43 m for 0.6 m), so the robot's corners clear at any heading "
+              "(at half a cell, 0.075, a live walk brushed the footstool with a corner); 0: the inscribed "
+              "radius.", minimum=0.0, maximum=1.0),
     ParamSpec("costmap_in_odom", True, "Build the costmap on a grid aligned with odom (the occupancy store's "
               "lattice), so that the head's yaw does not change which world cells are blocked; false: on the "
               "egocentric grid as received (the paper's)."),
