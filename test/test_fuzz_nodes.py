@@ -475,7 +475,7 @@ def planner_case() -> NodeCase:
                        stamp_to_ns(p.header.stamp) - plan_ns) for p in path.poses))
 
     def state(node: Any) -> Any:
-        return (node._grid, node._grid_arrays, node.grids.pending, node._goal_msg, node._goal_odom,
+        return (node._grid, node._grid_arrays, node.grids.pending, node._goal_msg, node._goal_odom, node._stop_stamp_ns,
                 node.last_result, node.history)
 
     return NodeCase(
@@ -490,6 +490,10 @@ def planner_case() -> NodeCase:
                       accepted=_counter("goals"),
                       rejected=_counters("rejected.goal_not_finite", "rejected.goal_too_far",
                                          "rejected.goal_frame")),
+            # a turn in place is answered only for the map whose path was empty: none here
+            TopicCase("/gaze/turn_request", PoseStamped, RELIABLE_QOS, template=lambda: goal(T0_NS),
+                      accepted=_counter("turns_in_place"),
+                      rejected=_counters("rejected.turn_frame", "rejected.turn_invalid", "rejected.turn_stale")),
             *_transform_cases([
                 ("/occupancy_node/transforms", odom_from_grid, "odom", "gaze_grid"),
                 ("/kobian_bridge/transforms", odom_from_base, "odom", "base_footprint"),

@@ -674,3 +674,18 @@ def test_latest_only_worker_survives_a_task_that_raises():
         assert notified.acquire(timeout=5.0) and worker.take() == ["next"]
     finally:
         worker.stop()
+
+
+def test_turn_in_place_takes_the_shorter_way_in_steps_at_the_turn_rate() -> None:
+    from gaze_nav.core.planner import turn_in_place
+
+    yaws, times = turn_in_place(math.radians(170.0), math.radians(-170.0), math.radians(15.0), math.radians(30.0))
+    # 20 deg the short way (through 180), in two 10 deg steps (ceil(20 / 15) = 2), 1/3 s each
+    np.testing.assert_allclose(np.degrees(yaws), [170.0, 180.0, 190.0])
+    np.testing.assert_allclose(times, [0.0, 1.0 / 3.0, 2.0 / 3.0])
+    yaws, times = turn_in_place(0.5, 0.5, 0.2, 1.0)
+    assert yaws.tolist() == [0.5] and times.tolist() == [0.0]
+    with pytest.raises(ValueError):
+        turn_in_place(0.0, math.nan, 0.2, 1.0)
+    with pytest.raises(ValueError):
+        turn_in_place(0.0, 1.0, 0.0, 1.0)

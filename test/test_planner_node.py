@@ -396,3 +396,49 @@ def test_a_failed_search_keeps_the_previous_path_while_it_is_walkable(harness: H
     assert stamp_to_ns(harness.paths[-1].header.stamp) == latest and len(harness.paths[-1].poses) == 0
     snapshot = node.health.snapshot()
     assert snapshot["kept_previous_path"] == 1 and snapshot["path_source"] == "stop"
+
+
+def test_a_turn_request_for_an_empty_path_is_answered_once_with_a_timed_turn_in_place(harness: Harness) -> None:
+    """The gaze recovery's /gaze/turn_request: for the map whose path was empty, a turn-in-place path with that
+    map's stamp, the robot's position, headings 15 deg apart reached at turn_rate_dps; stale or repeated
+    requests are rejected and publish nothing."""
+    from rclpy.parameter import Parameter
+
+    from gaze_nav.geometry import quat_to_matrix, yaw_of
+
+    node = harness.node
+    turn_pub = harness.ros.publisher("/gaze/turn_request", PoseStamped, RELIABLE_QOS)
+    assert harness.ros.spin_until(lambda: turn_pub.get_subscription_count() >= 1)
+    harness.send_goal(goal_msg(grid_point(3.0, 0.0)), expect_path=False)
+    assert node.set_parameters([Parameter("max_expansions", value=1)])[0].successful  # every search fails
+    empty = harness.send_grid(-np.ones((N, N), dtype=np.int8), STAMP_NS)
+    assert len(empty.poses) == 0 and node.health.snapshot()["path_source"] == "stop"
+
+    def request(stamp_ns: int, yaw: float) -> PoseStamped:
+        msg = PoseStamped(header=Header(stamp=ns_to_stamp(stamp_ns), frame_id="odom"))
+        msg.pose = matrix_to_pose(planar_transform(float(ODOM_FROM_BASE[0, 3]), float(ODOM_FROM_BASE[1, 3]), yaw))
+        return msg
+
+    base_yaw = yaw_of(ODOM_FROM_BASE[:3, :3])
+    paths_before = len(harness.paths)
+    turn_pub.publish(request(STAMP_NS, base_yaw + math.radians(-90.0)))
+    assert harness.ros.spin_until(lambda: len(harness.paths) > paths_before)
+    turn = harness.paths[-1]
+    assert stamp_to_ns(turn.header.stamp) == STAMP_NS and turn.header.frame_id == "odom"
+    assert len(turn.poses) == 7  # 90 deg in 15 deg steps, the start heading included
+    for i, pose in enumerate(turn.poses):
+        q = pose.pose.orientation
+        assert math.isclose(math.remainder(yaw_of(quat_to_matrix(q.x, q.y, q.z, q.w)) - base_yaw
+                                           + math.radians(15.0 * i), 2 * math.pi), 0.0, abs_tol=1e-9)
+        np.testing.assert_allclose(xy(pose), ODOM_FROM_BASE[:2, 3], atol=1e-9)
+        # 15 deg at the default 30 deg/s: half a second per heading
+        assert stamp_to_ns(pose.header.stamp) - STAMP_NS == round(0.5e9 * i)
+    snapshot = node.health.snapshot()
+    assert snapshot["turns_in_place"] == 1 and snapshot["path_source"] == "turn_in_place"
+    # answered once: the same request again, and one for another map, are rejected
+    rejected = snapshot.get("rejected.turn_stale", 0)
+    turn_pub.publish(request(STAMP_NS, base_yaw))
+    turn_pub.publish(request(STAMP_NS + 1, base_yaw))
+    assert harness.ros.spin_until(lambda: node.health.snapshot().get("rejected.turn_stale", 0) == rejected + 2)
+    harness.ros.spin_for(0.2)
+    assert len(harness.paths) == paths_before + 1 and node.health.snapshot()["turns_in_place"] == 1

@@ -121,6 +121,7 @@ __all__ = [
     "PlannerConfig",
     "RadialHeuristic",
     "radial_heuristic",
+    "turn_in_place",
     "turn_lower_bound",
     "walkable_remainder",
 ]
@@ -905,6 +906,29 @@ class _Request:
     connected: np.ndarray  # (height, width) bool: walkable cells the cell graph reaches from the start cell
     moved: tuple[float, float] | None = None  # the moved goal [cells] (reported as target_m)
     approach: bool = False  # the path only approaches the goal (status APPROACHED)
+
+
+def turn_in_place(yaw_from_rad: float, yaw_to_rad: float, step_rad: float,
+                  turn_rate_rad_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """A turn on the spot, the shorter way round, as a timed sequence of headings.
+
+    Returns ``(yaws (N,), times_s (N,))``: ``yaws[0] = yaw_from_rad``, then steps of at most ``step_rad``
+    [rad] up to ``yaw_to_rad`` (unwrapped, so consecutive headings never differ by more than a step), each
+    reached at ``|yaw - yaw_from| / turn_rate_rad_s`` [s]. A turn of (almost) nothing gives one heading.
+
+    Raises:
+        ValueError: for non-finite angles or a step or rate that is not positive.
+    """
+    if not (math.isfinite(yaw_from_rad) and math.isfinite(yaw_to_rad)):
+        raise ValueError(f"turn from {yaw_from_rad} to {yaw_to_rad}: the angles must be finite")
+    if not (step_rad > 0.0 and turn_rate_rad_s > 0.0):
+        raise ValueError(f"turn step {step_rad} rad and rate {turn_rate_rad_s} rad/s must be positive")
+    turn = math.remainder(yaw_to_rad - yaw_from_rad, 2.0 * math.pi)
+    steps = max(1, math.ceil(abs(turn) / step_rad - 1e-9))
+    yaws = yaw_from_rad + turn * np.arange(steps + 1) / steps
+    if abs(turn) < 1e-9:
+        yaws = yaws[:1]
+    return yaws, np.abs(yaws - yaw_from_rad) / turn_rate_rad_s
 
 
 def walkable_remainder(path_xy_m: np.ndarray, robot_xy_m: tuple[float, float], costmap: Costmap,

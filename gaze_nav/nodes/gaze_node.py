@@ -129,9 +129,8 @@ class GazeNode(Node):
         self.create_subscription(PointCloud2, "/occupancy/voxels", self._on_voxels, LATCHED_QUEUE_QOS)
         self.create_subscription(Path, "/planner/path", self._on_path, LATCHED_QOS)
         self.goal = GoalSubscription(self, self._on_goal)
-        self.get_logger().info(
-            f"gaze_node: strategy {self.params['strategy']}, first gaze at iteration "
-            f"{self.params['first_gaze_update']}, then every {self.params['gaze_period']}")
+        self.get_logger().info(f"gaze_node: strategy {self.params['strategy']}, first gaze at iteration "
+                               f"{self.params['first_gaze_update']}, then every {self.params['gaze_period']}")
 
     # -- parameters ---------------------------------------------------------------------------
     def _on_params_changed(self, _changed: dict[str, Any]) -> None:
@@ -258,6 +257,7 @@ class GazeNode(Node):
             self._publish(target, GazeDecision(action.point_m, "recovery"))
         elif state == "try":  # while the base turns in place the head holds
             self.turn_pub.publish(turn)
+            self.health.count("turn_requests")
         return True
 
     def _decide(self, iteration: _Iteration, path: TimedPath | None, grid_from_odom: np.ndarray) -> None:

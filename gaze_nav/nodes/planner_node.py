@@ -1,29 +1,24 @@
 """planner_node: A* over the robot's motions on the probabilistic map → a timed path (paper Fig. 2).
 
-In: ``/occupancy/grid``, ``/goal_pose``, ``/occupancy_node/transforms``, ``/kobian_bridge/transforms``. Out:
-``/planner/path`` (odom, latched), ``/planner/explored`` (closed list, Fig. 2 cyan), ``/planner/costmap``.
+In: ``/occupancy/grid``, ``/goal_pose`` (any durability: :class:`~gaze_nav.ros.goal_subscription.GoalSubscription`),
+``/gaze/turn_request``, the transform topics. Out: ``/planner/path`` (odom, latched), ``/planner/explored``
+(closed list, Fig. 2 cyan), ``/planner/costmap``. Per grid planned on (each new grid, or at ``replan_rate_hz``;
+and on a new goal), from the robot's pose at its stamp: one Path, ``header.stamp`` = the grid's, pose ``i`` at
+``header.stamp + t_i``. The search runs in a latest-only worker thread (the compiled kernel releases the GIL): a
+newer grid or goal cancels it (that grid gets no path); results come back through a guard condition. Budget:
+``max_expansions`` and ``max_planning_time_s`` of the worker's CPU time. A failed search keeps the previous path
+to the same goal while its remainder is walkable on the new map (restamped to the new grid, pose stamps kept),
+else publishes an empty Path; ``/diagnostics`` ``path_source`` says which (planned / kept_previous / stop /
+turn_in_place). A ``/gaze/turn_request`` (the gaze recovery: no path, what blocks the way is beyond the neck)
+for the map whose path was empty is answered once, with a turn-in-place path stamped like that map's (at
+``turn_rate_dps``, in ``turn_step_deg`` steps). Malformed grids, goals and requests are rejected (counted,
+throttled warning). A grid waits up to ``transform_wait_s`` for its transform (a
+:class:`~gaze_nav.ros.message_filter.MessageFilter`); the robot pose falls back to the newest sample.
 
-Per grid planned on (each new grid or at ``replan_rate_hz``, and on a new goal), from the robot's pose at its
-stamp: one Path, ``header.stamp`` = the grid's stamp, pose ``i`` at ``header.stamp + t_i``, pose 0 at the
-robot. The search runs in a worker thread (the compiled kernel releases the GIL), latest only: a newer grid
-or goal cancels it (that grid gets no path). The executor never waits for it (results come back through a
-guard condition). Budget: ``max_expansions`` and ``max_planning_time_s`` of the worker's CPU time. A failed
-search keeps the previous path to the same goal if still walkable on the new map
-(:func:`gaze_nav.core.planner.walkable_remainder`): its remainder from the pose nearest the robot, restamped
-(``header.stamp`` = the new grid's, pose stamps kept); else an empty Path. ``/diagnostics``: ``path_source``
-(planned / kept_previous / stop), ``last_status``, ``kept_previous_path``, ``plans_cancelled``. Malformed
-grids and goals (NaN/inf, unknown frame) are rejected (counted, throttled warning). A grid waits up to
-``transform_wait_s`` for its transform (:class:`~gaze_nav.ros.message_filter.MessageFilter`); the robot pose
-falls back to the newest sample. Goals come from publishers of any durability
-(:class:`~gaze_nav.ros.goal_subscription.GoalSubscription`).
-
-Costmap (:mod:`gaze_nav.core.costmap`): with ``costmap_in_odom`` (default) the egocentric grid's cells are put
-back on the odom-aligned lattice of the occupancy store (:func:`~gaze_nav.core.costmap.align_to_odom`) and the
-plan, ``/planner/costmap`` and ``/planner/explored`` are on that grid (frame ``odom_frame``), so the blocked
-world cells do not turn with the head; ``footprint_model`` ``disc`` (default; the inscribed radius) or
-``square`` (the paper's window); ``inflation_*`` the decaying cost near obstacles. A goal in or near an
-obstacle, or not reachable, is moved to the nearest reachable walkable cell within ``goal_search_radius_m``
-(``/diagnostics`` ``goal_moved_to``, in the goal's own frame), else approached.
+Costmap (:func:`~gaze_nav.nodes.planner_support.plan_costmap`): with ``costmap_in_odom`` on the occupancy
+store's odom-aligned lattice (the plan, ``/planner/costmap`` and ``/planner/explored`` in ``odom_frame``), so
+blocked world cells do not turn with the head; a goal in or near an obstacle moves to the nearest reachable
+walkable cell within ``goal_search_radius_m`` (``goal_moved_to``, in the goal's frame), else it is approached.
 """
 
 from __future__ import annotations
@@ -41,21 +36,11 @@ from std_msgs.msg import Header
 from gaze_nav.conversions.occupancy_grid import GridInfo, array_to_grid, grid_to_array
 from gaze_nav.conversions.occupancy_grid import probability_to_percent as percent
 from gaze_nav.conversions.time import stamp_to_ns
-from gaze_nav.core.costmap import align_to_odom, build_costmap
 from gaze_nav.core.planner import Planner, PlanResult, walkable_remainder
 from gaze_nav.core.search import LatestOnlyWorker, warm_up
 from gaze_nav.geometry import invert, yaw_of
-from gaze_nav.nodes.planner_support import (
-    PARAMETERS,
-    PlanJob,
-    check_all,
-    explored_msg,
-    goal_problem,
-    goal_text,
-    inflation_from,
-    path_msg,
-    planner_config_from,
-)
+from gaze_nav.nodes import planner_support as support
+from gaze_nav.nodes.planner_support import PARAMETERS
 from gaze_nav.ros.diagnostics import Health
 from gaze_nav.ros.goal_subscription import GoalSubscription
 from gaze_nav.ros.message_filter import MessageFilter, PoseHistory
@@ -74,12 +59,11 @@ class PlannerNode(Node):
 
     def __init__(self, node_name: str = NODE_NAME, diagnostics_period_s: float = 1.0, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
-        self.params = declare_parameters(self, PARAMETERS, check_all=check_all)
-        self.planner = Planner(planner_config_from(self.params))
+        self.params = declare_parameters(self, PARAMETERS, check_all=support.check_all)
+        self.planner = Planner(support.planner_config_from(self.params))
         self.params.on_change(self._on_params_changed)
         self.health = Health(self, "planner", period_s=diagnostics_period_s)
-        for key in ("grids", "plans", "plans_failed", "plans_adjusted", "plans_cancelled", "kept_previous_path",
-                    "robot_pose_latest_used"):
+        for key in ("grids", "plans", "plans_failed", "plans_adjusted", "plans_cancelled", "kept_previous_path"):
             self.health.count(key, 0)
         self.history = PoseHistory()
         self._grid: OccupancyGrid | None = None  # latest grid whose transform is there
@@ -89,10 +73,10 @@ class PlannerNode(Node):
         self._goal_seq = 0  # counts accepted goals (a kept path must lead to the current goal)
         self.last_result: PlanResult | None = None
         self._previous: tuple[Path, np.ndarray, int] | None = None  # last planned path, its (N, 2) xy, goal seq
+        self._stop_stamp_ns: int | None = None  # the map whose path was empty (a turn request may answer it)
 
         group = MutuallyExclusiveCallbackGroup()  # transforms, grids, goals, results: short callbacks in turn
-        self.listener = TransformListener(self, self.history, TRANSFORM_TOPICS, health=self.health,
-                                          callback_group=group)
+        self.listener = TransformListener(self, self.history, TRANSFORM_TOPICS, self.health, callback_group=group)
         self.path_pub = self.create_publisher(Path, "/planner/path", LATCHED_QOS)
         self.explored_pub = self.create_publisher(GridCells, "/planner/explored", RELIABLE_QOS)
         self.costmap_pub = self.create_publisher(OccupancyGrid, "/planner/costmap", LATCHED_QOS)
@@ -106,9 +90,9 @@ class PlannerNode(Node):
         self.grids.attach_timer(self, callback_group=group)
         self.create_subscription(OccupancyGrid, "/occupancy/grid", self.on_grid, LATCHED_QOS, callback_group=group)
         self.goal = GoalSubscription(self, self.on_goal, callback_group=group)
+        self.create_subscription(PoseStamped, "/gaze/turn_request", self.on_turn_request, 10, callback_group=group)
         self._result_guard = self.create_guard_condition(self._on_results, callback_group=group)
-        rate = float(self.params["replan_rate_hz"])
-        if rate > 0.0:
+        if (rate := float(self.params["replan_rate_hz"])) > 0.0:
             self.create_timer(1.0 / rate, lambda: self._grid is not None and self.plan_latest(), callback_group=group)
         started = time.perf_counter()
         warm_up()  # the kernel's JIT (or numba's cache load) happens here, not in the first plan
@@ -119,7 +103,7 @@ class PlannerNode(Node):
 
     def _on_params_changed(self, changed: dict[str, Any]) -> None:
         """Accepted changes: a new planner for the next plan (a running search finishes with the old one)."""
-        self.planner = Planner(planner_config_from(self.params))
+        self.planner = Planner(support.planner_config_from(self.params))
         self.get_logger().info(f"planner parameters changed: {changed}")
 
     def destroy_node(self) -> None:
@@ -151,7 +135,7 @@ class PlannerNode(Node):
 
     def on_goal(self, msg: PoseStamped) -> None:
         """A new goal: reject NaN / unknown frames, else keep it and plan on the latest grid."""
-        if (problem := goal_problem(msg)) is not None:
+        if (problem := support.goal_problem(msg)) is not None:
             return self.health.reject(*problem)
         goal_odom = None  # None: resolved at plan time (no transforms yet, or not yet at its stamp)
         if msg.header.frame_id == self.params["odom_frame"] or self.history.frames():
@@ -168,6 +152,21 @@ class PlannerNode(Node):
         self.health.set("goal_frame", msg.header.frame_id)
         if self._grid is not None:
             self.plan_latest()
+
+    def on_turn_request(self, msg: PoseStamped) -> None:
+        """The gaze recovery asks for a turn in place (module docstring): a timed path of headings, once."""
+        self.health.count("turn_requests")
+        if (problem := support.turn_request_problem(msg, self.params["odom_frame"], self._stop_stamp_ns)) is not None:
+            return self.health.reject(*problem)
+        try:
+            base = self._robot_pose(stamp_ns := self._stop_stamp_ns)
+        except TransformLookupError as error:
+            return self.health.reject("robot_pose", f"no robot pose for the turn in place: {error}")
+        self._stop_stamp_ns = None  # answered once
+        odom = self.params["odom_frame"]
+        self.path_pub.publish(support.turn_path_msg(base, msg.pose.orientation, self.planner.config, stamp_ns, odom))
+        self.health.count("turns_in_place")
+        self.health.set("path_source", "turn_in_place")
 
     def _resolve_goal(self, msg: PoseStamped) -> np.ndarray:
         """Goal position (3,) in odom at the goal's stamp (stamp 0: the latest grid's or robot pose's)."""
@@ -202,17 +201,8 @@ class PlannerNode(Node):
         odom_from_grid = self._grid_transform(info, stamp_ns)
         if odom_from_grid is None:
             return False
-        odom_from_corner = odom_from_grid @ info.origin
-        header, inside = grid.header, None
-        if self.params["costmap_in_odom"]:  # world-fixed blocking: the costmap on the odom-aligned lattice
-            values, odom_from_corner, inside = align_to_odom(values, info.resolution_m, odom_from_corner)
-            odom = self.params["odom_frame"]
-            info = GridInfo(info.resolution_m, values.shape[1], values.shape[0], odom_from_corner, odom)
-            header = Header(stamp=grid.header.stamp, frame_id=odom)
-        costmap = build_costmap(values, info.resolution_m, float(self.params["footprint_m"]),
-                                footprint_model=str(self.params["footprint_model"]),
-                                inflation=inflation_from(self.params),
-                                disc_margin_m=float(self.params["disc_margin_m"]), inside=inside)
+        costmap, info, odom_from_corner = support.plan_costmap(values, info, odom_from_grid @ info.origin, self.params)
+        header = Header(stamp=grid.header.stamp, frame_id=info.frame_id)
         self.costmap_pub.publish(array_to_grid(percent(costmap.probability), info, header))
         if self._goal_msg is None:
             self.health.count("grids_without_goal")
@@ -232,7 +222,7 @@ class PlannerNode(Node):
             return False
         base, goal = invert(odom_from_corner) @ odom_from_base, invert(odom_from_corner) @ [*self._goal_odom, 1.0]
         start = (float(base[0, 3]), float(base[1, 3]), yaw_of(base[:3, :3]))
-        self.worker.submit(PlanJob(self.planner, costmap, info, stamp_ns, odom_from_corner, start,
+        self.worker.submit(support.PlanJob(self.planner, costmap, info, stamp_ns, odom_from_corner, start,
                                 (float(goal[0]), float(goal[1])), self._goal_seq, time.perf_counter()))
         return True
 
@@ -261,22 +251,9 @@ class PlannerNode(Node):
             self.health.count("robot_pose_latest_used")
             return self.history.lookup(odom, base, latest)
 
-    def _moved_goal_text(self, job: PlanJob, result: PlanResult) -> str | None:
-        """Where the planner moved the goal, in the goal's own frame (at the grid's stamp), or None."""
-        if result.moved_goal_m is None or self._goal_msg is None:
-            return None
-        point = job.odom_from_corner @ [result.moved_goal_m[0], result.moved_goal_m[1], 0.0, 1.0]
-        frame = self._goal_msg.header.frame_id
-        if frame != self.params["odom_frame"]:
-            try:
-                point = invert(self.history.lookup(self.params["odom_frame"], frame, job.stamp_ns)) @ point
-            except TransformLookupError:
-                frame = self.params["odom_frame"]
-        return f"({point[0]:.2f}, {point[1]:.2f}) m in {frame}"
-
-    def _publish(self, job: PlanJob, result: PlanResult) -> None:
+    def _publish(self, job: support.PlanJob, result: PlanResult) -> None:
         """Path (odom: new, kept remainder or empty), explored cells (grid frame) and the diagnostics."""
-        path = path_msg(result, job.odom_from_corner, job.stamp_ns, self.params["odom_frame"])
+        path = support.path_msg(result, job.odom_from_corner, job.stamp_ns, self.params["odom_frame"])
         source = "planned" if result.status.ok else "stop"
         if result.status.ok:
             self._previous = (path, np.array([[q.pose.position.x, q.pose.position.y] for q in path.poses]),
@@ -288,17 +265,18 @@ class PlannerNode(Node):
             if first is not None:
                 path.poses, source = list(previous.poses[first:]), "kept_previous"
                 self.health.count("kept_previous_path")
+        self._stop_stamp_ns = job.stamp_ns if source == "stop" else None
         self.path_pub.publish(path)
-        self.explored_pub.publish(explored_msg(result, job.info, job.stamp_ns))
-        reason = f"{result.reason} [{goal_text(self._goal_msg)}]" if result.reason else goal_text(self._goal_msg)
-        moved = self._moved_goal_text(job, result)
+        self.explored_pub.publish(support.explored_msg(result, job.info, job.stamp_ns))
+        goal = support.goal_text(self._goal_msg)
+        reason = f"{result.reason} [{goal}]" if result.reason else goal
+        moved = support.moved_goal_text(result, job, self._goal_msg, self.params["odom_frame"], self.history)
         if moved:
             reason = f"{reason}; goal moved to {moved}"
         self.health.set("goal_moved_to", moved or "")
-        for key, value in (("last_status", result.status.value), ("last_reason", reason),
+        for key, value in (("last_status", result.status.value), ("last_reason", reason), ("path_source", source),
                            ("goal_adjusted", result.goal_adjusted and result.status.ok),
-                           ("expansions", result.expansions),
-                           ("path_poses", len(path.poses)), ("path_source", source)):
+                           ("expansions", result.expansions), ("path_poses", len(path.poses))):
             self.health.set(key, value)
         if result.status.ok:
             self.health.count("plans")
@@ -309,10 +287,8 @@ class PlannerNode(Node):
             return
         self.health.count("plans_failed")
         message = f"no path ({result.status.value}): {reason}"
-        if source == "kept_previous":  # still going (WARN); stopped: ERROR until the next successful plan
-            self.health.warn(f"{message}; keeping the previous path ({len(path.poses)} poses)")
-        else:
-            self.health.error(message)
+        kept = f"; keeping the previous path ({len(path.poses)} poses)" if source == "kept_previous" else ""
+        (self.health.warn if kept else self.health.error)(message + kept)  # going on: WARN; stopped: ERROR
         self.get_logger().warning(message, throttle_duration_sec=2.0)
 
 
@@ -321,4 +297,4 @@ def main(args: list[str] | None = None) -> int:
     return run_node(PlannerNode, args)
 
 
-__all__ = ["PARAMETERS", "PlannerNode", "main", "planner_config_from"]
+__all__ = ["PARAMETERS", "PlannerNode", "main"]

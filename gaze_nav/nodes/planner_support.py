@@ -16,13 +16,14 @@ from nav_msgs.msg import GridCells, Path
 from std_msgs.msg import Header
 
 from gaze_nav.conversions.occupancy_grid import MAX_COORDINATE_M, GridInfo
-from gaze_nav.conversions.time import ns_to_stamp
+from gaze_nav.conversions.time import ns_to_stamp, stamp_to_ns
 from gaze_nav.conversions.transforms import matrix_to_pose
-from gaze_nav.core.costmap import Costmap, InflationConfig
+from gaze_nav.core.costmap import Costmap, InflationConfig, align_to_odom, build_costmap
 from gaze_nav.core.motions import generate_motions
-from gaze_nav.core.planner import Planner, PlannerConfig, PlanResult
-from gaze_nav.geometry import rot_z
+from gaze_nav.core.planner import Planner, PlannerConfig, PlanResult, turn_in_place
+from gaze_nav.geometry import invert, quat_to_matrix, rot_z, yaw_of
 from gaze_nav.ros.params import ParamSpec, check_frame_name
+from gaze_nav.transform_history import TransformLookupError
 
 __all__ = ["PARAMETERS", "check_all", "explored_msg", "inflation_from", "path_msg", "planner_config_from"]
 
@@ -146,6 +147,22 @@ def goal_problem(msg: PoseStamped) -> tuple[str, str] | None:
     return None
 
 
+def moved_goal_text(result: PlanResult, job: PlanJob, goal_msg: PoseStamped | None, odom: str,
+                    history: Any) -> str | None:
+    """Where the planner moved the goal, in the goal's own frame (at the grid's stamp; ``history`` a
+    :class:`~gaze_nav.transform_history.TransformHistory`), or None when it did not move it."""
+    if result.moved_goal_m is None or goal_msg is None:
+        return None
+    point = job.odom_from_corner @ [result.moved_goal_m[0], result.moved_goal_m[1], 0.0, 1.0]
+    frame = goal_msg.header.frame_id
+    if frame != odom:
+        try:
+            point = invert(history.lookup(odom, frame, job.stamp_ns)) @ point
+        except TransformLookupError:
+            frame = odom
+    return f"({point[0]:.2f}, {point[1]:.2f}) m in {frame}"
+
+
 def goal_text(msg: PoseStamped | None) -> str:
     """The goal as the user gave it (their frame and coordinates), for messages."""
     if msg is None:
@@ -156,13 +173,62 @@ def goal_text(msg: PoseStamped | None) -> str:
 
 def path_msg(result: PlanResult, odom_from_corner: np.ndarray, stamp_ns: int, odom: str) -> Path:
     """The timed path in ``odom``: ``header.stamp`` = ``stamp_ns``, pose ``i`` stamped ``stamp_ns + t_i``."""
+    return timed_path_msg(result.poses, result.times_s, odom_from_corner, stamp_ns, odom)
+
+
+def plan_costmap(values: np.ndarray, info: GridInfo, odom_from_corner: np.ndarray,
+                 params: Any) -> tuple[Costmap, GridInfo, np.ndarray]:
+    """The costmap planner_node plans on: with ``costmap_in_odom`` the grid's cells on the odom-aligned lattice
+    (:func:`~gaze_nav.core.costmap.align_to_odom`), dilated and inflated as the parameters say; returns it,
+    its geometry (frame ``odom_frame`` when aligned) and its corner frame in odom."""
+    inside = None
+    if params["costmap_in_odom"]:  # world-fixed blocking: the costmap on the odom-aligned lattice
+        values, odom_from_corner, inside = align_to_odom(values, info.resolution_m, odom_from_corner)
+        info = GridInfo(info.resolution_m, values.shape[1], values.shape[0], odom_from_corner, params["odom_frame"])
+    costmap = build_costmap(values, info.resolution_m, float(params["footprint_m"]),
+                            footprint_model=str(params["footprint_model"]), inflation=inflation_from(params),
+                            disc_margin_m=float(params["disc_margin_m"]), inside=inside)
+    return costmap, info, odom_from_corner
+
+
+def turn_path_msg(odom_from_base: np.ndarray, orientation: Any, config: PlannerConfig, stamp_ns: int,
+                  odom: str) -> Path:
+    """A turn in place from the base's yaw to ``orientation``'s (a quaternion) as a timed Path in ``odom``:
+    headings ``config``'s heading step apart at its ``turn_rate_dps`` (:func:`~gaze_nav.core.planner.turn_in_place`)."""
+    q = orientation
+    yaws, times = turn_in_place(yaw_of(odom_from_base[:3, :3]), yaw_of(quat_to_matrix(q.x, q.y, q.z, q.w)),
+                                config.motions.heading_step_rad, math.radians(config.turn_rate_dps))
+    x, y = odom_from_base[0, 3], odom_from_base[1, 3]
+    poses = np.column_stack([np.full_like(yaws, x), np.full_like(yaws, y), yaws])
+    return timed_path_msg(poses, times, np.eye(4), stamp_ns, odom)
+
+
+def turn_request_problem(msg: PoseStamped, odom: str, stop_stamp_ns: int | None) -> tuple[str, str] | None:
+    """Why a ``/gaze/turn_request`` is not answered: ``(diagnostics key, text)``, or None.
+
+    A request is answered once, for the map whose path was empty (its stamp), in ``odom``."""
+    if msg.header.frame_id != odom:
+        return "turn_frame", f"turn request in {msg.header.frame_id!r}, expected {odom!r}"
+    p, q = msg.pose.position, msg.pose.orientation
+    if not all(math.isfinite(v) for v in (p.x, p.y, q.x, q.y, q.z, q.w)) or q.x * q.x + q.y * q.y + q.z * q.z + \
+            q.w * q.w < 1e-12:
+        return "turn_invalid", "turn request with a NaN/inf value or a zero quaternion"
+    if stop_stamp_ns is None or stamp_to_ns(msg.header.stamp) != stop_stamp_ns:
+        return "turn_stale", "turn request for a map whose path was not empty (or answered already)"
+    return None
+
+
+def timed_path_msg(poses: np.ndarray, times_s: np.ndarray, odom_from_frame: np.ndarray, stamp_ns: int,
+                   odom: str) -> Path:
+    """``poses`` (N, 3) x, y, yaw in a frame at ``odom_from_frame``, reached at ``times_s`` (N,) after
+    ``stamp_ns``, as a Path in ``odom`` (``header.stamp`` = ``stamp_ns``)."""
     path = Path(header=Header(stamp=ns_to_stamp(stamp_ns), frame_id=odom))
-    for (x, y, yaw), t_s in zip(result.poses, result.times_s, strict=True):
+    for (x, y, yaw), t_s in zip(poses, times_s, strict=True):
         local = np.eye(4)
         local[:3, :3] = rot_z(float(yaw))
         local[:2, 3] = (x, y)
         stamped = PoseStamped(header=Header(stamp=ns_to_stamp(stamp_ns + round(t_s * 1e9)), frame_id=odom))
-        stamped.pose = matrix_to_pose(odom_from_corner @ local)
+        stamped.pose = matrix_to_pose(odom_from_frame @ local)
         path.poses.append(stamped)
     return path
 

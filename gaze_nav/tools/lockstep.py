@@ -479,6 +479,8 @@ class LockstepGraph:
 
     def iteration(self) -> IterationRecord:
         """One iteration: advance the simulation, then wait for the whole chain (module docstring)."""
+        from gaze_nav.conversions.time import stamp_to_ns
+
         index = len(self.records) + 1
         before = {
             "planner_rejected": self._count("planner_node", "rejected"),
@@ -486,6 +488,7 @@ class LockstepGraph:
             "gaze_dropped": self._count("gaze_node", "rejected.map_transform"),
             "entropy_published": self._count("gaze_node", "path_entropy_published"),
             "decisions": self._count("gaze_node", "decisions"),
+            "turns": self._count("planner_node", "turns_in_place"),
             "paths": len(self.probe.paths),
             "entropies": len(self.probe.entropies),
             "targets": len(self.probe.targets),
@@ -521,6 +524,14 @@ class LockstepGraph:
                     target = (float(msg.point.x), float(msg.point.y), float(msg.point.z))
                     decision = self.nodes["gaze_node"].last_decision
                     source = None if decision is None else str(decision.source)
+                # a recovery turn request (no path, the way blocked beyond the neck): the planner answers it
+                # with a turn-in-place path of the same stamp before the simulation goes on
+                self._spin_until(lambda: self._count("planner_node", "turn_requests")
+                                 >= self._count("gaze_node", "turn_requests"), "planner_node taking the turn request")
+                turned = self._count("planner_node", "turns_in_place") - before["turns"]
+                self._spin_until(lambda: sum(stamp_to_ns(m.header.stamp) == stamp_ns
+                                             for m in self.probe.paths[before["paths"]:]) >= 1 + turned,
+                                 "the turn-in-place path arriving")
                 if self.settings.walk:
                     self._spin_until(self._bridge_took_paths, "kobian_bridge taking the path")
             else:
