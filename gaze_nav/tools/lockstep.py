@@ -25,10 +25,11 @@ integrates):
    ``/planner/path`` with ``header.stamp`` equal to the map's stamp (a new path, the previous one
    restamped, or an empty one), the gaze node's evaluation of the iteration (``/gaze/path_entropy``
    received) and, on decision iterations, ``/gaze/target`` and the bridge taking it (with ``walk``: the
-   bridge also took the new path). Only then does the next iteration step the simulation.
+   bridge also took the new path; and a recovery's turn request answered by the planner's turn-in-place path). Only then
+does the next iteration step the simulation.
 
 Determinism: the simulator's image noise and the random-gaze baseline are seeded by ``seed``; the
-planner's wall-clock budget (``max_planning_time_s``) and its transform wait are raised to their
+planner's CPU-time budget (``max_planning_time_s``) and its transform wait are raised to their
 maxima so that machine load cannot change a search (its ``max_expansions`` still bounds it). Two runs
 with the same settings give identical :class:`IterationRecord` series.
 
