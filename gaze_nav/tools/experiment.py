@@ -399,6 +399,23 @@ def _run_one(settings: LockstepSettings, iterations: int, after_goal: int,
         return list(graph.records), graph.simulator.scene, footprint, graph.scenario.name
 
 
+def _run_and_reduce(settings: LockstepSettings, iterations: int, after_goal: int, route: Any, out: Path | None,
+                    progress: Callable[[str, int, IterationRecord], None] | None) -> tuple[RunResult, str]:
+    """One run of ``settings`` (``progress(strategy, seed, record)`` after each iteration), its records
+    written under ``out``, reduced to a :class:`RunResult`; also returns the scenario's name."""
+    strategy, seed = str(settings.strategy), int(settings.seed)
+    started = time.perf_counter()
+
+    def on_iteration(record: IterationRecord) -> None:
+        if progress is not None:
+            progress(strategy, seed, record)
+
+    records, scene, footprint, name = _run_one(settings, iterations, after_goal, on_iteration)
+    _write_run(out, strategy, seed, records)
+    return RunResult.from_records(strategy, seed, records, scene, settings.walk, footprint,
+                                  time.perf_counter() - started, route), name
+
+
 def _write_run(out: Path | None, strategy: str, seed: int, records: Sequence[IterationRecord]) -> None:
     if out is None:
         return
@@ -443,17 +460,9 @@ def run_experiment(scenario: Path | None, strategies: Sequence[str], seeds: int,
             settings = LockstepSettings(scenario=scenario, strategy=strategy, seed=seed, walk=walk,
                                         iteration_period_s=iteration_period_s, camera_rate_hz=camera_rate_hz,
                                         config=config, overrides=node_overrides)
-            started = time.perf_counter()
-
-            def on_iteration(record: IterationRecord, s: str = strategy, seed_: int = seed) -> None:
-                if progress is not None:
-                    progress(s, seed_, record)
-
-            records, scene, footprint, name = _run_one(settings, iterations, after_goal, on_iteration)
+            result, name = _run_and_reduce(settings, iterations, after_goal, route, out, progress)
             info.setdefault("scenario_name", name)
-            _write_run(out, strategy, seed, records)
-            results.append(RunResult.from_records(strategy, seed, records, scene, walk, footprint,
-                                                  time.perf_counter() - started, route))
+            results.append(result)
     return results, info
 
 
@@ -507,17 +516,8 @@ def run_rooms(prepared: Sequence[tuple[int, Path, Any]], strategies: Sequence[st
             settings = LockstepSettings(scenario=path, strategy=strategy, seed=seed, walk=walk,
                                         iteration_period_s=iteration_period_s, camera_rate_hz=camera_rate_hz,
                                         config=config, overrides=node_overrides)
-            started = time.perf_counter()
-
-            def on_iteration(record: IterationRecord, s: str = strategy, seed_: int = seed) -> None:
-                if progress is not None:
-                    progress(s, seed_, record)
-
             count = room_iterations(route, iterations, walk, iteration_period_s)
-            records, scene, footprint, _name = _run_one(settings, count, after_goal, on_iteration)
-            _write_run(out, strategy, seed, records)
-            results.append(RunResult.from_records(strategy, seed, records, scene, walk, footprint,
-                                                  time.perf_counter() - started, route))
+            results.append(_run_and_reduce(settings, count, after_goal, route, out, progress)[0])
     return results, info
 
 
