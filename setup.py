@@ -54,7 +54,7 @@ setup(
     install_requires=["setuptools", "numpy", "scipy", "opencv-python-headless", "PyYAML", "numba"],
     extras_require={
         "tools": ["rosbags", "matplotlib", "tqdm", "cmeel-octomap", "mcap", "zstandard"],
-        "test": ["pytest", "ruff", "hypothesis", "wheel"],
+        "test": ["pytest", "pytest-timeout", "ruff", "hypothesis", "wheel"],
     },
     zip_safe=False,
     maintainer="gaze_nav maintainers",

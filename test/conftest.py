@@ -89,13 +89,22 @@ class RosTestEnv:
         return bool(predicate())
 
     def close(self) -> None:
-        """Destroy nodes → executor → shutdown(context)."""
+        """Destroy nodes → collect what the test left → executor → shutdown(context).
+
+        The collection releases, while the context is still alive, the handles of objects the test
+        dropped without destroying (a node whose construction failed half-way, a helper's subscription):
+        left to a later garbage collection they are destroyed at a random point of another test, or
+        after this context is gone, where Fast DDS can deadlock (ros2/rclpy#456).
+        """
+        import gc
+
         import rclpy
 
         for node in reversed(self.nodes):
             self.executor.remove_node(node)
             node.destroy_node()
         self.nodes.clear()
+        gc.collect()
         self.executor.shutdown()
         rclpy.shutdown(context=self.context)
         self.context.destroy()

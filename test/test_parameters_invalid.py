@@ -245,8 +245,28 @@ def test_an_atomic_set_with_one_invalid_value_applies_nothing_and_valid_values_s
     assert node.params[valid_name] == valid_value
 
 
-def _construction_error(ros: Any, case: Any, name: str, value: Any) -> BaseException | None:
-    """The error constructing the node with ``name := value`` raised (None if it started)."""
+def _construction_error(ros: Any, case: Any, name: str, value: Any) -> str | None:
+    """The message of the error constructing the node with ``name := value`` raised (None if it started).
+
+    Only the message is kept: the exception's traceback holds the half-built node, whose handles must be
+    released now, while the test's context is alive (:func:`_release`), not by a later garbage
+    collection in another test (or after the context is gone), where Fast DDS can deadlock.
+    """
+    try:
+        return _construct(ros, case, name, value)
+    finally:
+        _release()
+
+
+def _release() -> None:
+    """Collect the node objects of a refused construction now."""
+    import gc
+
+    gc.collect()
+
+
+def _construct(ros: Any, case: Any, name: str, value: Any) -> str | None:
+    """:func:`_construction_error` without the collection."""
     make_kwargs: dict[str, Any] = {}
     probe_node = case.make  # the case's factory carries the node's usual overrides and driver
 
@@ -279,8 +299,12 @@ def _construction_error(ros: Any, case: Any, name: str, value: Any) -> BaseExcep
 
     try:
         probe_node(_Env())
-    except _RefusedError:
-        return captured["error"]
+    except _RefusedError as refused:
+        refused.__cause__ = refused.__context__ = None
+        error = captured.pop("error")
+        message = f"{type(error).__name__}: {error}"
+        error.__traceback__ = None
+        return message
     return None
 
 
@@ -296,7 +320,7 @@ def test_an_invalid_initial_value_stops_the_node_at_start_up(ros: Any, node_name
                 continue
             error = _construction_error(ros, case, spec.name, value)
             assert error is not None, f"{node_name} started with {spec.name} = {value!r} ({label})"
-            assert str(error).strip(), f"{node_name} refused {spec.name} = {value!r} without a reason"
+            assert error.split(":", 1)[1].strip(), f"{node_name} refused {spec.name} = {value!r} without a reason"
             tried += 1
     for name, value in [*((n, v) for n, v, _ in params.cross_checks), *params.start_up_checks]:
         error = _construction_error(ros, case, name, value)
