@@ -276,14 +276,16 @@ class OccupancyNode(Node):
         """Publish odom → gaze_grid, then the grid, entropy and voxels, all stamped ``stamp``.
 
         The transform goes first (as the bridge's transforms precede its images), so that a consumer
-        of the grid or voxels normally has the grid's pose when the map arrives.
+        of the grid or voxels normally has the grid's pose when the map arrives; the grid is sent
+        before the entropy and voxel messages are even built, so the planner starts at once.
         """
         views = self.grid.views()
-        messages = self.messages.make(views, stamp)
-        self.transform_pub.publish(messages.transform)
-        self.grid_pub.publish(messages.grid)
-        self.entropy_pub.publish(messages.entropy)
-        self.voxels_pub.publish(messages.voxels)
+        transform, grid = self.messages.make_map(views, stamp)
+        self.transform_pub.publish(transform)
+        self.grid_pub.publish(grid)
+        entropy, voxels = self.messages.make_details(views, stamp)
+        self.entropy_pub.publish(entropy)
+        self.voxels_pub.publish(voxels)
         return views
 
 

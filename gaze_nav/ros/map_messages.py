@@ -57,17 +57,27 @@ class MapMessages:
 
     def make(self, views: GridViews, stamp: Any) -> MapViewMessages:
         """The four messages of ``views``, all stamped ``stamp`` (a ``builtin_interfaces/Time``)."""
+        transform, grid = self.make_map(views, stamp)
+        entropy, voxels = self.make_details(views, stamp)
+        return MapViewMessages(transform, grid, entropy, voxels)
+
+    def make_map(self, views: GridViews, stamp: Any) -> tuple[TransformStamped, OccupancyGrid]:
+        """What the planner waits for: the odom → grid transform and the top-view occupancy grid."""
         header = Header(stamp=stamp, frame_id=self.grid_frame)
         transform = matrix_to_transform(views.pose.matrix(), self.odom_frame, self.grid_frame, stamp)
         top = probability_to_percent(views.top_probability, views.column_observed)
+        return transform, array_to_grid(top, self.info, header)
+
+    def make_details(self, views: GridViews, stamp: Any) -> tuple[OccupancyGrid, PointCloud2]:
+        """The column entropy grid and the voxel cloud (probability and entropy per cell)."""
+        header = Header(stamp=stamp, frame_id=self.grid_frame)
         entropy = probability_to_percent(views.column_entropy_bits / self._nz)
         voxels = make_cloud(header, {
             **self._xyz,
             "probability": views.probability.reshape(-1).astype(np.float32),
             "entropy": views.entropy_bits.reshape(-1).astype(np.float32),
         })
-        return MapViewMessages(transform, array_to_grid(top, self.info, header),
-                               array_to_grid(entropy, self.info, header), voxels)
+        return array_to_grid(entropy, self.info, header), voxels
 
 
 __all__ = ["MapMessages", "MapViewMessages"]
