@@ -146,7 +146,7 @@ def _cylinder_entry(cylinders, c, ox, oy, oz, dx, dy, dz):
 def surface_texture(face, u, v, footprint_m, albedo, offsets, lattices, inv_cells, amplitudes, contrast):
     """Grey value in [0, 1] of the point ``(u, v)`` [m] of surface ``face``.
 
-    Albedo plus ``contrast`` times the sum over the octaves ``k`` of ``amplitudes[k] * (noise - 0.5)``,
+    Albedo plus ``contrast[face]`` times the sum over the octaves ``k`` of ``amplitudes[k] * (noise - 0.5)``,
     ``noise`` the bilinear interpolation of lattice ``lattices[k]`` (L × L, L a power of two, wrapping
     around; row = v, column = u) at ``((u, v) + offsets[face]) * inv_cells[k]``. Octaves finer than the
     pixel footprint ``footprint_m`` [m] (0: full detail) fade out: their weight is
@@ -172,7 +172,7 @@ def surface_texture(face, u, v, footprint_m, albedo, offsets, lattices, inv_cell
         top = (1.0 - fx) * lattices[k, y0, x0] + fx * lattices[k, y0, x1]
         bottom = (1.0 - fx) * lattices[k, y1, x0] + fx * lattices[k, y1, x1]
         detail += amplitudes[k] * weight * ((1.0 - fy) * top + fy * bottom - 0.5)
-    return min(max(albedo[face] + contrast * detail, 0.0), 1.0)
+    return min(max(albedo[face] + contrast[face] * detail, 0.0), 1.0)
 
 
 @numba.njit(**_INLINE)
@@ -209,7 +209,7 @@ def cast_rays(origins, directions, rotation, pixel_angle_rad, room_lo, room_hi, 
         room_lo, room_hi: (3,) corners of the room box [m].
         boxes, cylinders, groups: the obstacles (module docstring).
         albedo: (S,) surface albedo; offsets: (S, 2) texture offsets [m]; lattices: (K, L, L) noise.
-        cells: (K,) octave cells [m]; amplitudes: (K,); contrast: texture contrast.
+        cells: (K,) octave cells [m]; amplitudes: (K,); contrast: (S,) texture contrast per surface.
         rng: a ``numpy.random.Generator``: the image noise, drawn in ray order (only if ``noise_std``
             > 0 and an image is asked for).
         noise_std: image noise [grey levels].

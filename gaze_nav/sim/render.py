@@ -7,7 +7,8 @@ convention: pixel ``(u, v)`` is centred on integer coordinates, so a point proje
 frame are computed once per camera model; a frame only rotates them into odom and casts them.
 Grey level = ``255 * texture`` (the scene's surface-fixed texture, identical for both eyes) plus
 independent Gaussian noise (``noise_std`` grey levels, drawn from the caller's ``rng`` in pixel order,
-left image first), rounded and clipped.
+left image first), rounded and clipped; a ``realistic`` scene's appearance adds the cameras'
+imperfections (:meth:`StereoRig.render_pair`).
 
 The default rig is the paper's: 320 × 240 px, 60° horizontal field of view (fx = fy ≈ 277 px, so the
 vertical field of view is ≈ 47°; with the cameras 1.25 m high and level the floor is visible from
@@ -120,9 +121,23 @@ class StereoRig:
         T_odom_right_optical: np.ndarray,
         rng: np.random.Generator,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Left and right rectified mono8 images (H, W) from the two optical-frame poses in odom."""
-        left, _ = render_view(scene, T_odom_left_optical, self.left, rng, self.noise_std)
-        right, _ = render_view(scene, T_odom_right_optical, self.right, rng, self.noise_std)
+        """Left and right rectified mono8 images (H, W) from the two optical-frame poses in odom.
+
+        The scene's :class:`~gaze_nav.sim.scene.Appearance` adds the cameras' imperfections: its noise (if
+        set) replaces the rig's, the right camera is turned by the rectification error, and the right
+        image gets the gain and offset.
+        """
+        look = scene.appearance
+        noise = self.noise_std if look.noise_std is None else look.noise_std
+        right_pose = np.asarray(T_odom_right_optical, dtype=float)
+        if any(look.right_rotation_deg):
+            right_pose = right_pose.copy()
+            right_pose[:3, :3] = right_pose[:3, :3] @ look.right_rotation()
+        left, _ = render_view(scene, T_odom_left_optical, self.left, rng, noise)
+        right, _ = render_view(scene, right_pose, self.right, rng, noise)
+        if look.photometric:
+            right = np.clip(np.rint(look.right_gain * right.astype(np.float32) + look.right_offset), 0, 255)
+            right = right.astype(np.uint8)
         return left, right
 
 

@@ -11,6 +11,7 @@ Schema (YAML; lengths in metres, angles in degrees in the file, radians in the d
       - {type: cylinder, center: [2.0, 1.2], radius: 0.2, height: 0.4}           # stands on the floor
       - {type: chair, position: [1.2, 0.3], yaw_deg: 0}                          # legs, seat, back
       - {type: table, position: [2.5, -1.0], size: [1.2, 0.7], height: 0.72, yaw_deg: 10}  # top, 4 legs
+    texture: ideal                                       # optional: ideal (default) or realistic
 
 The room is a closed box (floor, four walls, a ceiling at ``wall_height_m``) centred on ``center_m``
 (default: the odom origin). A chair's ``yaw_deg`` is the direction its seat faces (its back is behind,
@@ -18,7 +19,12 @@ at -x in the chair frame). A table is a top slab (:data:`TABLE_TOP_THICKNESS_M` 
 footprint x, y) on four thin square legs (:data:`TABLE_LEG_SIZE_M`) at its corners, ``height`` = the top's
 upper face; its footprint for collisions is the whole top (a robot taller than the table cannot pass
 under it). Every obstacle takes an optional ``albedo`` in [0, 1] (mean grey level of
-its texture). Unknown keys are errors, so a typo never silently changes a room.
+its texture). ``texture`` chooses how the mock renders the room (:data:`TEXTURES`): ``ideal`` gives every
+surface the same high-contrast texture, seen identically by both cameras; ``realistic`` renders it as a
+room looks to a real stereo head (low-texture painted walls, a uniform floor with some grain, furniture
+with real contrast, a brightness and gain difference between the cameras, more sensor noise and a small
+rectification error; :mod:`gaze_nav.sim.scene` has the numbers). Unknown keys are errors, so a typo never
+silently changes a room.
 
 :func:`load_scenario` raises :class:`ScenarioError` naming the offending field, e.g.
 ``"obstacles[2].size: expected 3 numbers"``. :func:`save_scenario` writes a :class:`Scenario` in this
@@ -51,6 +57,8 @@ TABLE_TOP_THICKNESS_M = 0.04
 TABLE_LEG_SIZE_M = 0.05
 
 OBSTACLE_TYPES = ("box", "cylinder", "chair", "table")
+#: How the mock renders a room (see the module docstring).
+TEXTURES = ("ideal", "realistic")
 
 
 class ScenarioError(ValueError):
@@ -152,7 +160,8 @@ class Scenario:
     """A simulated room: walls, the robot's start pose, the walk goal and the obstacles.
 
     ``room_size_m`` (x, y) and ``wall_height_m`` [m]; the room is centred on ``room_center_m``;
-    ``robot_start`` = (x [m], y [m], yaw [rad]) in odom; ``goal`` = (x, y) [m] in odom.
+    ``robot_start`` = (x [m], y [m], yaw [rad]) in odom; ``goal`` = (x, y) [m] in odom; ``texture`` one of
+    :data:`TEXTURES`.
     """
 
     name: str
@@ -162,6 +171,11 @@ class Scenario:
     goal: tuple[float, float]
     obstacles: tuple[Obstacle, ...] = ()
     room_center_m: tuple[float, float] = (0.0, 0.0)
+    texture: str = "ideal"
+
+    def __post_init__(self) -> None:
+        if self.texture not in TEXTURES:
+            raise ScenarioError(f"texture: expected one of {TEXTURES}, got {self.texture!r}")
 
     def inside_room(self, x: float, y: float, margin_m: float = 0.0) -> bool:
         """True when ``(x, y)`` [m] is inside the walls by at least ``margin_m``."""
@@ -241,7 +255,7 @@ def _parse_obstacle(item: Any, where: str) -> Obstacle:
 def parse_scenario(data: Any, source: str = "<scenario>") -> Scenario:
     """Build a :class:`Scenario` from already-loaded YAML data; errors are prefixed with ``source``."""
     try:
-        top = _mapping(data, "", ("name", "room", "robot", "goal"), ("obstacles",))
+        top = _mapping(data, "", ("name", "room", "robot", "goal"), ("obstacles", "texture"))
         name = top["name"]
         if not isinstance(name, str) or not name:
             raise ScenarioError(f"name: expected a non-empty string, got {name!r}")
@@ -261,8 +275,11 @@ def parse_scenario(data: Any, source: str = "<scenario>") -> Scenario:
         if not isinstance(items, list):
             raise ScenarioError(f"obstacles: expected a list, got {type(items).__name__}")
         obstacles = tuple(_parse_obstacle(item, f"obstacles[{i}]") for i, item in enumerate(items))
+        texture = top.get("texture", "ideal")
+        if texture not in TEXTURES:
+            raise ScenarioError(f"texture: expected one of {TEXTURES}, got {texture!r}")
         scenario = Scenario(
-            name, (size[0], size[1]), wall_height, start, goal, obstacles, (center[0], center[1])
+            name, (size[0], size[1]), wall_height, start, goal, obstacles, (center[0], center[1]), texture
         )
         if not scenario.inside_room(start[0], start[1]):
             raise ScenarioError(f"robot: start ({start[0]}, {start[1]}) is outside the room")
@@ -316,13 +333,16 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
     if tuple(scenario.room_center_m) != (0.0, 0.0):
         room["center_m"] = [float(v) for v in scenario.room_center_m]
     x, y, yaw = scenario.robot_start
-    return {
+    document: dict[str, Any] = {
         "name": scenario.name,
         "room": room,
         "robot": {"x": float(x), "y": float(y), "yaw_deg": _degrees(yaw)},
         "goal": {"x": float(scenario.goal[0]), "y": float(scenario.goal[1])},
         "obstacles": obstacles,
     }
+    if scenario.texture != "ideal":
+        document["texture"] = scenario.texture
+    return document
 
 
 def save_scenario(scenario: Scenario, path: str | Path, comment: str | None = None) -> Path:
@@ -340,6 +360,8 @@ def save_scenario(scenario: Scenario, path: str | Path, comment: str | None = No
         lines.append(f"{key}: {_flow(data[key])}")
     lines.append("obstacles:" if data["obstacles"] else "obstacles: []")
     lines.extend(f"  - {_flow(item)}" for item in data["obstacles"])
+    if "texture" in data:
+        lines.append(f"texture: {data['texture']}")
     path.write_text(head + "\n".join(lines) + "\n", encoding="utf-8")
     return path
 

@@ -20,6 +20,16 @@ also gets its own random offset), added to a per-surface albedo with a fixed "sh
 orientation. Optionally (``pixel_angle_rad`` > 0) octaves finer than about two pixels at the hit's
 range are faded out — a cheap mip-mapping that keeps far surfaces from aliasing into noise that would
 differ between the two views. A 15 × 15 block then holds several texture features from 0.5 m to 6 m.
+**Appearance** (:class:`Appearance`, chosen by the scenario's ``texture``). ``ideal``: every surface has
+the contrast above, both cameras see the same grey values (up to the rig's independent noise).
+``realistic``: a room as a real stereo head sees it — painted walls and ceiling nearly without texture
+(contrast 0.03: a few grey levels, about as much as the sensor noise), a uniform floor with some grain
+(0.12), furniture with real contrast (0.40), brighter walls and ceiling; the right camera has a 6 % higher
+gain and a +4 grey-level offset, both cameras 3 grey levels of noise (2 in ``ideal``), and the right
+camera is rotated by a small rectification error (0.08° about its optical x axis, i.e. a vertical
+misalignment of about 0.4 px, and 0.05° about its optical axis); the images are still published as
+rectified, as a slightly miscalibrated real head's would be.
+
 In-face coordinates: a box face (or a room face) whose normal is along axis k uses the other two axes
 in increasing order (x walls: (y, z); y walls: (x, z); floor, ceiling and horizontal box faces: (x, y);
 boxes in their own yawed frame, from their centre); a cylinder's side (arc length
@@ -47,6 +57,58 @@ _CELLS = np.array([0.011, 0.023, 0.047, 0.097])
 _AMPLITUDES = np.array([0.8, 1.0, 1.0, 0.8])
 _TEXTURE_CONTRAST = 0.55
 _LIGHT_DIRECTION = np.array([0.35, 0.55, 1.0]) / np.linalg.norm([0.35, 0.55, 1.0])
+#: Albedo of the room's faces: x walls, y walls, floor (low z), ceiling (high z).
+_ROOM_ALBEDO = (0.60, 0.64, 0.58, 0.66, 0.42, 0.78)
+
+
+@dataclass(frozen=True)
+class Appearance:
+    """How the room's surfaces and the two cameras look (see the module docstring).
+
+    Attributes:
+        wall_contrast, floor_contrast, ceiling_contrast, obstacle_contrast: texture contrast of each kind
+            of surface (the amplitude of its value noise).
+        room_albedo: mean grey level of the room's faces (x walls, y walls, floor, ceiling).
+        noise_std: sensor noise of both cameras [grey levels] (None: the rig's own).
+        right_gain, right_offset: the right image is ``gain * image + offset`` [grey levels] (rounded, clipped).
+        right_rotation_deg: rectification error: the right camera's rays turned about its optical x, y and
+            z axes by these angles [deg] (applied in that order).
+    """
+
+    wall_contrast: float = _TEXTURE_CONTRAST
+    floor_contrast: float = _TEXTURE_CONTRAST
+    ceiling_contrast: float = _TEXTURE_CONTRAST
+    obstacle_contrast: float = _TEXTURE_CONTRAST
+    room_albedo: tuple[float, ...] = _ROOM_ALBEDO
+    noise_std: float | None = None
+    right_gain: float = 1.0
+    right_offset: float = 0.0
+    right_rotation_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    @property
+    def photometric(self) -> bool:
+        """True when the right image gets a gain or offset."""
+        return self.right_gain != 1.0 or self.right_offset != 0.0
+
+    def right_rotation(self) -> np.ndarray:
+        """(3, 3) the rectification error: right optical frame from its ideal (rectified) one."""
+        rotation = np.eye(3)
+        for axis, angle in enumerate(np.radians(self.right_rotation_deg)):
+            c, s = math.cos(angle), math.sin(angle)
+            i, j = [k for k in range(3) if k != axis]
+            turn = np.eye(3)
+            turn[i, i], turn[i, j], turn[j, i], turn[j, j] = c, -s, s, c
+            rotation = rotation @ turn
+        return rotation
+
+
+#: The appearance of each scenario ``texture`` (:data:`gaze_nav.sim.scenario.TEXTURES`).
+APPEARANCES = {
+    "ideal": Appearance(),
+    "realistic": Appearance(wall_contrast=0.03, floor_contrast=0.12, ceiling_contrast=0.03, obstacle_contrast=0.40,
+                            room_albedo=(0.74, 0.78, 0.72, 0.80, 0.46, 0.86), noise_std=3.0, right_gain=1.06,
+                            right_offset=4.0, right_rotation_deg=(0.08, 0.0, 0.05)),
+}
 _IDENTITY = np.eye(3)
 # what the kernel is not asked to write
 _NO_FLOATS = np.empty(0)
@@ -78,13 +140,13 @@ class Scene:
 
     def __init__(self, scenario: Scenario) -> None:
         self.scenario = scenario
+        self.appearance = look = APPEARANCES[scenario.texture]
         cx, cy = scenario.room_center_m
         sx, sy = scenario.room_size_m
         self._room_lo = np.array([cx - sx / 2.0, cy - sy / 2.0, 0.0])
         self._room_hi = np.array([cx + sx / 2.0, cy + sy / 2.0, scenario.wall_height_m])
-        albedo: list[float] = []
         # room faces: x walls, y walls, floor (low z) and ceiling (high z)
-        albedo += [0.60, 0.64, 0.58, 0.66, 0.42, 0.78]
+        albedo: list[float] = list(look.room_albedo)
         boxes: list[list[float]] = []
         cylinders: list[list[float]] = []
         groups: list[list[float]] = []
@@ -114,6 +176,8 @@ class Scene:
         self._cylinders = np.array(cylinders, dtype=float).reshape(-1, 8)
         self._groups = np.array(groups, dtype=float).reshape(-1, 8)
         self._albedo = np.clip(np.asarray(albedo), 0.0, 1.0)
+        self._contrast = np.full(len(albedo), look.obstacle_contrast)
+        self._contrast[:6] = (look.wall_contrast,) * 4 + (look.floor_contrast, look.ceiling_contrast)
         rng = np.random.default_rng(_TEXTURE_SEED)
         self._offsets = rng.uniform(0.0, 100.0, size=(len(albedo), 2))
         self._lattices = rng.random((len(_CELLS), LATTICE_SIZE, LATTICE_SIZE), dtype=np.float32)
@@ -201,7 +265,7 @@ class Scene:
         cast_rays(
             _readonly(origins), _readonly(directions), _readonly(rotation), float(pixel_angle_rad),
             self._room_lo, self._room_hi, self._boxes, self._cylinders, self._groups, self._albedo,
-            self._offsets, self._lattices, _CELLS, _AMPLITUDES, _TEXTURE_CONTRAST,
+            self._offsets, self._lattices, _CELLS, _AMPLITUDES, self._contrast,
             rng if rng is not None else _NO_RNG, float(noise_std),
             depth_t, texture, surface, obstacle, points, image,
         )

@@ -67,6 +67,7 @@ Example::
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -79,6 +80,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from gaze_nav.sim.scenario import TEXTURES
 from gaze_nav.tools.lockstep import IterationRecord, LockstepGraph, LockstepSettings, default_config_path
 
 __all__ = [
@@ -94,6 +96,7 @@ __all__ = [
     "run_experiment",
     "run_rooms",
     "summarize",
+    "with_texture",
 ]
 
 STRATEGIES = ("active", "target", "random")
@@ -451,6 +454,7 @@ def run_experiment(scenario: Path | None, strategies: Sequence[str], seeds: int,
     node_overrides = {node: dict(values) for node, values in (overrides or {}).items()}
     results: list[RunResult] = []
     info: dict[str, Any] = {"walk": walk, "iteration_period_s": iteration_period_s,
+                            "texture": load_scenario(scenario or default_scenario_path()).texture,
                             "camera_rate_hz": camera_rate_hz, "first_gaze_update": first, "gaze_period": period,
                             "after_goal": after_goal, "ground_truth_route": route.as_dict(),
                             "iterations": iterations,
@@ -474,21 +478,35 @@ def room_iterations(route: Any, iterations: int, walk: bool, iteration_period_s:
     return max(int(iterations), math.ceil(1.5 * route.time_s / iteration_period_s - 1e-9))
 
 
-def prepare_rooms(room_seed: int, rooms: int, out: Path, velocity_mps: float = 0.15) -> list[tuple[int, Path, Any]]:
-    """Generate rooms ``room_seed .. room_seed + rooms - 1``, save each as ``out/rooms/room_<seed>.yaml``;
-    returns ``(seed, path, ground-truth route)`` per room."""
+def prepare_rooms(room_seed: int, rooms: int, out: Path, velocity_mps: float = 0.15,
+                  texture: str | None = None) -> list[tuple[int, Path, Any]]:
+    """Generate rooms ``room_seed .. room_seed + rooms - 1``, save each as ``out/rooms/room_<seed>.yaml``
+    (with the scenario ``texture``, if given); returns ``(seed, path, ground-truth route)`` per room."""
     from gaze_nav.sim.rooms import generate_room, ground_truth_route
     from gaze_nav.sim.scenario import save_scenario
 
     prepared = []
     for seed in range(room_seed, room_seed + rooms):
         room = generate_room(seed)
+        if texture is not None:
+            room = dataclasses.replace(room, texture=texture)
         route = ground_truth_route(room, velocity_mps=velocity_mps)
         path = save_scenario(room, out / "rooms" / f"room_{seed}.yaml",
                              comment=f"gaze_nav.sim.rooms.generate_room({seed}); ground-truth route "
                                      f"{route.length_m:.2f} m, {route.time_s:.1f} s at {velocity_mps} m/s")
         prepared.append((seed, path, route))
     return prepared
+
+
+def with_texture(scenario: Path | None, texture: str, out: Path) -> Path:
+    """A copy of the scenario file (default: the paper's) rendered with ``texture``, saved in
+    ``out/scenarios/``; returns its path."""
+    from gaze_nav.sim.scenario import default_scenario_path, load_scenario, save_scenario
+
+    source = Path(scenario or default_scenario_path())
+    room = dataclasses.replace(load_scenario(source), texture=texture)
+    return save_scenario(room, out / "scenarios" / f"{source.stem}_{texture}.yaml",
+                         comment=f"{source.name} with texture: {texture}")
 
 
 def run_rooms(prepared: Sequence[tuple[int, Path, Any]], strategies: Sequence[str], iterations: int,
@@ -598,6 +616,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="first generated room: rooms S..S+N-1 (default 0)")
     parser.add_argument("--after-goal", type=int, default=3, metavar="K",
                         help="a walking run stops K iterations after first reaching the goal (-1: never; default 3)")
+    parser.add_argument("--texture", choices=TEXTURES, default=None,
+                        help="render the rooms with this texture (default: each scenario's own; generated "
+                             "rooms: ideal); 'realistic' = low-texture walls, grainy floor, camera imperfections")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
 
@@ -638,10 +659,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     prepared: list[tuple[int, Path, Any]] = []
     if args.rooms is not None:
         velocity = float(_node_parameter(args.config, overrides, "planner_node", "velocity_mps", 0.15))
-        prepared = prepare_rooms(args.room_seed, args.rooms, args.out, velocity)
+        prepared = prepare_rooms(args.room_seed, args.rooms, args.out, velocity, args.texture)
         total = len(strategies) * sum(room_iterations(route, args.iterations, args.walk, args.iteration_period)
                                       for _seed, _path, route in prepared)
     else:
+        if args.texture is not None:
+            args.scenario = with_texture(args.scenario, args.texture, args.out)
         total = len(strategies) * seeds * args.iterations  # walking: the route may need more (bar grows)
     bar = tqdm(total=total, unit="iteration", disable=args.no_progress, file=sys.stderr)
 
@@ -667,11 +690,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         length = max([args.iterations] + [len(r.path_entropy) for r in results])
         summary = summarize(results, "rooms", length, 1,
                             {**info, "room_seed": args.room_seed, "room_count": args.rooms,
-                             "wall_time_s": round(wall, 1)}, rooms=True)
+                             "texture": args.texture or "ideal", "wall_time_s": round(wall, 1)}, rooms=True)
     else:
         scenario_name = info.pop("scenario_name", "unknown")
         summary = summarize(results, scenario_name, info.pop("iterations"), seeds,
-                            {**info, "wall_time_s": round(wall, 1)})
+                            {**info, "texture": info.get("texture", "ideal"), "wall_time_s": round(wall, 1)})
     with open(args.out / "summary.json", "w", encoding="utf-8") as stream:
         json.dump(summary, stream, indent=1, allow_nan=False)
     plot_path_entropy(summary, args.out / "path_entropy.png")
