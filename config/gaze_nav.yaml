@@ -28,6 +28,8 @@ stereo_node:
     max_depth_m: 6.0          # must exceed min_depth_m
     max_disparity_jump_px: 1.5  # drop pixels beside occluding edges (block matching's foreground fattening)
     rectify: false            # read-only; true: subscribe image_raw, rectify with CameraInfo K, D, R, P
+    vertical_alignment: true  # measure and remove the pair's residual vertical misalignment (a slightly wrong calibration)
+    alignment_period: 15      # ... on every 15th pair (twice a second at 30 Hz)
 
 occupancy_node:
   ros__parameters:

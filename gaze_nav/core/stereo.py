@@ -30,6 +30,7 @@ import cv2
 import numpy as np
 
 from gaze_nav.camera_model import CameraModel, stereo_baseline_m
+from gaze_nav.core.stereo_alignment import AlignmentEstimate, VerticalAlignment
 
 #: Matching algorithms: ``bm`` = ``cv2.StereoBM`` (the paper), ``sgbm`` = ``cv2.StereoSGBM``.
 ALGORITHMS = ("bm", "sgbm")
@@ -100,6 +101,10 @@ class StereoConfig:
             occluding edge ("foreground fattening"); on the floor behind an obstacle those pixels become
             points between the two depths, above the floor, which the map would take for low obstacles.
         rectify: undistort and rectify the images with their CameraInfo before matching.
+        vertical_alignment: measure the pair's residual vertical misalignment from the images and
+            resample the right image to remove it before matching (:mod:`gaze_nav.core.stereo_alignment`).
+        alignment_period: measure it on every this many-th pair (the first pair included); the
+            correction of the last measurements applies to every pair.
     """
 
     algorithm: str = "bm"
@@ -115,6 +120,8 @@ class StereoConfig:
     max_depth_m: float = 6.0
     max_disparity_jump_px: float = 1.5
     rectify: bool = False
+    vertical_alignment: bool = True
+    alignment_period: int = 15
 
     def __post_init__(self) -> None:
         problem = config_problem(self)
@@ -145,6 +152,8 @@ def config_problem(config: StereoConfig) -> str | None:
         return f"min_depth_m must be a positive finite depth, got {config.min_depth_m}"
     if not (math.isfinite(config.max_disparity_jump_px) and config.max_disparity_jump_px >= 0.0):
         return f"max_disparity_jump_px must be a finite value >= 0, got {config.max_disparity_jump_px}"
+    if config.alignment_period < 1:
+        return f"alignment_period must be >= 1, got {config.alignment_period}"
     if not config.max_depth_m > config.min_depth_m:  # also rejects NaN
         return f"max_depth_m ({config.max_depth_m}) must be greater than min_depth_m ({config.min_depth_m})"
     return None
@@ -154,7 +163,8 @@ def config_problem(config: StereoConfig) -> str | None:
 class StereoTimings:
     """Wall time of each stage of one pair [s]: ``rectify_s`` = grey conversion, input checks and (with
     ``rectify``) remapping; ``match_s`` = the OpenCV matcher; ``reproject_s`` = depth limits, valid mask
-    and points; ``total_s`` = all of them."""
+    and points; ``total_s`` = all of them. ``rectify_s`` includes the vertical alignment (its measurement on
+    every ``alignment_period``-th pair, its correction on every pair)."""
 
     rectify_s: float
     match_s: float
@@ -177,6 +187,7 @@ class StereoResult:
         min_disparity_px / max_disparity_px: the disparity search range [px].
         valid_window: (x, y, width, height) of the image region where matching is possible [px].
         timings: per-stage wall time.
+        alignment: the vertical misalignment model in use (zero tracks: none measured, or disabled).
     """
 
     disparity_px: np.ndarray
@@ -188,6 +199,7 @@ class StereoResult:
     max_disparity_px: float
     valid_window: tuple[int, int, int, int]
     timings: StereoTimings
+    alignment: AlignmentEstimate = AlignmentEstimate()
 
 
 def to_grey(image: np.ndarray, encoding: str) -> np.ndarray:
@@ -278,6 +290,8 @@ class StereoProcessor:
     def __init__(self, config: StereoConfig | None = None) -> None:
         self._rect_cache: dict[str, tuple[CameraModel, np.ndarray, np.ndarray]] = {}
         self._ray_cache: tuple[tuple, np.ndarray, np.ndarray] | None = None
+        self._alignment: VerticalAlignment | None = None
+        self._pairs = 0
         self.set_config(config or StereoConfig())
 
     @property
@@ -289,6 +303,10 @@ class StereoProcessor:
         """Use ``config`` from the next :meth:`process` call on (rectification maps are kept)."""
         self._config = config
         self._matcher = make_matcher(config)
+        if config.vertical_alignment and self._alignment is None:
+            self._alignment = VerticalAlignment(max_disparity_px=config.num_disparities)
+        elif not config.vertical_alignment:
+            self._alignment = None
 
     def rectify(self, side: str, image: np.ndarray, model: CameraModel) -> np.ndarray:
         """Undistort and rectify ``image`` with its CameraInfo (K, D, R, P); maps cached per side."""
@@ -323,6 +341,14 @@ class StereoProcessor:
         if cfg.rectify:
             left_grey = self.rectify("left", left_grey, left_model)
             right_grey = self.rectify("right", right_grey, right_model)
+        alignment = AlignmentEstimate()
+        if self._alignment is not None:
+            camera = (right_model.fx, right_model.cx, right_model.cy)
+            if self._pairs % cfg.alignment_period == 0:
+                self._alignment.update(left_grey, right_grey, *camera)
+            right_grey = self._alignment.correct(right_grey, *camera)
+            alignment = self._alignment.estimate
+        self._pairs += 1
         t1 = time.perf_counter()
         try:
             raw = self._matcher.compute(left_grey, right_grey)
@@ -361,6 +387,7 @@ class StereoProcessor:
             max_disparity_px=float(cfg.min_disparity + cfg.num_disparities - 1),
             valid_window=window,
             timings=StereoTimings(rectify_s=t1 - t0, match_s=t2 - t1, reproject_s=t3 - t2, total_s=t3 - t0),
+            alignment=alignment,
         )
 
     def _rays(self, model: CameraModel) -> tuple[np.ndarray, np.ndarray]:

@@ -83,6 +83,10 @@ PARAMETERS = (
               "fattening at occluding edges); 0 disables.", minimum=0.0, maximum=256.0),
     ParamSpec("rectify", False, "Subscribe image_raw and rectify with the CameraInfo (K, D, R, P) instead "
               "of taking image_rect. Read-only: it selects the topics.", read_only=True),
+    ParamSpec("vertical_alignment", True, "Measure the pair's residual vertical misalignment (a slightly wrong "
+              "calibration) from the images and resample the right image to remove it before matching."),
+    ParamSpec("alignment_period", 15, "Measure the vertical misalignment on every this many-th pair "
+              "(its last estimate corrects every pair).", minimum=1, maximum=100000),
 )
 
 
@@ -206,6 +210,7 @@ class StereoNode(Node):
             self.disparity_pub.publish(self._disparity_msg(header, result))
         self.health.count("pairs_processed")
         self.health.set("points_last", int(result.points_m.shape[0]))
+        self.health.set("alignment_deg", " ".join(f"{v:.4f}" for v in np.degrees(result.alignment.omega)))
         self.health.timing("pair", time.perf_counter() - start)
         self.health.timing("match", result.timings.match_s)
         return cloud
