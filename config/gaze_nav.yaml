@@ -43,6 +43,8 @@ occupancy_node:
     max_range_m: 3.5          # longer rays are cut here and only clear (block matching reads the far floor
                               # too close: beyond 3.5 m it would land in the first layer as phantom obstacles)
     min_points_occupied: 3    # a cell is occupied when >= 3 of a scan's points fall in it (paper: 1, the max)
+    range_sigma_per_m2: 0.008 # range noise per squared metre [1/m]: stereo disparity noise / (f B), 0.15 px / 18 px m
+    height_sigmas: 2.0        # a point marks its cell occupied only >= 2 sigma of its height above the grid bottom
     transform_tolerance_s: 0.05  # read-only; a cloud whose pose is further outside the history is dropped
     transform_wait_s: 0.2     # read-only; a cloud ahead of its transforms waits this long (wall) for them
     max_pending_clouds: 5     # read-only; clouds waiting for their transforms at most

@@ -404,6 +404,33 @@ def test_point_threshold_turns_sparse_hits_into_ray_ends() -> None:
         OccupancyConfig(min_points_occupied=0)
 
 
+def test_a_point_too_low_for_its_range_uncertainty_only_ends_its_ray() -> None:
+    # Camera at 1.25 m, range noise 0.01 r^2 [m], 2 sigma. A point 3 m ahead at z = 0.10 m (0.05 m above
+    # the grid bottom) has range r = sqrt(9 + 1.15^2) = 3.213 m and falls dh = 1.15 m below the camera:
+    # sigma_z = 0.01 * r * dh = 0.0369 m, 2 sigma = 0.0739 m > 0.05 m: its cell is only a ray end (free,
+    # 0.4). At z = 0.14 m (0.09 m up, 2 sigma = 0.0706 m) it is occupied (0.7); without the noise model
+    # (the paper) both are.
+    t_odom_camera = make_transform(OPTICAL_FROM_BODY, (0.0, 0.0, 1.25))
+    low, high = np.array([[3.0, 0.30, 0.10]]), np.array([[3.0, -0.30, 0.14]])
+    r_low, dh_low = math.hypot(3.0, 1.15), 1.15
+    r_high, dh_high = math.hypot(3.0, 1.11), 1.11
+    assert 2 * 0.01 * r_low * dh_low > 0.05 and 2 * 0.01 * r_high * dh_high < 0.09  # the cases above
+    points = transform_points(invert(t_odom_camera), np.vstack([low, high]))
+    ix, iz = math.floor((3.0 + 30.5 * 0.15) / 0.15), 0
+    iy_low, iy_high = (math.floor((y + 30.5 * 0.15) / 0.15) for y in (0.30, -0.30))
+    for sigma, expected_low in ((0.0, 0.7), (0.01, 0.4)):
+        grid = EgocentricOccupancyGrid(OccupancyConfig(range_sigma_per_m2=sigma, height_sigmas=2.0))
+        result = grid.integrate(points, t_odom_camera)
+        probability = grid.views().probability
+        assert probability[iy_low, ix, iz] == pytest.approx(expected_low)
+        assert probability[iy_high, ix, iz] == pytest.approx(0.7)
+        assert result.points_cut == 0  # only points beyond max range count as cut
+    with pytest.raises(ValueError, match="range_sigma_per_m2"):
+        OccupancyConfig(range_sigma_per_m2=-0.1)
+    with pytest.raises(ValueError, match="height_sigmas"):
+        OccupancyConfig(height_sigmas=math.nan)
+
+
 def test_floor_rays_end_at_the_floor_not_at_the_centre_of_the_cell_below_the_grid() -> None:
     # A floor point 2.1 m ahead (a cell centre in x) of a camera 1.25 m up: its ray enters the first layer
     # (top 0.35 m) only beyond x = 2.1 (1 - 0.35 / 1.25) = 1.51 m. Cast to the centre of the point's cell

@@ -286,6 +286,10 @@ def test_parameters_match_the_config_and_the_yaml_defaults() -> None:
             # The core keeps the paper's max rule (1 point); the node's stereo default asks for 3.
             assert (core[name], specs[name]) == (1, 3)
             continue
+        if name == "range_sigma_per_m2":
+            # The core keeps the paper's exact points; the node's default is the stereo head's noise.
+            assert (core[name], specs[name]) == (0.0, 0.008)
+            continue
         assert specs[name] == expected, name
     root = yaml.safe_load((Path(__file__).resolve().parents[1] / "config" / "gaze_nav.yaml").read_text())
     block = root["occupancy_node"]["ros__parameters"]

@@ -99,6 +99,15 @@ class OccupancyConfig:
             (the max over the points: one point makes it occupied). Stereo needs more: block matching puts
             a few percent of far floor points 5-15 cm up (sub-pixel bias), inside the first layer, and
             with one point enough the max rule turns every far floor cell into an obstacle.
+        range_sigma_per_m2: the sensor's range noise: a point at range ``r`` [m] has a range standard
+            deviation ``range_sigma_per_m2 * r^2`` [m] (stereo: the disparity noise over focal length x
+            baseline, ``sigma_d / (f B)``). 0: points are exact (the paper).
+        height_sigmas: a point only marks its cell occupied when its height above the grid bottom is at
+            least this many standard deviations of its height (``range_sigma_per_m2 * r * dh``, ``dh`` its
+            depth below the sensor: the range error along a ray that falls by ``dh`` over ``r``); a lower
+            point only ends its ray (its cell is measured free), as the floor it most likely is. Far floor
+            points that stereo places a few centimetres up thus clear the floor instead of blocking it,
+            while a point well above the floor for its range still counts.
     """
 
     size_cells: tuple[int, int, int] = (61, 61, 5)
@@ -111,6 +120,8 @@ class OccupancyConfig:
     logodds_limit: float = 10.0
     max_range_m: float = 3.5
     min_points_occupied: int = 1
+    range_sigma_per_m2: float = 0.0
+    height_sigmas: float = 2.0
 
     def __post_init__(self) -> None:
         size = tuple(int(n) for n in self.size_cells)
@@ -129,6 +140,10 @@ class OccupancyConfig:
             raise ValueError(f"p_occupied must be in (p_prior, 1), got {self.p_occupied}")
         if not 0.0 < self.p_free < self.p_prior:
             raise ValueError(f"p_free must be in (0, p_prior), got {self.p_free}")
+        for name in ("range_sigma_per_m2", "height_sigmas"):
+            value = float(getattr(self, name))
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"{name} must be finite and >= 0, got {value}")
         if int(self.min_points_occupied) < 1:
             raise ValueError(f"min_points_occupied must be >= 1, got {self.min_points_occupied}")
 
@@ -433,7 +448,8 @@ class EgocentricOccupancyGrid:
                         ) -> tuple[int, int, np.ndarray, np.ndarray]:
         """The per-point pass: sets ``marks[key]`` for the cell of every finite in-range point and
         ``marks[n_keys + key]`` for that of every point beyond max range, cut there (in the sensor frame,
-        the ray origin). Returns (finite points, cut points, every such point's key, its lattice height).
+        the ray origin), and of every point too low for its height uncertainty (``height_sigmas``).
+        Returns (finite points, cut points, every such point's key, its lattice height).
 
         Works block by block (:data:`POINT_BLOCK` points) on coordinate-major (3, n) arrays (one contiguous
         row per axis is several times faster in numpy than (n, 3) rows) in reused scratch arrays, in the
@@ -451,6 +467,11 @@ class EgocentricOccupancyGrid:
         key_dtype = dtype if largest + abs(key_origin) + 2 * n_keys < 2 ** 24 else np.float64
         key_weights = np.array([stride_x, stride_y, 1, n_keys], dtype=key_dtype)
         sensor_d = sensor.astype(dtype)[:, None]
+        cfg = self._config
+        res_z = cfg.resolution_z_m
+        sensor_z = float(sensor[2])  # lattice height of the sensor
+        # sigma_z [m] = height_sigmas * range_sigma_per_m2 * r [m] * dh [m]; dh = (sensor_z - z) * res_z
+        sigma_coeff = cfg.height_sigmas * cfg.range_sigma_per_m2 * res_z
         scratch = self._scratch
         n_used = n_cut = 0
         all_keys: list[np.ndarray] = []
@@ -486,6 +507,11 @@ class EgocentricOccupancyGrid:
             cells += sensor_d
             z_lattice = cells[2].astype(np.float64)  # the exact height, for the ray ends
             np.floor(cells, out=cells)
+            if sigma_coeff > 0.0:  # points too low for their range's height uncertainty only end rays
+                above = z_lattice * res_z  # [m] above the grid bottom
+                sigma_z = sigma_coeff * np.sqrt(range_sq, dtype=np.float64) * np.maximum(sensor_z - z_lattice, 0.0)
+                cut |= (above >= 0.0) & (above < sigma_z)
+                cut_index = np.flatnonzero(cut)
             rows, weights = (lattice, key_weights) if len(cut_index) else (cells, key_weights[:3])
             if key_dtype != dtype:
                 rows = rows.astype(key_dtype)

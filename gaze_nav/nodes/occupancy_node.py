@@ -70,7 +70,8 @@ from gaze_nav.core.occupancy import (
 from gaze_nav.ros.diagnostics import Health
 from gaze_nav.ros.map_messages import MapMessages
 from gaze_nav.ros.message_filter import MessageFilter, PoseHistory
-from gaze_nav.ros.params import ParamSpec, check_frame_name, declare_parameters
+from gaze_nav.ros.occupancy_parameters import CONFIG_PARAMETERS, PARAMETERS, check_all, config_from_params
+from gaze_nav.ros.params import declare_parameters
 from gaze_nav.ros.qos import CLOUD_QOS, LATCHED_QOS
 from gaze_nav.ros.runner import run_node
 from gaze_nav.ros.transform_listener import TransformListener
@@ -79,79 +80,6 @@ from gaze_nav.transform_history import TransformLookupError
 NODE_NAME = "occupancy_node"
 #: The topics the robot's transforms arrive on.
 TRANSFORM_TOPICS = ("/kobian_bridge/transforms",)
-#: Parameters that are fields of :class:`OccupancyConfig` (the others are frames and the tolerance).
-CONFIG_PARAMETERS = ("size_cells", "resolution_xy_m", "resolution_z_m", "z_min_m", "p_occupied", "p_free",
-                     "logodds_limit", "max_range_m", "min_points_occupied")
-
-
-def _check_size(value: Any) -> str | None:
-    if len(value) != 3:
-        return f"size_cells must be [N_x, N_y, N_z], got {value}"
-    return None
-
-
-PARAMETERS = (
-    ParamSpec("size_cells", [61, 61, 5], "Grid size [N_x, N_y, N_z] in cells (paper: 61 x 61 x 5).",
-              minimum=1, maximum=1001, read_only=True, validate=_check_size),
-    ParamSpec("resolution_xy_m", 0.15, "Cell size in x and y [m] (paper: 0.15).", minimum=0.01, maximum=5.0,
-              read_only=True),
-    ParamSpec("resolution_z_m", 0.30, "Cell height [m] (paper: 0.30).", minimum=0.01, maximum=5.0,
-              read_only=True),
-    ParamSpec("z_min_m", 0.05, "Grid bottom above the floor [m]: floor points below it only clear.",
-              minimum=-2.0, maximum=2.0, read_only=True),
-    ParamSpec("p_occupied", 0.7, "Inverse sensor model p(O|z) of the cell a point falls in (paper: 0.7).",
-              minimum=0.501, maximum=0.999),
-    ParamSpec("p_free", 0.4, "Inverse sensor model p(O|z) of the cells a ray crosses (paper: 0.4).",
-              minimum=0.001, maximum=0.499),
-    ParamSpec("logodds_limit", 10.0, "Log-odds clamp L_max: L stays in [-L_max, L_max] (paper: 10).",
-              minimum=0.1, maximum=100.0),
-    ParamSpec("max_range_m", 3.5, "Rays longer than this are cut here and only clear [m]. Block matching "
-              "reads far points too close (the floor at 4.3-4.6 m comes out at 4.0-4.2 m, inside the grid's "
-              "first layer): beyond 3.5 m they would be phantom obstacles.", minimum=0.1, maximum=100.0),
-    ParamSpec("min_points_occupied", 3, "A cell is measured occupied only when at least this many of a "
-              "scan's points fall in it, else it only ends their rays (measured free). 1 = the paper's max "
-              "rule; stereo needs a few: block matching puts some far floor points 5-15 cm up.",
-              minimum=1, maximum=1000),
-    ParamSpec("transform_tolerance_s", 0.05, "How far [s] outside the transform history a cloud's stamp "
-              "may lie and still take the nearest pose; further, the cloud is dropped.", minimum=0.0,
-              maximum=10.0, read_only=True),
-    ParamSpec("transform_wait_s", 0.2, "A cloud stamped up to this much [s] after the newest transform "
-              "sample of its pose waits up to this long (wall clock) for that transform; 0 = never wait.",
-              minimum=0.0, maximum=5.0, read_only=True),
-    ParamSpec("max_pending_clouds", 5, "At most this many clouds wait for their transforms; one more "
-              "pushes the oldest out.", minimum=1, maximum=100, read_only=True),
-    ParamSpec("iteration_period_s", 1.0, "Iteration period P [s] in message time (camera stamps): the "
-              "views are published by the cloud that reaches the next boundary (previous + P), stamped "
-              "with it; the first cloud publishes at once. 0 = every integrated cloud.", minimum=0.0,
-              maximum=60.0, read_only=True),
-    ParamSpec("odom_frame", "odom", "World frame (REP-105).", read_only=True, validate=check_frame_name),
-    ParamSpec("head_frame", "camera_left_optical_frame", "Head (optical) frame: the gaze_grid is its "
-              "origin projected on the floor with the yaw of its viewing axis.", read_only=True,
-              validate=check_frame_name),
-    ParamSpec("grid_frame", "gaze_grid", "Name of the egocentric grid frame.", read_only=True,
-              validate=check_frame_name),
-)
-
-
-def config_from_params(values: Any) -> OccupancyConfig:
-    """The core configuration of a parameter mapping (raises ValueError for an impossible one)."""
-    changes = {name: values[name] for name in CONFIG_PARAMETERS}
-    changes["size_cells"] = tuple(int(n) for n in changes["size_cells"])
-    return OccupancyConfig(**changes)
-
-
-def _check_all(values: dict[str, Any]) -> str | None:
-    frames = [values[name] for name in ("odom_frame", "head_frame", "grid_frame")]
-    if len(set(frames)) != len(frames):
-        return f"odom_frame, head_frame and grid_frame must be three different frames, got {frames}"
-    try:
-        config_from_params(values)
-    except (ValueError, TypeError) as error:
-        return str(error)
-    return None
-
-
-
 @dataclass(frozen=True, eq=False)
 class _Cloud:
     """A read cloud: its points (N, 3) in ``frame`` at ``stamp_ns`` (``stamp``: the message's)."""
@@ -174,7 +102,7 @@ class OccupancyNode(Node):
 
     def __init__(self, node_name: str = NODE_NAME, diagnostics_period_s: float = 1.0, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
-        self.params = declare_parameters(self, PARAMETERS, check_all=_check_all)
+        self.params = declare_parameters(self, PARAMETERS, check_all=check_all)
         self.grid = EgocentricOccupancyGrid(config_from_params(self.params))
         self.clock = IterationClock(round(float(self.params["iteration_period_s"]) * 1e9))
         self._pending_config: OccupancyConfig | None = None
@@ -294,4 +222,4 @@ def main(args: list[str] | None = None) -> int:
     return run_node(OccupancyNode, args)
 
 
-__all__ = ["CLOUD_QOS", "PARAMETERS", "OccupancyNode", "PoseHistory", "config_from_params", "main"]
+__all__ = ["CLOUD_QOS", "CONFIG_PARAMETERS", "PARAMETERS", "OccupancyNode", "PoseHistory", "config_from_params", "main"]
