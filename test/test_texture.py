@@ -4,6 +4,7 @@ the rendered appearance, the camera imperfections, what block matching makes of 
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import replace
 from pathlib import Path
@@ -123,3 +124,16 @@ def test_the_experiment_renders_a_scenario_with_the_texture_asked_for(tmp_path):
     assert build_parser().parse_args(["--texture", "realistic"]).texture == "realistic"
     with pytest.raises(SystemExit):
         build_parser().parse_args(["--texture", "glossy"])
+
+
+def test_the_walk_figure_draws_runs_over_the_room(tmp_path):
+    from gaze_nav.tools.walk_figure import main
+
+    records = [{"index": i + 1, "base_pose": [0.15 * i, 0.05 * i, 0.3], "gaze_target": [1.0, 0.5, 0.0],
+                "collided": i >= 6, "reached_goal": False} for i in range(10)]
+    run = tmp_path / "runs" / "active_0.json"
+    run.parent.mkdir()
+    run.write_text(json.dumps(records))
+    out = tmp_path / "walk.png"
+    assert main(["--scenario", str(PAPER), "--run", str(run), "--out", str(out)]) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 10_000
