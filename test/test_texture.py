@@ -115,7 +115,8 @@ def test_block_matching_on_realistic_rooms_finds_the_furniture_and_little_of_the
 
 
 def test_the_experiment_renders_a_scenario_with_the_texture_asked_for(tmp_path):
-    from gaze_nav.tools.experiment import build_parser, prepare_rooms, with_texture
+    from gaze_nav.sim.scenario import with_texture
+    from gaze_nav.tools.experiment import build_parser, prepare_rooms
 
     copy = with_texture(PAPER, "realistic", tmp_path)
     assert load_scenario(copy) == _paper("realistic")

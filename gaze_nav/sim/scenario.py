@@ -366,6 +366,17 @@ def save_scenario(scenario: Scenario, path: str | Path, comment: str | None = No
     return path
 
 
+def with_texture(scenario: str | Path | None, texture: str, folder: str | Path) -> Path:
+    """A copy of the scenario file (default: :func:`default_scenario_path`) with ``texture`` (one of
+    :data:`TEXTURES`), saved as ``folder/<name>_<texture>.yaml``; returns its path."""
+    from dataclasses import replace
+
+    source = Path(scenario or default_scenario_path())
+    room = replace(load_scenario(source), texture=texture)
+    return save_scenario(room, Path(folder) / f"{source.stem}_{texture}.yaml",
+                         comment=f"{source.name} with texture: {texture}")
+
+
 def _flow(value: Any) -> str:
     """One YAML flow-style line (``{a: 1, b: [2, 3]}``), keys in insertion order."""
     return yaml.safe_dump(value, default_flow_style=True, sort_keys=False, width=10_000).strip()

@@ -28,6 +28,7 @@ import os
 import re
 import shutil
 import sys
+import tempfile
 import threading
 import time
 import traceback
@@ -482,6 +483,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="parameters file (default: the installed share/gaze_nav/config/gaze_nav.yaml)")
     parser.add_argument("--scenario", type=Path, default=None,
                         help="scenario file: room, robot start, goal (default: config/scenarios/paper.yaml)")
+    parser.add_argument("--texture", choices=("ideal", "realistic"), default=None,
+                        help="render the room with this texture (default: the scenario's own; 'realistic': "
+                             "plain walls, grainy floor, the cameras' imperfections)")
     parser.add_argument("--strategy", choices=("active", "target", "random"), default=None,
                         help="gaze strategy (gaze_node 'strategy'; default: the parameters file's)")
     parser.add_argument("--walk", action="store_true", help="the simulated robot walks along the planned path")
@@ -549,6 +553,10 @@ def resolve(args: argparse.Namespace) -> BringupConfig:
     scenario = (args.scenario or default_scenario_file()).resolve()
     if not scenario.is_file():
         raise BringupError(f"scenario file {scenario} does not exist")
+    if args.texture is not None:  # the bridge reads a copy of the scenario with that texture
+        from gaze_nav.sim.scenario import with_texture
+
+        scenario = with_texture(scenario, args.texture, Path(tempfile.gettempdir()) / "gaze_nav_scenarios")
     if args.duration is not None and not (args.duration > 0):
         raise BringupError(f"--duration must be positive, got {args.duration}")
     if args.status_period <= 0:

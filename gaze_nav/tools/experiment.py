@@ -80,7 +80,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from gaze_nav.sim.scenario import TEXTURES
+from gaze_nav.sim.scenario import TEXTURES, with_texture
 from gaze_nav.tools.lockstep import IterationRecord, LockstepGraph, LockstepSettings, default_config_path
 
 __all__ = [
@@ -96,7 +96,6 @@ __all__ = [
     "run_experiment",
     "run_rooms",
     "summarize",
-    "with_texture",
 ]
 
 STRATEGIES = ("active", "target", "random")
@@ -498,17 +497,6 @@ def prepare_rooms(room_seed: int, rooms: int, out: Path, velocity_mps: float = 0
     return prepared
 
 
-def with_texture(scenario: Path | None, texture: str, out: Path) -> Path:
-    """A copy of the scenario file (default: the paper's) rendered with ``texture``, saved in
-    ``out/scenarios/``; returns its path."""
-    from gaze_nav.sim.scenario import default_scenario_path, load_scenario, save_scenario
-
-    source = Path(scenario or default_scenario_path())
-    room = dataclasses.replace(load_scenario(source), texture=texture)
-    return save_scenario(room, out / "scenarios" / f"{source.stem}_{texture}.yaml",
-                         comment=f"{source.name} with texture: {texture}")
-
-
 def run_rooms(prepared: Sequence[tuple[int, Path, Any]], strategies: Sequence[str], iterations: int,
               walk: bool = False, iteration_period_s: float = 1.0, camera_rate_hz: float = 5.0,
               config: Path | None = None, overrides: Mapping[str, Mapping[str, Any]] | None = None,
@@ -664,7 +652,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                       for _seed, _path, route in prepared)
     else:
         if args.texture is not None:
-            args.scenario = with_texture(args.scenario, args.texture, args.out)
+            args.scenario = with_texture(args.scenario, args.texture, args.out / "scenarios")
         total = len(strategies) * seeds * args.iterations  # walking: the route may need more (bar grows)
     bar = tqdm(total=total, unit="iteration", disable=args.no_progress, file=sys.stderr)
 
