@@ -281,3 +281,18 @@ def test_cli_walking_run_stops_after_the_goal_and_times_it(tmp_path) -> None:
     assert ratio["median"] == pytest.approx((first["stamp_ns"] - runs[0]["stamp_ns"]) * 1e-9 / route["time_s"],
                                             rel=2e-3)
     assert len(data["path_entropy_runs"][0]) == 16 and data["path_entropy_runs"][0][-1] is None  # padded
+
+
+def test_cli_rooms_in_parallel_jobs_give_the_same_runs_as_one_after_the_other(tmp_path) -> None:
+    """--jobs 2: two lockstep graphs at once, each in its own process and ROS domain; same numbers."""
+    summaries = []
+    for jobs in (1, 2):
+        out = tmp_path / f"jobs{jobs}"
+        assert main(["--rooms", "2", "--room-seed", "1", "--strategies", "active", "--iterations", "3",
+                     "--jobs", str(jobs), "--out", str(out), "--no-progress"]) == 0
+        summary = json.loads((out / "summary.json").read_text())
+        summaries.append(summary["strategies"]["active"]["path_entropy_runs"])
+        assert sorted(p.name for p in (out / "runs").iterdir()) == ["active_1.json", "active_2.json"]
+    assert summaries[0] == summaries[1]
+    with pytest.raises(SystemExit):
+        main(["--jobs", "2", "--scenario", str(tmp_path / "x.yaml")])

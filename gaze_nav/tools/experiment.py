@@ -70,6 +70,7 @@ import argparse
 import dataclasses
 import json
 import math
+import os
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -501,10 +502,13 @@ def run_rooms(prepared: Sequence[tuple[int, Path, Any]], strategies: Sequence[st
               walk: bool = False, iteration_period_s: float = 1.0, camera_rate_hz: float = 5.0,
               config: Path | None = None, overrides: Mapping[str, Mapping[str, Any]] | None = None,
               progress: Callable[[str, int, IterationRecord], None] | None = None,
-              after_goal: int = 3, out: Path | None = None,
+              after_goal: int = 3, out: Path | None = None, jobs: int = 1,
               ) -> tuple[list[RunResult], dict[str, Any]]:
     """Run every (strategy, room) of :func:`prepare_rooms`' rooms, the room seed as the noise seed, for
-    :func:`room_iterations` iterations; returns the results and the run settings."""
+    :func:`room_iterations` iterations; returns the results (strategy-major, rooms in order) and the run
+    settings. ``jobs`` > 1: that many worker processes, each in its own ROS domain (this process's
+    ``ROS_DOMAIN_ID`` + 1 ... + jobs, modulo 100); ``progress`` then gets a run's records when it ends.
+    The runs are the same either way (each is deterministic in its own lockstep graph)."""
     first, period = gaze_schedule(config, overrides)
     node_overrides = {node: dict(values) for node, values in (overrides or {}).items()}
     results: list[RunResult] = []
@@ -517,14 +521,45 @@ def run_rooms(prepared: Sequence[tuple[int, Path, Any]], strategies: Sequence[st
                   for seed, path, route in prepared],
         "overrides": {n: dict(v) for n, v in (overrides or {}).items()},
     }
+    tasks = []
     for strategy in strategies:
         for seed, path, route in prepared:
             settings = LockstepSettings(scenario=path, strategy=strategy, seed=seed, walk=walk,
                                         iteration_period_s=iteration_period_s, camera_rate_hz=camera_rate_hz,
                                         config=config, overrides=node_overrides)
-            count = room_iterations(route, iterations, walk, iteration_period_s)
-            results.append(_run_and_reduce(settings, count, after_goal, route, out, progress)[0])
+            tasks.append((settings, room_iterations(route, iterations, walk, iteration_period_s), after_goal,
+                          route, out))
+    if jobs <= 1:
+        results.extend(_run_and_reduce(*task, progress)[0] for task in tasks)
+        return results, info
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    context = multiprocessing.get_context("spawn")
+    domains = context.Queue()
+    base = int(os.environ.get("ROS_DOMAIN_ID", "0"))
+    for k in range(1, jobs + 1):
+        domains.put((base + k) % 100)
+    with ProcessPoolExecutor(jobs, mp_context=context, initializer=_take_domain, initargs=(domains,)) as pool:
+        futures = [pool.submit(_run_task, task) for task in tasks]
+        for future in futures:
+            result, records = future.result()
+            results.append(result)
+            for record in records if progress is not None else ():
+                progress(result.strategy, result.seed, record)
     return results, info
+
+
+def _take_domain(domains: Any) -> None:
+    """A worker process's initializer: its own ROS domain, so that parallel lockstep graphs never mix."""
+    os.environ["ROS_DOMAIN_ID"] = str(domains.get())
+
+
+def _run_task(task: tuple[Any, ...]) -> tuple[RunResult, list[IterationRecord]]:
+    """One (strategy, room) run in a worker process; returns its result and records."""
+    records: list[IterationRecord] = []
+    result = _run_and_reduce(*task, lambda _strategy, _seed, record: records.append(record))[0]
+    return result, records
 
 
 def plot_rooms(summary: Mapping[str, Any], path: Path) -> None:
@@ -607,6 +642,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--texture", choices=TEXTURES, default=None,
                         help="render the rooms with this texture (default: each scenario's own; generated "
                              "rooms: ideal); 'realistic' = low-texture walls, grainy floor, camera imperfections")
+    parser.add_argument("--jobs", type=int, default=1, metavar="N",
+                        help="--rooms: run N lockstep graphs at once, each in its own process and ROS domain "
+                             "(this one's ROS_DOMAIN_ID + 1 ... + N); default 1")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
 
@@ -626,6 +664,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             parser.error("--seeds does not apply to --rooms (each room runs once, its seed as the noise seed)")
         if args.rooms < 1 or args.room_seed < 0:
             parser.error("--rooms must be >= 1 and --room-seed >= 0")
+    if args.jobs < 1 or (args.jobs > 1 and args.rooms is None):
+        parser.error("--jobs must be >= 1, and more than 1 only with --rooms")
     seeds = 10 if args.seeds is None else args.seeds
     if seeds < 1 or args.iterations < 1:
         parser.error("--seeds and --iterations must be >= 1")
@@ -663,7 +703,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if prepared:
             results, info = run_rooms(prepared, strategies, args.iterations, args.walk, args.iteration_period,
-                                      args.camera_rate, args.config, overrides, progress, args.after_goal, args.out)
+                                      args.camera_rate, args.config, overrides, progress, args.after_goal, args.out,
+                                      args.jobs)
         else:
             results, info = run_experiment(args.scenario, strategies, seeds, args.iterations, args.walk,
                                            args.iteration_period, args.camera_rate, args.config, overrides,
