@@ -295,4 +295,4 @@ def test_cli_rooms_in_parallel_jobs_give_the_same_runs_as_one_after_the_other(tm
         assert sorted(p.name for p in (out / "runs").iterdir()) == ["active_1.json", "active_2.json"]
     assert summaries[0] == summaries[1]
     with pytest.raises(SystemExit):
-        main(["--jobs", "2", "--scenario", str(tmp_path / "x.yaml")])
+        main(["--jobs", "0"])

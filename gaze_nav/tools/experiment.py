@@ -432,11 +432,11 @@ def run_experiment(scenario: Path | None, strategies: Sequence[str], seeds: int,
                    walk: bool = False, iteration_period_s: float = 1.0, camera_rate_hz: float = 5.0,
                    config: Path | None = None, overrides: Mapping[str, Mapping[str, Any]] | None = None,
                    progress: Callable[[str, int, IterationRecord], None] | None = None,
-                   after_goal: int = 3, out: Path | None = None,
+                   after_goal: int = 3, out: Path | None = None, jobs: int = 1,
                    ) -> tuple[list[RunResult], dict[str, Any]]:
-    """Run every (strategy, seed) for ``iterations`` iterations (walking: at least 1.5 x the ground-truth
-    route's walking time, :func:`room_iterations`); returns the results and the run settings (for the
-    summary; ``iterations`` holds the count used).
+    """Run every (strategy, seed) (in ``jobs`` worker processes, :func:`_run_tasks`) for ``iterations``
+    iterations (walking: at least 1.5 x the ground-truth route's walking time, :func:`room_iterations`);
+    returns the results and the run settings (for the summary; ``iterations`` holds the count used).
 
     One iteration (the paper's: map, plan, gaze decision) spans ``iteration_period_s`` of simulated
     time and integrates ``iteration_period_s * camera_rate_hz`` stereo pairs (the first iteration: one);
@@ -459,14 +459,12 @@ def run_experiment(scenario: Path | None, strategies: Sequence[str], seeds: int,
                             "after_goal": after_goal, "ground_truth_route": route.as_dict(),
                             "iterations": iterations,
                             "overrides": {n: dict(v) for n, v in (overrides or {}).items()}}
-    for strategy in strategies:
-        for seed in range(seeds):
-            settings = LockstepSettings(scenario=scenario, strategy=strategy, seed=seed, walk=walk,
-                                        iteration_period_s=iteration_period_s, camera_rate_hz=camera_rate_hz,
-                                        config=config, overrides=node_overrides)
-            result, name = _run_and_reduce(settings, iterations, after_goal, route, out, progress)
-            info.setdefault("scenario_name", name)
-            results.append(result)
+    info["scenario_name"] = load_scenario(scenario or default_scenario_path()).name
+    tasks = [(LockstepSettings(scenario=scenario, strategy=strategy, seed=seed, walk=walk,
+                               iteration_period_s=iteration_period_s, camera_rate_hz=camera_rate_hz,
+                               config=config, overrides=node_overrides), iterations, after_goal, route, out)
+             for strategy in strategies for seed in range(seeds)]
+    results.extend(_run_tasks(tasks, jobs, progress))
     return results, info
 
 
@@ -506,9 +504,8 @@ def run_rooms(prepared: Sequence[tuple[int, Path, Any]], strategies: Sequence[st
               ) -> tuple[list[RunResult], dict[str, Any]]:
     """Run every (strategy, room) of :func:`prepare_rooms`' rooms, the room seed as the noise seed, for
     :func:`room_iterations` iterations; returns the results (strategy-major, rooms in order) and the run
-    settings. ``jobs`` > 1: that many worker processes, each in its own ROS domain (this process's
-    ``ROS_DOMAIN_ID`` + 1 ... + jobs, modulo 100); ``progress`` then gets a run's records when it ends.
-    The runs are the same either way (each is deterministic in its own lockstep graph)."""
+    settings. ``jobs`` > 1: that many worker processes (:func:`_run_tasks`); the runs are the same either
+    way (each is deterministic in its own lockstep graph)."""
     first, period = gaze_schedule(config, overrides)
     node_overrides = {node: dict(values) for node, values in (overrides or {}).items()}
     results: list[RunResult] = []
@@ -529,9 +526,17 @@ def run_rooms(prepared: Sequence[tuple[int, Path, Any]], strategies: Sequence[st
                                         config=config, overrides=node_overrides)
             tasks.append((settings, room_iterations(route, iterations, walk, iteration_period_s), after_goal,
                           route, out))
+    results.extend(_run_tasks(tasks, jobs, progress))
+    return results, info
+
+
+def _run_tasks(tasks: Sequence[tuple[Any, ...]], jobs: int,
+               progress: Callable[[str, int, IterationRecord], None] | None) -> list[RunResult]:
+    """Run ``(settings, iterations, after_goal, route, out)`` tasks, in order or in ``jobs`` worker
+    processes (each in its own ROS domain: this process's ``ROS_DOMAIN_ID`` + 1 ... + jobs, modulo 100;
+    ``progress`` then gets a run's records when it ends); the results in task order."""
     if jobs <= 1:
-        results.extend(_run_and_reduce(*task, progress)[0] for task in tasks)
-        return results, info
+        return [_run_and_reduce(*task, progress)[0] for task in tasks]
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
@@ -540,6 +545,7 @@ def run_rooms(prepared: Sequence[tuple[int, Path, Any]], strategies: Sequence[st
     base = int(os.environ.get("ROS_DOMAIN_ID", "0"))
     for k in range(1, jobs + 1):
         domains.put((base + k) % 100)
+    results = []
     with ProcessPoolExecutor(jobs, mp_context=context, initializer=_take_domain, initargs=(domains,)) as pool:
         futures = [pool.submit(_run_task, task) for task in tasks]
         for future in futures:
@@ -547,7 +553,7 @@ def run_rooms(prepared: Sequence[tuple[int, Path, Any]], strategies: Sequence[st
             results.append(result)
             for record in records if progress is not None else ():
                 progress(result.strategy, result.seed, record)
-    return results, info
+    return results
 
 
 def _take_domain(domains: Any) -> None:
@@ -643,8 +649,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="render the rooms with this texture (default: each scenario's own; generated "
                              "rooms: ideal); 'realistic' = low-texture walls, grainy floor, camera imperfections")
     parser.add_argument("--jobs", type=int, default=1, metavar="N",
-                        help="--rooms: run N lockstep graphs at once, each in its own process and ROS domain "
-                             "(this one's ROS_DOMAIN_ID + 1 ... + N); default 1")
+                        help="run N lockstep graphs at once, each in its own process and ROS domain (this "
+                             "one's ROS_DOMAIN_ID + 1 ... + N); the same runs as one after the other; default 1")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
 
@@ -664,8 +670,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             parser.error("--seeds does not apply to --rooms (each room runs once, its seed as the noise seed)")
         if args.rooms < 1 or args.room_seed < 0:
             parser.error("--rooms must be >= 1 and --room-seed >= 0")
-    if args.jobs < 1 or (args.jobs > 1 and args.rooms is None):
-        parser.error("--jobs must be >= 1, and more than 1 only with --rooms")
+    if args.jobs < 1:
+        parser.error("--jobs must be >= 1")
     seeds = 10 if args.seeds is None else args.seeds
     if seeds < 1 or args.iterations < 1:
         parser.error("--seeds and --iterations must be >= 1")
@@ -708,7 +714,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         else:
             results, info = run_experiment(args.scenario, strategies, seeds, args.iterations, args.walk,
                                            args.iteration_period, args.camera_rate, args.config, overrides,
-                                           progress, args.after_goal, args.out)
+                                           progress, args.after_goal, args.out, args.jobs)
     except Exception as error:  # a stage timed out, a node rejected its configuration, ...
         bar.close()
         print(f"gaze-nav-experiment: error: {type(error).__name__}: {error}", file=sys.stderr)
