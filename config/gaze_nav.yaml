@@ -99,6 +99,7 @@ kobian_bridge:
                               # true: time advances only in step(dt) (experiment runner)
     noise_seed: 0             # mock image noise
     neck_max_speed_dps: 90.0  # per neck joint
+    neck_max_accel_dps2: 360.0  # per neck joint: full speed in 0.25 s; smooth trajectories within both limits
     # head geometry (KOBIAN-like; cameras 1.25 m above the floor with the neck level)
     neck_x_m: 0.0
     neck_height_m: 1.15

@@ -59,6 +59,25 @@ STEREO = {
 EMPTY_ROOM = {"name": "empty", "room": {"size_m": [8.0, 8.0], "wall_height_m": 2.5},
               "robot": {"x": 0.0, "y": 0.0, "yaw_deg": 0.0}, "goal": {"x": 2.0, "y": 0.0}, "obstacles": []}
 SPEED_RAD_S = GEOMETRY.max_speed_rad_s
+ACCEL_RAD_S2 = GEOMETRY.max_accel_rad_s2
+
+
+def trapezoid(distance: float, t: float) -> float:
+    """Position [rad] at ``t`` [s] of the time-optimal rest-to-rest move over ``distance`` [rad] at the
+    default neck's speed and acceleration limits."""
+    d, v, a = abs(distance), SPEED_RAD_S, ACCEL_RAD_S2
+    peak = min(v, math.sqrt(a * d))
+    ramp = peak / a
+    total = 2.0 * ramp + (d - peak * peak / a) / peak
+    if t >= total:
+        return distance
+    if t <= ramp:
+        x = 0.5 * a * t * t
+    elif t <= total - ramp:
+        x = 0.5 * peak * ramp + peak * (t - ramp)
+    else:
+        x = d - 0.5 * a * (total - t) ** 2
+    return math.copysign(x, distance)
 
 
 def small_mock(scenario=None) -> MockDriver:
@@ -156,7 +175,10 @@ def test_gaze_target_converges_onto_the_image_centre(ros):
     gaze.publish(point_msg(*target))
     assert ros.spin_until(lambda: len(commands) == 1)
     yaw, pitch = gaze_angles(GEOMETRY, target)  # the base is at the odom origin
-    assert list(commands[0].points[0].positions) == pytest.approx([yaw, pitch])
+    # a multi-point trajectory from the neck at rest to the target, at rest
+    assert list(commands[0].points[0].positions) == [0.0, 0.0]
+    assert list(commands[0].points[-1].positions) == pytest.approx([yaw, pitch])
+    assert list(commands[0].points[-1].velocities) == [0.0, 0.0]
     assert list(commands[0].joint_names) == ["neck_yaw", "neck_pitch"]
 
     stamps = [node.step(0.5) for _ in range(2)]  # 0.5 s at 90 deg/s covers the ~37 deg of yaw
@@ -192,9 +214,11 @@ def test_neck_respects_limits_and_speed_and_clamps_unreachable_targets(ros):
     assert raw_yaw > GEOMETRY.yaw_limits_rad[1]
     yaw, pitch, clamped = clamp_angles(GEOMETRY, raw_yaw, raw_pitch)
     assert clamped and yaw == GEOMETRY.yaw_limits_rad[1]
-    assert list(commands[0].points[0].positions) == pytest.approx([yaw, pitch])
-    duration = commands[0].points[0].time_from_start
-    assert duration.sec + 1e-9 * duration.nanosec == pytest.approx(yaw / SPEED_RAD_S, abs=1e-8)
+    assert list(commands[0].points[-1].positions) == pytest.approx([yaw, pitch])
+    duration = commands[0].points[-1].time_from_start
+    # trapezoidal: the yaw move (the longer one) accelerates for SPEED / ACCEL, cruises, brakes as long
+    assert duration.sec + 1e-9 * duration.nanosec == pytest.approx(
+        yaw / SPEED_RAD_S + SPEED_RAD_S / ACCEL_RAD_S2, abs=1e-8)
     assert node.health.snapshot()["gaze_clamped"] == 1
 
     dt_s = 0.1
@@ -209,11 +233,16 @@ def test_neck_respects_limits_and_speed_and_clamps_unreachable_targets(ros):
     assert np.all((positions[:, 1] >= low) & (positions[:, 1] <= high))
     assert positions[-1] == pytest.approx([yaw, pitch], abs=1e-9)
     assert list(joints[0].name) == ["neck_yaw", "neck_pitch"]
-    assert joints[5].velocity.tolist() == pytest.approx([SPEED_RAD_S, 0.0])  # mid-turn, pitch already there
+    # mid-turn (0.5 s to 0.6 s): yaw cruising at the speed limit, pitch braking onto its target
+    assert joints[5].velocity.tolist() == pytest.approx(
+        [SPEED_RAD_S, (trapezoid(pitch, 0.6) - trapezoid(pitch, 0.5)) / dt_s], abs=1e-6)
+    for k in range(10):
+        assert joints[k].position.tolist() == pytest.approx(
+            [trapezoid(yaw, (k + 1) * dt_s), trapezoid(pitch, (k + 1) * dt_s)], abs=1e-8)
 
     gaze.publish(point_msg(0.6, 0.0, 0.0))  # the floor just ahead: pitch ~ 68 deg > 50 deg
     assert ros.spin_until(lambda: len(commands) == 2)
-    assert commands[1].points[0].positions[1] == pytest.approx(GEOMETRY.pitch_limits_rad[1])
+    assert commands[1].points[-1].positions[1] == pytest.approx(GEOMETRY.pitch_limits_rad[1])
     assert node.health.snapshot()["gaze_clamped"] == 2
 
 
@@ -457,7 +486,7 @@ def test_a_normal_start_logs_no_warning_and_counts_a_clamped_first_target(ros):
     snapshot = node.health.snapshot()
     assert snapshot["gaze_clamped"] == 2 and snapshot["gaze_targets"] == 2
     assert node.health.level() == "OK"
-    assert commands[1].points[0].positions[0] == pytest.approx(GEOMETRY.yaw_limits_rad[1])
+    assert commands[1].points[-1].positions[0] == pytest.approx(GEOMETRY.yaw_limits_rad[1])
 
 
 def test_lockstep_time_starts_at_the_simulators_epoch(ros):
@@ -538,5 +567,6 @@ def test_bridge_over_the_topics_driver_with_a_fake_robot(ros):
     gaze.publish(point_msg(4.0, 0.0, 1.25))
     assert ros.spin_until(lambda: len(robot_neck) == 1)
     expected = gaze_angles(GEOMETRY, np.array([2.0, 0.0, 1.25]))
-    assert list(robot_neck[0].points[0].positions) == pytest.approx(expected)
+    assert list(robot_neck[0].points[0].positions) == pytest.approx([0.2, 0.1])  # from the reported angles
+    assert list(robot_neck[0].points[-1].positions) == pytest.approx(expected)
     assert list(robot_neck[0].joint_names) == ["neck_yaw", "neck_pitch"]

@@ -515,8 +515,9 @@ def test_unreachable_gaze_is_clamped_and_mismatched_rig_rejected():
     sim = Simulator(_room([]))
     assert sim.look_at(np.array([-1.0, 3.0, 0.0])) is True  # behind on the left: beyond the yaw limit
     assert sim.neck_target[0] == pytest.approx(sim.geometry.yaw_limits_rad[1])
-    sim.step(0.1)
-    assert sim.neck_angles[0] == pytest.approx(0.1 * sim.geometry.max_speed_rad_s)
+    sim.step(0.1)  # accelerating at the limit all the way (full speed comes after 0.25 s)
+    assert sim.neck_angles[0] == pytest.approx(0.5 * sim.geometry.max_accel_rad_s2 * 0.1**2, abs=1e-9)
+    assert sim.neck_velocities[0] == pytest.approx(sim.geometry.max_accel_rad_s2 * 0.1, abs=1e-9)
     with pytest.raises(ValueError):
         sim.look_at(np.array([0.0, 0.0, 1.0]))  # on the neck axis
     assert sim.neck_target[0] == pytest.approx(sim.geometry.yaw_limits_rad[1])  # unchanged

@@ -17,7 +17,12 @@ human-proportioned): neck centre 1.15 m above the floor, cameras 8 cm ahead of a
 the cameras are 1.25 m high when level; human-like baseline 6.5 cm; yaw ±60°, pitch -20°..+50° (the
 project's ``neck_yaw_limits_deg`` / ``neck_pitch_limits_deg``); 90 °/s per joint (``neck_max_speed_dps``),
 about the speed of a relaxed human head turn, so a full re-gaze takes well under the paper's
-4-iteration gaze period.
+4-iteration gaze period; 360 °/s² per joint (``neck_max_accel_dps2``): full speed within a quarter
+second (11.25° of travel), a 60° turn in 0.92 s instead of 0.67 s. That is gentle for a small
+harmonic-drive neck (a ~2 kg head, inertia about 0.02 kg m² about either axis, needs ~0.13 N m for it)
+and keeps the images of a turn's start and end from being smeared by a jerk; human head saccades
+reach several thousand °/s², so the limit is the robot's, not the task's. The neck follows
+trajectories planned within both limits (:mod:`gaze_nav.core.neck_trajectory`).
 """
 
 from __future__ import annotations
@@ -46,6 +51,7 @@ class HeadGeometry:
     yaw_limits_rad: tuple[float, float] = NECK_YAW_LIMITS_RAD
     pitch_limits_rad: tuple[float, float] = NECK_PITCH_LIMITS_RAD
     max_speed_rad_s: float = math.radians(90.0)
+    max_accel_rad_s2: float = math.radians(360.0)
 
     def __post_init__(self) -> None:
         for name in ("yaw_limits_rad", "pitch_limits_rad"):
@@ -57,6 +63,8 @@ class HeadGeometry:
             raise ValueError("HeadGeometry.baseline_m: must be > 0")
         if not self.max_speed_rad_s > 0.0:
             raise ValueError("HeadGeometry.max_speed_rad_s: must be > 0")
+        if not self.max_accel_rad_s2 > 0.0:
+            raise ValueError("HeadGeometry.max_accel_rad_s2: must be > 0")
 
     @property
     def camera_height_m(self) -> float:

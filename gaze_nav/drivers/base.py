@@ -26,6 +26,7 @@ import numpy as np
 if TYPE_CHECKING:
     from gaze_nav.camera_model import CameraModel
     from gaze_nav.core.kobian import HeadGeometry
+    from gaze_nav.core.neck_trajectory import NeckTrajectory
 
 __all__ = [
     "DRIVERS",
@@ -63,6 +64,14 @@ class KobianDriver(Protocol):
 
     def set_neck_target(self, yaw_rad: float, pitch_rad: float) -> None:
         """Command the neck towards (yaw, pitch) [rad]; already within limits (the node clamps)."""
+        ...
+
+    def send_neck_trajectory(self, trajectory: NeckTrajectory) -> None:
+        """Make the neck follow ``trajectory`` from its ``start_ns`` on (replacing the current one).
+
+        The bridge plans it (:mod:`gaze_nav.core.neck_trajectory`) from the previous one's state at
+        the start, within the joint, speed and acceleration limits; what ``kobian_bridge`` uses.
+        """
         ...
 
     def neck_angles(self) -> tuple[float, float]:
@@ -126,7 +135,7 @@ class TopicsDriverTopics:
 class DriverSettings:
     """Everything a driver factory needs, built by ``kobian_bridge`` from its parameters."""
 
-    #: Neck/camera geometry, joint limits and neck speed limit.
+    #: Neck/camera geometry, joint limits and neck speed and acceleration limits.
     geometry: HeadGeometry
     #: Names of the neck (yaw, pitch) joints.
     joint_names: tuple[str, str] = ("neck_yaw", "neck_pitch")

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from gaze_nav.camera_model import CameraModel
+from gaze_nav.core.neck_trajectory import NeckTrajectory
 from gaze_nav.drivers.base import DriverSettings, RejectFn
 from gaze_nav.sim.render import StereoRig
 from gaze_nav.sim.scenario import default_scenario_path, load_scenario
@@ -60,8 +61,12 @@ class MockDriver:
         self.simulator.set_time_ns(time_ns)
 
     def set_neck_target(self, yaw_rad: float, pitch_rad: float) -> None:
-        """Set the simulated neck's target [rad]; it moves there at the speed limit as time advances."""
+        """Set the simulated neck's target [rad]; it moves there within the speed and acceleration limits."""
         self.simulator.set_neck_target(yaw_rad, pitch_rad)
+
+    def send_neck_trajectory(self, trajectory: NeckTrajectory) -> None:
+        """The simulated neck follows ``trajectory`` exactly (its head pose at an image stamp comes from it)."""
+        self.simulator.set_neck_trajectory(trajectory)
 
     def neck_angles(self) -> tuple[float, float]:
         """Simulated neck (yaw, pitch) [rad]."""

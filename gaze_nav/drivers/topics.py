@@ -1,7 +1,9 @@
 """The real-robot driver of ``kobian_bridge``: KOBIAN over ROS topics.
 
-- Neck: sends ``trajectory_msgs/JointTrajectory`` (one point: the neck target, reached at the neck's
-  maximum speed) on ``TopicsDriverTopics.neck_command_topic``.
+- Neck: sends ``trajectory_msgs/JointTrajectory`` on ``TopicsDriverTopics.neck_command_topic``: the
+  bridge's planned trajectories (:func:`neck_trajectory_msg`: multi-point, positions + velocities,
+  within the speed and acceleration limits, stamped with their start), or for
+  :meth:`TopicsDriver.set_neck_target` one point at the speed limit (:func:`neck_trajectory`).
 - State: reads ``sensor_msgs/JointState`` (the neck joints, picked by name) and ``nav_msgs/Odometry``
   (the base pose in odom, kept planar: x, y, yaw) from the robot.
 - Walking: hands the timed path to the robot's walking controller as ``nav_msgs/Path`` in odom (pose i
@@ -29,11 +31,12 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from gaze_nav.conversions.time import ns_to_stamp, stamp_to_ns
 from gaze_nav.core.kobian import camera_poses
+from gaze_nav.core.neck_trajectory import NeckTrajectory
 from gaze_nav.drivers.base import DriverSettings, RejectFn
 from gaze_nav.geometry import matrix_to_quat, planar_transform, quat_to_matrix, rot_z, yaw_of
 from gaze_nav.ros.qos import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS
 
-__all__ = ["TopicsDriver", "create", "neck_trajectory"]
+__all__ = ["TopicsDriver", "create", "neck_trajectory", "neck_trajectory_msg"]
 
 
 def neck_trajectory(
@@ -58,6 +61,23 @@ def neck_trajectory(
     point.velocities = [0.0] * len(point.positions)
     point.time_from_start = Duration(sec=duration_ns // 1_000_000_000, nanosec=duration_ns % 1_000_000_000)
     msg.points = [point]
+    return msg
+
+
+def neck_trajectory_msg(joint_names: Sequence[str], trajectory: NeckTrajectory) -> JointTrajectory:
+    """``trajectory`` as a ``trajectory_msgs/JointTrajectory``: ``header.stamp`` = its start, one point
+    per knot with ``positions``, ``velocities`` and ``time_from_start`` (a controller's cubic
+    interpolation between them is the planned motion, :mod:`gaze_nav.core.neck_trajectory`)."""
+    msg = JointTrajectory()
+    msg.header.stamp = ns_to_stamp(int(trajectory.start_ns))
+    msg.joint_names = list(joint_names)
+    for t_s, position, velocity in zip(trajectory.times_s, trajectory.positions, trajectory.velocities, strict=True):
+        point = JointTrajectoryPoint()
+        point.positions = [float(v) for v in position]
+        point.velocities = [float(v) for v in velocity]
+        t_ns = int(round(float(t_s) * 1e9))
+        point.time_from_start = Duration(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000)
+        msg.points.append(point)
     return msg
 
 
@@ -134,6 +154,10 @@ class TopicsDriver:
                 self._settings.geometry.max_speed_rad_s,
             )
         )
+
+    def send_neck_trajectory(self, trajectory: NeckTrajectory) -> None:
+        """Send ``trajectory`` to the robot's neck controller (stamped with its start)."""
+        self._neck_pub.publish(neck_trajectory_msg(self._settings.joint_names, trajectory))
 
     def neck_angles(self) -> tuple[float, float]:
         """The last neck angles the robot reported [rad] ((0, 0) before the first JointState)."""

@@ -2,14 +2,26 @@
 
 Pure numpy; time is simulated and advances only through :meth:`Simulator.step`, so runs are reproducible
 (lockstep). It starts at :data:`EPOCH_NS`; a live run restarts it at the wall clock
-(:meth:`Simulator.set_time_ns`) and steps it by the elapsed wall time. The neck moves each joint towards
-its (clamped) target at ``HeadGeometry.max_speed_rad_s``. The base follows the current timed path: at
-simulated time ``t`` its reference is the path pose interpolated at ``t`` (held before the first and
-after the last stamp); the base tracks that reference with a walking-speed limit
-(``max_walk_speed_mps``, ``max_turn_rate_rad_s``), which is exact for a path that starts where the robot
-stands and only smooths the jump when a new path starts elsewhere (e.g. planned on a slightly older
-pose). After every step the robot's 0.60 m square footprint is checked against the obstacles' footprints
-and the walls, at intermediate poses no more than 2 cm apart, and :attr:`Simulator.collided` latches.
+(:meth:`Simulator.set_time_ns`) and steps it by the elapsed wall time.
+
+Neck: it follows a :class:`~gaze_nav.core.neck_trajectory.NeckTrajectory` exactly (the cubic Hermite
+interpolation of its points, as a joint trajectory controller does), so the head pose at an image stamp
+is the commanded trajectory's at that stamp. :meth:`Simulator.set_neck_trajectory` takes one from the
+bridge; :meth:`Simulator.set_neck_target` plans one itself (from the current position and velocity,
+within ``HeadGeometry``'s speed and acceleration limits, to a static target).
+
+Base: it follows the current timed path *geometrically*. It keeps a progress along the path's polyline
+(x, y and yaw interpolated along each segment) and advances it at the path's own pace (a segment takes
+its planned duration, longer if the speed limits ``max_walk_speed_mps`` / ``max_turn_rate_rad_s`` need
+it), but never ahead of the path's schedule: a path whose stamp is old is walked at its own speed from
+where the robot stands, not raced through to catch up, and its corners are walked, not cut. A path
+handed over while the robot is off it is joined at the point nearest to the robot (within the part
+the schedule has reached); the robot's offset from that point then shrinks at ``converge_speed_mps``
+(and its heading offset at ``converge_turn_rate_rad_s``) while it walks, so it converges slowly onto
+the path instead of cutting across to a later point. An empty path stops the robot where it stands.
+After every step the robot's 0.60 m square footprint is checked against the obstacles' footprints and
+the walls at intermediate poses along the way no more than 2 cm (2°) apart, and
+:attr:`Simulator.collided` latches.
 """
 
 from __future__ import annotations
@@ -18,7 +30,9 @@ import math
 
 import numpy as np
 
-from gaze_nav.core.kobian import HeadGeometry, camera_poses, clamp_angles, gaze_angles, step_towards
+from gaze_nav.core.kobian import HeadGeometry, camera_poses, clamp_angles, gaze_angles
+from gaze_nav.core.neck_trajectory import NeckTrajectory, plan_neck_trajectory
+from gaze_nav.core.walk_path import pose_at, progress_at, project
 from gaze_nav.geometry import invert, planar_transform, transform_points
 from gaze_nav.sim.render import StereoRig
 from gaze_nav.sim.scenario import Scenario
@@ -43,8 +57,10 @@ class Simulator:
         rig: the stereo cameras; its baseline must equal ``geometry.baseline_m`` (default: the
             default :class:`StereoRig` with that baseline).
         seed: seed of the image-noise generator.
-        max_walk_speed_mps: walking speed limit of the base when catching up with its path [m/s].
+        max_walk_speed_mps: walking speed limit of the base [m/s] (a faster path is walked slower).
         max_turn_rate_rad_s: turning-rate limit of the base [rad/s].
+        converge_speed_mps: how fast the base's offset from a path it was handed off shrinks [m/s].
+        converge_turn_rate_rad_s: how fast its heading offset from such a path shrinks [rad/s].
     """
 
     def __init__(
@@ -56,6 +72,8 @@ class Simulator:
         *,
         max_walk_speed_mps: float = 0.5,
         max_turn_rate_rad_s: float = math.radians(90.0),
+        converge_speed_mps: float = 0.05,
+        converge_turn_rate_rad_s: float = math.radians(90.0),
     ) -> None:
         geometry = geometry or HeadGeometry()
         rig = rig or StereoRig.for_geometry(geometry)
@@ -70,13 +88,17 @@ class Simulator:
         self._rng = np.random.default_rng(seed)
         self._max_walk = float(max_walk_speed_mps)
         self._max_turn = float(max_turn_rate_rad_s)
+        self._converge = float(converge_speed_mps)
+        self._converge_turn = float(converge_turn_rate_rad_s)
         self.time_ns = EPOCH_NS
-        self._neck = np.zeros(2)
+        self._neck_trajectory = NeckTrajectory(EPOCH_NS, np.zeros(1), np.zeros((1, 2)), np.zeros((1, 2)))
         self._neck_target = np.zeros(2)
         x, y, yaw = scenario.robot_start
         self._pose = np.array([x, y, _wrap(yaw)], dtype=float)
         self._path_ns: np.ndarray | None = None  # (N,) int64 absolute stamps
         self._path_poses: np.ndarray | None = None  # (N,3) x, y, unwrapped yaw
+        self._progress = 0.0  # along the path: segment index + fraction
+        self._offset = np.zeros(3)  # the base's pose minus the path's at the progress (x, y, yaw)
         self._collided = bool(self.scene.footprint_overlaps(*self._pose, size_m=ROBOT_FOOTPRINT_M))
         self.first_collision_ns: int | None = self.time_ns if self._collided else None
 
@@ -84,7 +106,21 @@ class Simulator:
     @property
     def neck_angles(self) -> tuple[float, float]:
         """Current neck ``(yaw, pitch)`` [rad]."""
-        return float(self._neck[0]), float(self._neck[1])
+        position = self._neck_trajectory.sample(self.time_ns)[0]
+        # the joint stops (a trajectory's rounding may graze a limit by ~1e-10 rad)
+        yaw, pitch, _ = clamp_angles(self.geometry, float(position[0]), float(position[1]))
+        return yaw, pitch
+
+    @property
+    def neck_velocities(self) -> tuple[float, float]:
+        """Current neck joint velocities ``(yaw, pitch)`` [rad/s]."""
+        velocity = self._neck_trajectory.sample(self.time_ns)[1]
+        return float(velocity[0]), float(velocity[1])
+
+    @property
+    def neck_trajectory(self) -> NeckTrajectory:
+        """The trajectory the neck follows."""
+        return self._neck_trajectory
 
     @property
     def neck_target(self) -> tuple[float, float]:
@@ -111,8 +147,14 @@ class Simulator:
         """True while the current path has not been completed (the base still has to move)."""
         if self._path_ns is None:
             return False
-        target = self._reference(self.time_ns)
-        return self.time_ns < self._path_ns[-1] or not np.allclose(target, self._pose, atol=1e-6)
+        return self._progress < len(self._path_ns) - 1 or bool(np.any(np.abs(self._offset) > 1e-9))
+
+    @property
+    def path(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The path being followed: ``(stamps_ns (N,) int64, poses (N, 3))``, or None."""
+        if self._path_ns is None or self._path_poses is None:
+            return None
+        return self._path_ns.copy(), self._path_poses.copy()
 
     def camera_poses_base(self) -> tuple[np.ndarray, np.ndarray]:
         """``(T_base_left_optical, T_base_right_optical)`` (4,4) at the current neck angles."""
@@ -136,8 +178,21 @@ class Simulator:
         Raises ``ValueError`` (target unchanged) for non-finite angles.
         """
         yaw_c, pitch_c, clamped = clamp_angles(self.geometry, yaw, pitch)
+        position, velocity, _ = self._neck_trajectory.sample(self.time_ns)
+        self._neck_trajectory = plan_neck_trajectory(self.geometry, self.time_ns, position, velocity,
+                                                     np.array([yaw_c, pitch_c]))
         self._neck_target = np.array([yaw_c, pitch_c])
         return clamped
+
+    def set_neck_trajectory(self, trajectory: NeckTrajectory) -> None:
+        """Follow ``trajectory`` from its start on (replacing the current one). Raises ``ValueError``
+        (nothing changed) for one that leaves the joint limits (1e-6 rad slack) at its points."""
+        low = np.array([self.geometry.yaw_limits_rad[0], self.geometry.pitch_limits_rad[0]]) - 1e-6
+        high = np.array([self.geometry.yaw_limits_rad[1], self.geometry.pitch_limits_rad[1]]) + 1e-6
+        if np.any(trajectory.positions < low) or np.any(trajectory.positions > high):
+            raise ValueError("neck trajectory leaves the joint limits")
+        self._neck_trajectory = trajectory
+        self._neck_target = np.array(trajectory.target, dtype=float)
 
     def look_at(self, point_odom: np.ndarray) -> bool:
         """Aim the left camera's optical axis at ``point_odom`` (3,) [m] (as the neck allows).
@@ -171,8 +226,14 @@ class Simulator:
         unwrapped[:, 2] = np.unwrap(poses[:, 2])
         # continue from the robot's current heading (no full turn for a path yaw offset by 2 pi)
         unwrapped[:, 2] += 2.0 * math.pi * round((self._pose[2] - unwrapped[0, 2]) / (2.0 * math.pi))
-        self._path_ns = int(start_time_ns) + np.rint(times * 1e9).astype(np.int64)
-        self._path_poses = unwrapped
+        path_ns = int(start_time_ns) + np.rint(times * 1e9).astype(np.int64)
+        # joined where the robot is nearest, within what the schedule has reached
+        reached = progress_at((path_ns - path_ns[0]) * 1e-9, (self.time_ns - path_ns[0]) * 1e-9)
+        progress, _ = project(unwrapped, self._pose, max_u=reached)
+        offset = self._pose - pose_at(unwrapped, progress)
+        offset[2] = _wrap(float(offset[2]))
+        self._path_ns, self._path_poses = path_ns, unwrapped
+        self._progress, self._offset = progress, offset
 
     def set_time_ns(self, time_ns: int) -> None:
         """Restart the simulated clock at ``time_ns`` [ns] (> 0), e.g. the wall clock of a live run.
@@ -193,9 +254,8 @@ class Simulator:
             raise ValueError(f"dt_s must be finite and >= 0, got {dt_s}")
         dt_ns = int(round(dt_s * 1e9))
         self.time_ns += dt_ns
-        self._neck = step_towards(self._neck, self._neck_target, self.geometry.max_speed_rad_s, dt_ns * 1e-9)
         if self._path_ns is not None:
-            self._walk(self._reference(self.time_ns), dt_ns * 1e-9)
+            self._walk(dt_ns * 1e-9)
 
     def render(self) -> tuple[np.ndarray, np.ndarray]:
         """Rectified mono8 ``(left, right)`` images (H, W) at the current state."""
@@ -203,35 +263,68 @@ class Simulator:
         return self.rig.render_pair(self.scene, left, right, self._rng)
 
     # ------------------------------------------------------------------------------------ internals
-    def _reference(self, time_ns: int) -> np.ndarray:
-        """Path pose (x, y, yaw) interpolated at ``time_ns`` (held outside the path's time span)."""
+    def _segment_durations(self) -> np.ndarray:
+        """Each segment's duration [s]: planned, or longer where the speed limits need it."""
+        poses, stamps = self._path_poses, self._path_ns
+        assert poses is not None and stamps is not None
+        planned = np.diff(stamps).astype(float) * 1e-9
+        length = np.hypot(np.diff(poses[:, 0]), np.diff(poses[:, 1]))
+        turn = np.abs(np.diff(poses[:, 2]))
+        needed = np.maximum(length / max(self._max_walk, 1e-9), turn / max(self._max_turn, 1e-9))
+        return np.maximum(planned, needed)
+
+    def _walk(self, dt_s: float) -> None:
+        """Advance along the path by ``dt_s`` [s] (module docstring), checking the footprint on the way."""
         stamps, poses = self._path_ns, self._path_poses
         assert stamps is not None and poses is not None
-        t = float(time_ns - stamps[0])
-        rel = (stamps - stamps[0]).astype(float)
-        return np.array([np.interp(t, rel, poses[:, k]) for k in range(3)])
+        last = len(stamps) - 1
+        # never ahead of the schedule
+        reached = progress_at((stamps - stamps[0]) * 1e-9, (self.time_ns - stamps[0]) * 1e-9)
+        durations = self._segment_durations()
+        u, budget = self._progress, dt_s
+        while u < min(reached, last) - 1e-12 and budget > 0.0:
+            k = min(int(math.floor(u)), last - 1)
+            stop = min(k + 1.0, reached)
+            need = (stop - u) * durations[k]
+            if need <= budget or durations[k] <= 0.0:
+                u, budget = stop, budget - max(need, 0.0)
+            else:
+                u, budget = u + budget / durations[k], 0.0
+        u = min(u, reached)
+        if u > reached - 1e-9:  # floating-point remainders: on schedule
+            u = reached
+        offset = self._offset.copy()
+        distance = math.hypot(offset[0], offset[1])
+        if distance > 0.0:
+            offset[:2] *= max(distance - self._converge * dt_s, 0.0) / distance
+        offset[2] = math.copysign(max(abs(offset[2]) - self._converge_turn * dt_s, 0.0), offset[2])
+        self._check_collision(self._progress, u, self._offset, offset)
+        self._progress, self._offset = u, offset
+        self._pose = pose_at(poses, u) + offset
 
-    def _walk(self, target: np.ndarray, dt_s: float) -> None:
-        """Move the base towards ``target`` within the speed limits, checking the footprint on the way."""
-        start = self._pose.copy()
-        delta = target - start
-        distance = math.hypot(delta[0], delta[1])
-        max_step = self._max_walk * dt_s
-        if distance > max_step > 0.0:
-            delta[:2] *= max_step / distance
-        elif max_step == 0.0:
-            delta[:2] = 0.0
-        delta[2] = float(np.clip(delta[2], -self._max_turn * dt_s, self._max_turn * dt_s))
-        samples = max(
-            1,
-            math.ceil(math.hypot(delta[0], delta[1]) / _COLLISION_SAMPLE_M),
-            math.ceil(abs(delta[2]) / _COLLISION_SAMPLE_RAD),
-        )
-        if not self._collided:
-            for i in range(1, samples + 1):
-                pose = start + delta * (i / samples)
-                if self.scene.footprint_overlaps(pose[0], pose[1], pose[2], size_m=ROBOT_FOOTPRINT_M):
-                    self._collided = True
-                    self.first_collision_ns = self.time_ns
-                    break
-        self._pose = start + delta
+    def _check_collision(self, u0: float, u1: float, offset0: np.ndarray, offset1: np.ndarray) -> None:
+        """Check the footprint at poses along the path from progress ``u0`` to ``u1`` (offsets
+        interpolated), no more than 2 cm / 2° apart."""
+        if self._collided:
+            return
+        poses = self._path_poses
+        assert poses is not None
+        cuts = [u0] + [float(k) for k in range(int(math.floor(u0)) + 1, int(math.ceil(u1)))] + [u1]
+        samples = [0.0]
+        for a, b in zip(cuts, cuts[1:]):
+            pa, pb = pose_at(poses, a), pose_at(poses, b)
+            n = max(1, math.ceil(math.hypot(*(pb[:2] - pa[:2])) / _COLLISION_SAMPLE_M),
+                    math.ceil(abs(pb[2] - pa[2]) / _COLLISION_SAMPLE_RAD))
+            samples.extend(a + (b - a) * i / n for i in range(1, n + 1))
+        n_offset = max(1, math.ceil(math.hypot(*(offset1[:2] - offset0[:2])) / _COLLISION_SAMPLE_M),
+                       math.ceil(abs(offset1[2] - offset0[2]) / _COLLISION_SAMPLE_RAD))
+        if len(samples) == 1:
+            samples = [u0] * (n_offset + 1)
+        span = (u1 - u0) or 1.0
+        for i, u in enumerate(samples[1:], start=1):
+            fraction = (u - u0) / span if u1 != u0 else i / (len(samples) - 1)
+            pose = pose_at(poses, u) + offset0 + fraction * (offset1 - offset0)
+            if self.scene.footprint_overlaps(pose[0], pose[1], pose[2], size_m=ROBOT_FOOTPRINT_M):
+                self._collided = True
+                self.first_collision_ns = self.time_ns
+                return
