@@ -94,6 +94,8 @@ kobian_bridge:
     driver: mock              # mock (simulated KOBIAN, cameras, room) | topics (real robot)
     scenario: ""              # empty: the installed config/scenarios/paper.yaml
     walk: false
+    path_change_tolerance_m: 0.10  # walking: a replan within 10 cm of the walked path (3 s ahead) changes nothing
+    path_compare_horizon_s: 3.0
     camera_rate_hz: 30.0      # paper: 30 Hz cameras; mock live: frames on the system clock, late ones dropped
     lockstep: false           # false: the mock runs in real time (system clock, /clock published);
                               # true: time advances only in step(dt) (experiment runner)

@@ -96,12 +96,13 @@ def test_mock_moves_the_neck_at_the_speed_limit_and_walks_the_path():
     start_ns = driver.time_ns()
     assert start_ns > 0 and driver.ready() and driver.simulated
     driver.set_neck_target(math.radians(45.0), math.radians(-10.0))
-    # 360 deg/s^2: yaw reaches the 90 deg/s limit after 0.25 s and 11.25 deg; the 10 deg of pitch take
-    # 2 sqrt(10 / 360) = 0.333 s, braking since 0.167 s: 0.5 * 360 * 0.0833^2 = 1.25 deg to go
+    # 360 deg/s^2: yaw reaches the 90 deg/s limit after 0.25 s and 11.25 deg; the 10 deg of pitch ramp
+    # up for sqrt(10 / 360) = 0.1667 s, rounded up to 0.167 s (whole milliseconds), and brake as long:
+    # at 0.25 s, 0.084 s of braking at 10 deg / 0.167^2 are left
     driver.step(0.25)
     yaw, pitch = driver.neck_angles()
     assert yaw == pytest.approx(math.radians(11.25), abs=1e-9)
-    assert pitch == pytest.approx(math.radians(-8.75), abs=1e-9)
+    assert pitch == pytest.approx(-math.radians(10.0) * (1.0 - 0.5 * (0.084 / 0.167) ** 2), abs=1e-9)
     assert driver.time_ns() == start_ns + 250_000_000
     left, right = driver.camera_poses_base()
     expected_left, expected_right = camera_poses(GEOMETRY, yaw, pitch)

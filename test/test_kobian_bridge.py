@@ -31,6 +31,7 @@ from gaze_nav.conversions.image import image_to_array
 from gaze_nav.conversions.time import ns_to_stamp, stamp_to_ns
 from gaze_nav.conversions.transforms import transform_to_matrix
 from gaze_nav.core.kobian import HeadGeometry, clamp_angles, gaze_angles
+from gaze_nav.core.neck_trajectory import GRID_S
 from gaze_nav.drivers.mock import MockDriver
 from gaze_nav.geometry import (
     invert,
@@ -63,20 +64,23 @@ ACCEL_RAD_S2 = GEOMETRY.max_accel_rad_s2
 
 
 def trapezoid(distance: float, t: float) -> float:
-    """Position [rad] at ``t`` [s] of the time-optimal rest-to-rest move over ``distance`` [rad] at the
-    default neck's speed and acceleration limits."""
-    d, v, a = abs(distance), SPEED_RAD_S, ACCEL_RAD_S2
+    """Position [rad] at ``t`` [s] of the planner's rest-to-rest move over ``distance`` [rad] at the
+    default neck's limits: the time-optimal ramp / coast / brake, each piece rounded up to whole
+    milliseconds (``GRID_S``), the coasting speed solved for the distance."""
+    d, v, a, g = abs(distance), SPEED_RAD_S, ACCEL_RAD_S2, GRID_S
     peak = min(v, math.sqrt(a * d))
-    ramp = peak / a
-    total = 2.0 * ramp + (d - peak * peak / a) / peak
+    ramp = math.ceil(peak / a / g - 1e-9) * g
+    coast = math.ceil((d - peak * peak / a) / peak / g - 1e-9) * g if peak == v else 0.0
+    top = d / (ramp + coast)
+    total = 2.0 * ramp + coast
     if t >= total:
         return distance
     if t <= ramp:
-        x = 0.5 * a * t * t
-    elif t <= total - ramp:
-        x = 0.5 * peak * ramp + peak * (t - ramp)
+        x = 0.5 * top / ramp * t * t
+    elif t <= ramp + coast:
+        x = 0.5 * top * ramp + top * (t - ramp)
     else:
-        x = d - 0.5 * a * (total - t) ** 2
+        x = d - 0.5 * top / ramp * (total - t) ** 2
     return math.copysign(x, distance)
 
 
@@ -216,9 +220,11 @@ def test_neck_respects_limits_and_speed_and_clamps_unreachable_targets(ros):
     assert clamped and yaw == GEOMETRY.yaw_limits_rad[1]
     assert list(commands[0].points[-1].positions) == pytest.approx([yaw, pitch])
     duration = commands[0].points[-1].time_from_start
-    # trapezoidal: the yaw move (the longer one) accelerates for SPEED / ACCEL, cruises, brakes as long
-    assert duration.sec + 1e-9 * duration.nanosec == pytest.approx(
-        yaw / SPEED_RAD_S + SPEED_RAD_S / ACCEL_RAD_S2, abs=1e-8)
+    # trapezoidal: the yaw move (the longer one) accelerates for SPEED / ACCEL, coasts, brakes as long
+    # (the coasting rounded up to whole milliseconds)
+    coast = math.ceil((yaw / SPEED_RAD_S - SPEED_RAD_S / ACCEL_RAD_S2) / GRID_S) * GRID_S
+    assert duration.sec + 1e-9 * duration.nanosec == pytest.approx(2 * SPEED_RAD_S / ACCEL_RAD_S2 + coast,
+                                                                   abs=1e-9)
     assert node.health.snapshot()["gaze_clamped"] == 1
 
     dt_s = 0.1
@@ -235,7 +241,9 @@ def test_neck_respects_limits_and_speed_and_clamps_unreachable_targets(ros):
     assert list(joints[0].name) == ["neck_yaw", "neck_pitch"]
     # mid-turn (0.5 s to 0.6 s): yaw cruising at the speed limit, pitch braking onto its target
     assert joints[5].velocity.tolist() == pytest.approx(
-        [SPEED_RAD_S, (trapezoid(pitch, 0.6) - trapezoid(pitch, 0.5)) / dt_s], abs=1e-6)
+        [(trapezoid(yaw, 0.6) - trapezoid(yaw, 0.5)) / dt_s, (trapezoid(pitch, 0.6) - trapezoid(pitch, 0.5)) / dt_s],
+        abs=1e-6)
+    assert joints[5].velocity[0] == pytest.approx(SPEED_RAD_S, rel=1e-3)
     for k in range(10):
         assert joints[k].position.tolist() == pytest.approx(
             [trapezoid(yaw, (k + 1) * dt_s), trapezoid(pitch, (k + 1) * dt_s)], abs=1e-8)

@@ -515,9 +515,13 @@ def test_unreachable_gaze_is_clamped_and_mismatched_rig_rejected():
     sim = Simulator(_room([]))
     assert sim.look_at(np.array([-1.0, 3.0, 0.0])) is True  # behind on the left: beyond the yaw limit
     assert sim.neck_target[0] == pytest.approx(sim.geometry.yaw_limits_rad[1])
-    sim.step(0.1)  # accelerating at the limit all the way (full speed comes after 0.25 s)
-    assert sim.neck_angles[0] == pytest.approx(0.5 * sim.geometry.max_accel_rad_s2 * 0.1**2, abs=1e-9)
-    assert sim.neck_velocities[0] == pytest.approx(sim.geometry.max_accel_rad_s2 * 0.1, abs=1e-9)
+    sim.step(0.1)  # ramping up all the way (full speed after 0.25 s)
+    # the 60 deg: a 0.25 s ramp, coasting (60 / 90 - 0.25) s rounded up to 0.417 s, a 0.25 s brake; the
+    # coasting speed covers the distance exactly, the ramp's acceleration follows (just below the limit)
+    accel = sim.geometry.yaw_limits_rad[1] / (0.25 + 0.417) / 0.25
+    assert accel == pytest.approx(sim.geometry.max_accel_rad_s2, rel=1e-3)
+    assert sim.neck_angles[0] == pytest.approx(0.5 * accel * 0.1**2, abs=1e-12)
+    assert sim.neck_velocities[0] == pytest.approx(accel * 0.1, abs=1e-12)
     with pytest.raises(ValueError):
         sim.look_at(np.array([0.0, 0.0, 1.0]))  # on the neck axis
     assert sim.neck_target[0] == pytest.approx(sim.geometry.yaw_limits_rad[1])  # unchanged

@@ -28,10 +28,14 @@ import numpy as np
 
 from gaze_nav.core.kobian import HeadGeometry, clamp_angles
 
-__all__ = ["NeckTrajectory", "TRACK_S", "hermite", "plan_neck_trajectory"]
+__all__ = ["GRID_S", "NeckTrajectory", "TRACK_S", "hermite", "plan_neck_trajectory"]
 
 #: How long [s] a trajectory keeps moving with a moving target before it brakes to rest.
 TRACK_S = 1.0
+#: Every piece of a trajectory is a whole number of these long [s], so the points of both joints fall
+#: on one grid, at least a step apart, and each joint is one constant-acceleration piece between any
+#: two consecutive points.
+GRID_S = 0.001
 #: A moving target's rate is kept at most this fraction of the speed limit (room to converge on it).
 _MAX_RATE_FRACTION = 0.8
 _EPS = 1e-12
@@ -116,15 +120,13 @@ def _rest_to_rest(distance: float, u0: float, v_low: float, v_high: float,
     """Time-optimal ``[(duration [s], velocity at its end), ...]`` (constant acceleration within each)
     from position 0 at velocity ``u0`` to ``distance`` at velocity 0, with velocity in
     ``[v_low, v_high]`` (v_low < 0 < v_high) and ``|acceleration| <= accel``."""
-    segments: list[tuple[float, float]] = []
     stop = u0 * abs(u0) / (2.0 * accel)  # where braking at once would stop
     if abs(distance - stop) <= _EPS:
-        if abs(u0) > _EPS:
-            segments.append((abs(u0) / accel, 0.0))
-        return segments
+        return [(abs(u0) / accel, 0.0)] if abs(u0) > _EPS else []
     s = 1.0 if distance > stop else -1.0
     dist, u = s * distance, s * u0  # in the direction of travel
     bound = v_high if s > 0 else -v_low
+    segments: list[tuple[float, float]] = []
     if u > bound:  # faster than the bound in the direction of travel: brake to it first
         segments.append(((u - bound) / accel, s * bound))
         dist -= (u * u - bound * bound) / (2.0 * accel)
@@ -141,56 +143,99 @@ def _rest_to_rest(distance: float, u0: float, v_low: float, v_high: float,
     return [(d, v) for d, v in segments if d > _EPS]
 
 
+def _on_grid(distance: float, u0: float, v_low: float, v_high: float,
+             accel: float) -> list[tuple[float, float]]:
+    """:func:`_rest_to_rest` with every piece a whole number of ``GRID_S`` long (the same motion,
+    stretched by less than a grid step per piece): a first piece from ``u0``, an optional coasting
+    piece and a last piece to rest, the coasting speed solved for the distance; a piece too short for
+    the limits after the rounding gets one more grid step. Falls back to the exact profile if that
+    does not fit within 1000 steps."""
+    exact = _rest_to_rest(distance, u0, v_low, v_high, accel)
+    if not exact:
+        return []
+    g = GRID_S
+
+    def steps(d: float) -> int:
+        return max(1, int(math.ceil(d / g - 1e-9)))
+
+    if len(exact) == 1:  # a pure brake: split it so that a speed can be solved for
+        n0 = n_last = steps(exact[0][0] / 2.0)
+        n_mid = 0
+    else:
+        n0, n_last = steps(exact[0][0]), steps(exact[-1][0])
+        n_mid = steps(sum(d for d, _ in exact[1:-1])) if len(exact) > 2 else 0
+    for _ in range(1000):
+        t0, t_mid, t_last = n0 * g, n_mid * g, n_last * g
+        vp = (distance - u0 * t0 / 2.0) / (t0 / 2.0 + t_mid + t_last / 2.0)
+        a0, a_last = abs(vp - u0) / t0, abs(vp) / t_last
+        if a0 > accel * (1.0 + 1e-12):
+            n0 += 1
+        elif a_last > accel * (1.0 + 1e-12) or not (v_low <= vp <= v_high):
+            n_mid += 1
+        else:
+            pieces = [(t0, vp)] + ([(t_mid, vp)] if n_mid else []) + [(t_last, 0.0)]
+            return pieces
+    return exact
+
+
 def _pieces(q0: float, v0: float, target: float, rate: float, vmax: float, accel: float,
-            limits: tuple[float, float], track_s: float) -> list[tuple[int, float, float]]:
-    """One joint's motion as knots ``(t_ns, q, v)`` with constant acceleration between consecutive
-    knots (durations rounded to whole nanoseconds, the acceleration following from the end velocities)."""
-    knots = [(0, q0, v0)]
+            limits: tuple[float, float], track_s: float) -> list[tuple[float, float, float]]:
+    """One joint's motion as knots ``(t [s], q, v)`` with constant acceleration between consecutive ones."""
+    knots = [(0.0, q0, v0)]
 
     def add(duration_s: float, v_end: float) -> None:
         """Append a constant-acceleration piece of ``duration_s`` [s] ending at ``v_end`` [rad/s]."""
-        t_ns, q, v = knots[-1]
-        d_ns = int(round(duration_s * 1e9))
-        if d_ns <= 0:
+        t, q, v = knots[-1]
+        if duration_s <= _EPS:
             return
         v_end = min(max(v_end, -vmax), vmax)
-        knots.append((t_ns + d_ns, q + 0.5 * (v + v_end) * d_ns * 1e-9, v_end))
+        knots.append((t + duration_s, q + 0.5 * (v + v_end) * duration_s, v_end))
 
     # in the frame moving with the target, the acceleration is the absolute one (the target's is 0)
-    for duration, v_rel in _rest_to_rest(target - q0, v0 - rate, -vmax - rate, vmax - rate, accel):
+    for duration, v_rel in _on_grid(target - q0, v0 - rate, -vmax - rate, vmax - rate, accel):
         add(duration, rate + v_rel)
     if abs(rate) > _EPS:
-        converged = knots[-1][0] * 1e-9
-        brake = rate * abs(rate) / (2.0 * accel)
+        converged = knots[-1][0]
+        braking_s = math.ceil(abs(rate) / accel / GRID_S - 1e-9) * GRID_S
+        brake = rate * braking_s / 2.0  # distance
         room = (limits[1] - brake - target) if rate > 0 else (limits[0] - brake - target)
         until = min(converged + track_s, room / rate if room * rate > 0 else 0.0)
+        until = math.floor(until / GRID_S + 1e-9) * GRID_S
         if until < converged:
             raise ValueError("the moving target reaches the joint limit before the joint converges on it")
         add(until - converged, rate)
-        add(abs(rate) / accel, 0.0)
-    else:  # exactly on the target (the rounding of the durations moved it by < 1e-9 rad)
+        add(braking_s, 0.0)
+    else:  # on the target (floating-point remainders of the pieces)
         knots[-1] = (knots[-1][0], target, 0.0)
     return knots
 
 
-def _state(knots: list[tuple[int, float, float]], t_ns: int) -> tuple[float, float]:
-    """Position and velocity of a joint's knots at ``t_ns`` (held after the last one)."""
-    for (t0, q0, v0), (t1, _, v1) in zip(knots, knots[1:]):
-        if t0 <= t_ns <= t1:
-            dt, h = (t_ns - t0) * 1e-9, (t1 - t0) * 1e-9
-            a = (v1 - v0) / h
+def _state(knots: list[tuple[float, float, float]], t: float) -> tuple[float, float]:
+    """Position and velocity of a joint's knots at ``t`` [s] (held after the last one)."""
+    for (t0, q0, v0), (t1, q1, v1) in zip(knots, knots[1:]):
+        if t0 <= t <= t1:
+            if t == t1:
+                return q1, v1
+            dt = t - t0
+            a = (v1 - v0) / (t1 - t0)
             return q0 + v0 * dt + 0.5 * a * dt * dt, v0 + a * dt
     return knots[-1][1], knots[-1][2]
 
 
-def _extremes(knots: list[tuple[int, float, float]]) -> tuple[float, float]:
+def _extremes(knots: list[tuple[float, float, float]]) -> tuple[float, float]:
     """Lowest and highest position a joint's knots reach."""
     values = [q for _, q, _ in knots]
     for (t0, q0, v0), (t1, _, v1) in zip(knots, knots[1:]):
         if v0 * v1 < 0.0:  # turns within the piece
-            a = (v1 - v0) / ((t1 - t0) * 1e-9)
+            a = (v1 - v0) / (t1 - t0)
             values.append(q0 - v0 * v0 / (2.0 * a))
     return min(values), max(values)
+
+
+def _knot_times_ns(joints: list[list[tuple[float, float, float]]]) -> list[int]:
+    """The trajectory's point times [ns]: every joint's switch times (on the ``GRID_S`` grid)."""
+    step_ns = int(round(GRID_S * 1e9))
+    return sorted({int(round(t / GRID_S)) * step_ns for knots in joints for t, _, _ in knots})
 
 
 def plan_neck_trajectory(geometry: HeadGeometry, start_ns: int, position: np.ndarray, velocity: np.ndarray,
@@ -230,11 +275,13 @@ def plan_neck_trajectory(geometry: HeadGeometry, start_ns: int, position: np.nda
         if pieces is None:
             pieces = _pieces(position[j], velocity[j], goal[j], 0.0, vmax, accel, limits[j], track_s)
         joints.append(pieces)
-    switch_ns = sorted({knot[0] for knots in joints for knot in knots})
+    switch_ns = _knot_times_ns(joints)
     times = np.array(switch_ns, dtype=float) * 1e-9
-    states = np.array([[_state(knots, t) for knots in joints] for t in switch_ns])  # (K, 2 joints, 2)
+    states = np.array([[_state(knots, t) for knots in joints] for t in times])  # (K, 2 joints, 2)
     positions, velocities = states[:, :, 0], states[:, :, 1]
     velocities[-1] = 0.0
+    positions[-1, rate == 0.0] = goal[rate == 0.0]
     braking = [joints[j][-2][0] for j in range(2) if rate[j] != 0.0 and len(joints[j]) >= 2]
+    tracks_until_ns = int(start_ns) + int(round(min(braking) * 1e9)) if braking else 0
     return NeckTrajectory(int(start_ns), times, positions, velocities, (float(goal[0]), float(goal[1])),
-                          (float(rate[0]), float(rate[1])), int(start_ns) + min(braking) if braking else 0)
+                          (float(rate[0]), float(rate[1])), tracks_until_ns)

@@ -30,8 +30,26 @@ paper): the trajectory moves with the target at its predicted rate (from the bas
 tick; a standing robot's neck gets a new trajectory only for a target ``COMMAND_EPSILON_RAD`` away. A
 clamped target is normal operation (the goal or a window maximum at a bearing or a depression the neck
 cannot reach: the neck looks as close to it as it can): it is counted (``gaze_clamped``) and logged at
-info level, throttled. With ``walk: true`` it also subscribes ``/planner/path`` and hands the timed
-poses to the driver.
+info level, throttled.
+
+Walking (``walk: true``): it also subscribes ``/planner/path`` and hands paths to the driver's walking
+controller (:meth:`~gaze_nav.drivers.base.KobianDriver.follow_path`):
+
+- only when the new plan differs materially from the path being walked: the two, both re-anchored at
+  the robot now, deviate laterally by more than ``path_change_tolerance_m`` within the next
+  ``path_compare_horizon_s`` (either stretch from the other's polyline), or their headings at equal
+  times by more than ``PATH_HEADING_TOLERANCE_RAD``; otherwise the controller keeps what it has
+  (``paths_unchanged``; ``path_deviation_m`` in ``/diagnostics``);
+- re-anchored: the handed path starts at the robot's current pose (not at the older grid stamp's pose
+  it was planned from) and joins the plan at the pose after the robot's projection on it
+  (:func:`gaze_nav.core.walk_path.reanchor`);
+- with true timing: re-timed from now (t = 0 = the driver's current time) with the plan's own segment
+  durations (``paths_handed``);
+- an empty path means **stop**: the controller is handed an empty path and the robot stands where it
+  is (``paths_stop``) until a non-empty path comes.
+
+Every accepted path counts as ``paths``; a path in another frame, or whose poses are not stamped in
+order after a non-zero plan time, is rejected.
 
 Time base:
 
@@ -80,6 +98,7 @@ from gaze_nav.conversions.time import ns_to_stamp, stamp_to_ns
 from gaze_nav.conversions.transforms import matrix_to_pose, matrix_to_transform
 from gaze_nav.core.kobian import HeadGeometry, clamp_angles, gaze_angles
 from gaze_nav.core.neck_trajectory import NeckTrajectory, plan_neck_trajectory
+from gaze_nav.core.walk_path import deviation, reanchor
 from gaze_nav.drivers.base import DRIVERS, DriverSettings, KobianDriver, TopicsDriverTopics, make_driver
 from gaze_nav.drivers.topics import neck_trajectory_msg
 from gaze_nav.geometry import invert, planar_transform, quat_to_matrix, transform_points, yaw_of
@@ -110,6 +129,9 @@ NECK_RESYNC_RAD = math.radians(5.0)
 #: A camera frame counts as due this fraction of a frame period early (steps that do not add up exactly
 #: to the period still render on time; the lockstep experiment runner relies on it).
 FRAME_EARLY_FRACTION = 0.1
+#: A new path also differs materially when its heading over the compared stretch differs by more than
+#: this [rad] at equal times (15°: the planner's heading step; a turn in place has no lateral deviation).
+PATH_HEADING_TOLERANCE_RAD = math.radians(15.0)
 #: At most one info line per this many seconds [s] about gaze targets clamped to the joint limits.
 CLAMP_LOG_PERIOD_S = 10.0
 #: The bridge's own output topics; the topics driver's robot topics must differ from them.
@@ -152,6 +174,24 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ),
     ParamSpec(
         "walk", False, "Subscribe /planner/path and walk along it at the path's timing.", read_only=True
+    ),
+    ParamSpec(
+        "path_change_tolerance_m",
+        0.10,
+        "Walking: a new /planner/path replaces the one walked only if it deviates laterally from it by "
+        "more than this [m] within path_compare_horizon_s (or turns differently); replans on a shifted "
+        "lattice (up to half a cell at a turn) do not.",
+        minimum=0.0,
+        maximum=2.0,
+        read_only=True,
+    ),
+    ParamSpec(
+        "path_compare_horizon_s",
+        3.0,
+        "Walking: how far ahead [s] the walked and the new path are compared (the gaze window d).",
+        minimum=0.1,
+        maximum=60.0,
+        read_only=True,
     ),
     ParamSpec(
         "camera_rate_hz",
@@ -340,6 +380,8 @@ class BridgeConfig:
     driver: str
     scenario: str
     walk: bool
+    path_change_tolerance_m: float
+    path_compare_horizon_s: float
     camera_rate_hz: float
     lockstep: bool
     noise_seed: int
@@ -370,6 +412,8 @@ class BridgeConfig:
             driver=values["driver"],
             scenario=values["scenario"],
             walk=bool(values["walk"]),
+            path_change_tolerance_m=float(values["path_change_tolerance_m"]),
+            path_compare_horizon_s=float(values["path_compare_horizon_s"]),
             camera_rate_hz=float(values["camera_rate_hz"]),
             lockstep=bool(values["lockstep"]),
             noise_seed=int(values["noise_seed"]),
@@ -431,6 +475,8 @@ class KobianBridge(Node):
         self._gaze_target_odom: np.ndarray | None = None
         self._command: tuple[float, float] | None = None
         self._trajectory: NeckTrajectory | None = None
+        #: The path the driver walks: (times [s], poses (N, 3), its t = 0 [ns]); None: standing.
+        self._walk_path: tuple[np.ndarray, np.ndarray, int] | None = None
         self._base_motion: tuple[int, np.ndarray, np.ndarray] | None = None  # (stamp, pose, twist)
         self._last_published: dict[str, Any] = {}
         self._next_frame_ns: int | None = None
@@ -741,7 +787,9 @@ class KobianBridge(Node):
 
     # ------------------------------------------------------------------------------------ walking
     def _on_path(self, msg: Path) -> None:
-        """Hand a timed ``/planner/path`` (odom, pose i stamped plan time + t_i) to the driver."""
+        """Take a timed ``/planner/path`` (odom, pose i stamped plan time + t_i); hand it to the driver,
+        re-anchored at the robot and re-timed from now, if it differs materially from the one it walks
+        (module docstring, "Walking")."""
         odom = self.config.odom_frame
         if msg.header.frame_id != odom:
             self.health.reject("path_frame", f"path in frame {msg.header.frame_id!r}, expected {odom!r}")
@@ -751,19 +799,44 @@ class KobianBridge(Node):
             return
         start_ns = stamp_to_ns(msg.header.stamp)
         stamps = np.array([stamp_to_ns(pose.header.stamp) for pose in msg.poses], dtype=np.int64)
-        if msg.poses and (start_ns == 0 or np.any(stamps < start_ns)):
+        if msg.poses and (start_ns == 0 or np.any(stamps == 0) or np.any(np.diff(stamps) < 0)):
             self.health.reject(
-                "path_untimed", "path poses must be stamped plan time (header.stamp, non-zero) + their time"
+                "path_untimed", "path poses must be stamped plan time (header.stamp, non-zero) + their time, "
+                "in order"
             )
             return
         try:
             poses = np.array([_planar_pose(pose.pose) for pose in msg.poses], dtype=float).reshape(-1, 3)
             with self._lock:
-                self.driver.follow_path((stamps - start_ns) * 1e-9, poses, start_ns)
+                self._walk_along((stamps - start_ns) * 1e-9, poses, start_ns)
         except ValueError as error:
             self.health.reject("path_invalid", str(error))
             return
         self.health.count("paths")
+
+    def _walk_along(self, times_s: np.ndarray, poses: np.ndarray, start_ns: int) -> None:
+        """Hand the path (times after ``start_ns``) to the driver unless it is the one walked already."""
+        now_ns = self.driver.time_ns()
+        base = self.driver.T_odom_base()
+        current = np.array([base[0, 3], base[1, 3], yaw_of(base[:3, :3])])
+        if times_s.size == 0:
+            if self._walk_path is not None:
+                self.driver.follow_path(np.zeros(0), np.zeros((0, 3)), now_ns)
+                self.health.count("paths_stop")
+            self._walk_path = None
+            return
+        new = reanchor(times_s, poses, (now_ns - start_ns) * 1e-9, current)
+        if self._walk_path is not None:
+            old_times, old_poses, old_start_ns = self._walk_path
+            old = reanchor(old_times, old_poses, (now_ns - old_start_ns) * 1e-9, current)
+            lateral, heading = deviation(old, new, self.config.path_compare_horizon_s)
+            self.health.set("path_deviation_m", round(lateral, 4))
+            if lateral <= self.config.path_change_tolerance_m and heading <= PATH_HEADING_TOLERANCE_RAD:
+                self.health.count("paths_unchanged")
+                return
+        self.driver.follow_path(new[0], new[1], now_ns)
+        self._walk_path = (new[0], new[1], now_ns)
+        self.health.count("paths_handed")
 
     # ------------------------------------------------------------------------------------ publishing
     def _publish_state(self, stamp_ns: int, force_transforms: bool) -> None:
