@@ -115,3 +115,5 @@ kobian_bridge:
     robot_joint_states_topic: /kobian/joint_states
     robot_odom_topic: /kobian/odom
     walk_path_topic: /kobian/walk_path
+    robot_stereo_prefix: /kobian/stereo  # the robot's stereo set, relayed to /stereo/... after its transforms
+    stamp_tolerance_s: 0.025  # an image is used only with joint states / odometry this close around its stamp

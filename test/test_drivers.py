@@ -13,7 +13,8 @@ import pytest
 from builtin_interfaces.msg import Time
 from nav_msgs.msg import Odometry, Path
 from rclpy.node import Node
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import CameraInfo, Image, JointState
+from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory
 
 from gaze_nav.conversions.time import stamp_to_ns
@@ -28,7 +29,7 @@ from gaze_nav.drivers.base import (
 from gaze_nav.drivers.mock import MockDriver
 from gaze_nav.drivers.topics import TopicsDriver, neck_trajectory
 from gaze_nav.geometry import matrix_to_quat, planar_transform, quat_to_matrix, rot_z, yaw_of
-from gaze_nav.ros.qos import LATCHED_QOS
+from gaze_nav.ros.qos import LATCHED_QOS, SENSOR_QOS
 from gaze_nav.sim.render import StereoRig
 from gaze_nav.sim.scenario import ScenarioError, parse_scenario
 from gaze_nav.sim.world import Simulator
@@ -37,7 +38,8 @@ GEOMETRY = HeadGeometry()
 EMPTY_ROOM = {"name": "empty", "room": {"size_m": [6.0, 6.0], "wall_height_m": 2.5},
               "robot": {"x": 0.0, "y": 0.0, "yaw_deg": 0.0}, "goal": {"x": 2.0, "y": 0.0}, "obstacles": []}
 TOPICS = TopicsDriverTopics(neck_command_topic="/fake_robot/neck", joint_states_topic="/fake_robot/joints",
-                            odom_topic="/fake_robot/odom", walk_path_topic="/fake_robot/walk")
+                            odom_topic="/fake_robot/odom", walk_path_topic="/fake_robot/walk",
+                            stereo_prefix="/fake_robot/stereo")
 
 
 def small_mock() -> MockDriver:
@@ -141,6 +143,20 @@ class FakeRobot:
         self.odom = ros.publisher(TOPICS.odom_topic, Odometry)
         self.neck = ros.collect(TOPICS.neck_command_topic, JointTrajectory)
         self.walk = ros.collect(TOPICS.walk_path_topic, Path, qos=LATCHED_QOS)
+        self.stereo = [ros.publisher(f"{TOPICS.stereo_prefix}/{side}/{kind}", msg_type, SENSOR_QOS)
+                       for side, kind, msg_type in (("left", "image_rect", Image), ("right", "image_rect", Image),
+                                                    ("left", "camera_info", CameraInfo),
+                                                    ("right", "camera_info", CameraInfo))]
+
+    def send_stereo(self, stamp_ns):
+        """A (tiny) stereo set stamped ``stamp_ns``: two images and two camera infos."""
+        header = Header(stamp=Time(sec=stamp_ns // 10**9, nanosec=stamp_ns % 10**9))
+        for pub, msg in zip(self.stereo, (Image(header=header, height=2, width=2, encoding="mono8", step=2,
+                                                data=bytes(4)),
+                                          Image(header=header, height=2, width=2, encoding="mono8", step=2,
+                                                data=bytes(4)),
+                                          CameraInfo(header=header), CameraInfo(header=header))):
+            pub.publish(msg)
 
     def send_joints(self, names, positions, stamp_ns):
         msg = JointState(name=list(names), position=[float(p) for p in positions])
@@ -168,6 +184,7 @@ def robot_and_driver(ros):
     assert isinstance(driver, TopicsDriver) and isinstance(driver, KobianDriver)
     assert ros.spin_until(lambda: robot.joints.get_subscription_count() > 0
                           and robot.odom.get_subscription_count() > 0
+                          and all(pub.get_subscription_count() > 0 for pub in robot.stereo)
                           and driver._neck_pub.get_subscription_count() > 0)
     return robot, driver, rejected
 
@@ -223,3 +240,49 @@ def test_topics_driver_sends_neck_trajectories_and_walk_paths(ros, robot_and_dri
         o = pose.pose.orientation
         assert (pose.pose.position.x, pose.pose.position.y) == pytest.approx((x, y))
         assert yaw_of(quat_to_matrix(o.x, o.y, o.z, o.w)) == pytest.approx(yaw)
+
+
+def test_topics_driver_interpolates_delayed_joint_states_to_the_image_stamp(ros, robot_and_driver):
+    robot, driver, rejected = robot_and_driver
+    sets = []
+    driver.set_stereo_handler(lambda stamp, base, cameras, stereo: sets.append((stamp, base, cameras, stereo)))
+    t = 10_000_000_000
+    robot.send_joints(["neck_yaw", "neck_pitch"], [0.10, 0.20], t - 10_000_000)
+    robot.send_odom(1.0, 0.0, 0.0, t - 20_000_000)
+    robot.send_stereo(t)  # the images come before the state at their stamp (delayed joint states)
+    assert ros.spin_until(lambda: driver.diagnostics()["stereo_sets_waiting"] == 1)
+    assert sets == []
+    robot.send_joints(["neck_yaw", "neck_pitch"], [0.12, 0.18], t + 10_000_000)
+    robot.send_odom(1.04, 0.02, 0.1, t + 20_000_000)
+    assert ros.spin_until(lambda: len(sets) == 1)
+    stamp, base, (left, right), stereo = sets[0]
+    assert stamp == t and stereo.stamp_ns == t and stereo.left_image.width == 2
+    np.testing.assert_allclose(base, planar_transform(1.02, 0.01, 0.05), atol=1e-12)
+    expected_left, expected_right = camera_poses(GEOMETRY, 0.11, 0.19)  # interpolated, not the newest
+    np.testing.assert_allclose(left, expected_left, atol=1e-12)
+    np.testing.assert_allclose(right, expected_right, atol=1e-12)
+    diagnostics = driver.diagnostics()
+    assert diagnostics["image_joint_gap_ms"] == 10.0 and diagnostics["image_odom_gap_ms"] == 20.0
+    assert rejected == []
+
+    # joint states 40 ms either side of the image (> the 25 ms tolerance): refused, not handed over
+    t2 = t + 1_000_000_000
+    robot.send_joints(["neck_yaw", "neck_pitch"], [0.12, 0.18], t2 - 40_000_000)
+    robot.send_odom(1.04, 0.02, 0.1, t2 - 5_000_000)
+    robot.send_stereo(t2)
+    robot.send_joints(["neck_yaw", "neck_pitch"], [0.14, 0.18], t2 + 40_000_000)
+    robot.send_odom(1.06, 0.02, 0.1, t2 + 5_000_000)
+    assert ros.spin_until(lambda: len(rejected) == 1)
+    assert rejected[0][0] == "image_joint_gap" and "40.0 ms away" in rejected[0][1]
+    assert "image not used" in rejected[0][1] and len(sets) == 1
+    assert driver.diagnostics()["image_joint_gap_ms"] == 40.0
+
+    # joint states stop: the sets wait, then the oldest beyond MAX_PENDING_SETS is refused
+    from gaze_nav.drivers.topics import MAX_PENDING_SETS
+
+    for k in range(1, MAX_PENDING_SETS + 3):
+        robot.send_stereo(t2 + k * 33_000_000)
+        expected = min(k, MAX_PENDING_SETS)
+        assert ros.spin_until(lambda: driver.diagnostics()["stereo_sets_waiting"] == expected  # noqa: B023
+                              and len(rejected) == 1 + max(0, k - MAX_PENDING_SETS))  # noqa: B023
+    assert [key for key, _ in rejected[1:]] == ["image_state_missing"] * 2 and len(sets) == 1

@@ -553,7 +553,8 @@ def test_bridge_over_the_topics_driver_with_a_fake_robot(ros):
     transforms = ros.collect("/kobian_bridge/transforms", TransformStamped, TRANSFORM_QOS)
     gaze = ros.publisher("/gaze/target", PointStamped, RELIABLE_QOS)
     wait_matched(ros, robot_joints, robot_odom, gaze, node._joint_pub, node._transform_pub)
-    assert node._image_pubs == ()
+    # no images of its own: the robot's stereo set is relayed to the same topics (see the next test)
+    assert [p.topic_name for p in node._image_pubs] == list(STEREO) and node.driver.camera_models() is None
     with pytest.raises(RuntimeError, match="not simulated"):
         node.step(0.1)
 
@@ -578,3 +579,66 @@ def test_bridge_over_the_topics_driver_with_a_fake_robot(ros):
     assert list(robot_neck[0].points[0].positions) == pytest.approx([0.2, 0.1])  # from the reported angles
     assert list(robot_neck[0].points[-1].positions) == pytest.approx(expected)
     assert list(robot_neck[0].joint_names) == ["neck_yaw", "neck_pitch"]
+
+
+def test_bridge_relays_the_robots_stereo_set_after_its_interpolated_transforms(ros):
+    node = ros.node(KobianBridge, parameter_overrides={
+        "driver": "topics", "camera_rate_hz": 20.0, "robot_joint_states_topic": "/robot/joints",
+        "robot_odom_topic": "/robot/odom", "neck_command_topic": "/robot/neck", "robot_stereo_prefix": "/robot/stereo"})
+    robot_joints = ros.publisher("/robot/joints", JointState)
+    robot_odom = ros.publisher("/robot/odom", Odometry)
+    robot_stereo = [ros.publisher(f"/robot/stereo/{topic}", msg_type, SENSOR_QOS) for topic, msg_type in (
+        ("left/image_rect", Image), ("right/image_rect", Image), ("left/camera_info", CameraInfo),
+        ("right/camera_info", CameraInfo))]
+    received = {topic: ros.collect(topic, msg_type, SENSOR_QOS) for topic, msg_type in STEREO.items()}
+    transforms = ros.collect("/kobian_bridge/transforms", TransformStamped, TRANSFORM_QOS)
+    order: list[tuple[str, int]] = []
+    for name, pub in [("transform", node._transform_pub)] + [(p.topic_name, p) for p in node._image_pubs]:
+        original = pub.publish
+        pub.publish = lambda msg, _name=name, _orig=original: (
+            order.append((_name, stamp_to_ns(msg.header.stamp))), _orig(msg))
+    wait_matched(ros, robot_joints, robot_odom, *robot_stereo, *node._image_pubs, node._transform_pub)
+
+    def state(stamp_ns, yaw, pitch, x):
+        robot_joints.publish(JointState(header=Header(stamp=ns_to_stamp(stamp_ns)), name=["neck_yaw", "neck_pitch"],
+                                        position=[yaw, pitch]))
+        odom = Odometry(header=Header(stamp=ns_to_stamp(stamp_ns), frame_id="odom"))
+        odom.pose.pose.position.x = x
+        odom.pose.pose.orientation.w = 1.0
+        robot_odom.publish(odom)
+
+    def stereo(stamp_ns):
+        header = Header(stamp=ns_to_stamp(stamp_ns), frame_id=LEFT)
+        image = Image(header=header, height=2, width=2, encoding="mono8", step=2, data=bytes([1, 2, 3, 4]))
+        for pub, msg in zip(robot_stereo, (image, image, CameraInfo(header=header), CameraInfo(header=header))):
+            pub.publish(msg)
+
+    t = 50_000_000_000
+    state(t - 10_000_000, 0.2, 0.1, 1.0)
+    assert ros.spin_until(lambda: node.driver.ready())
+    stereo(t)  # before the joint states around its stamp
+    ros.spin_for(0.2)
+    assert all(len(msgs) == 0 for msgs in received.values())
+    state(t + 10_000_000, 0.3, 0.1, 1.1)
+    assert ros.spin_until(lambda: all(len(msgs) == 1 for msgs in received.values()))
+    assert [stamp_to_ns(m.header.stamp) for m in received["/stereo/left/image_rect"]] == [t]
+    assert ros.spin_until(lambda: len(transforms_at(transforms, t)) == 3)
+    assert bytes(received["/stereo/left/image_rect"][0].data) == bytes([1, 2, 3, 4])  # unchanged
+    edges = transforms_at(transforms, t)
+    np.testing.assert_allclose(edges[("odom", "base_footprint")], planar_transform(1.05, 0.0, 0.0), atol=1e-12)
+    from gaze_nav.core.kobian import camera_poses
+
+    np.testing.assert_allclose(edges[("base_footprint", LEFT)], camera_poses(GEOMETRY, 0.25, 0.1)[0], atol=1e-12)
+    first_image = next(i for i, o in enumerate(order) if o[0] != "transform" and o[1] == t)
+    assert [o for o in order[:first_image] if o[1] == t] == [("transform", t)] * 3
+    assert node.health.snapshot()["frames_relayed"] == 1
+
+    # joint states 60 ms from the image: refused (counted, warned), not relayed
+    state(t + 100_000_000, 0.3, 0.1, 1.1)
+    stereo(t + 160_000_000)
+    state(t + 220_000_000, 0.3, 0.1, 1.1)
+    assert ros.spin_until(lambda: node.health.snapshot().get("rejected.image_joint_gap") == 1)
+    ros.spin_for(0.2)
+    assert all(len(msgs) == 1 for msgs in received.values())
+    node.health.publish()
+    assert node.health.snapshot()["image_joint_gap_ms"] == 60.0

@@ -129,6 +129,9 @@ class TopicsDriverTopics:
     odom_topic: str = "/kobian/odom"
     #: Where the timed path to walk goes (``nav_msgs/Path`` in odom, poses stamped with their times).
     walk_path_topic: str = "/kobian/walk_path"
+    #: Where the robot's camera driver publishes the rectified stereo set:
+    #: ``{prefix}/{left,right}/image_rect`` and ``{prefix}/{left,right}/camera_info``.
+    stereo_prefix: str = "/kobian/stereo"
 
 
 @dataclass(frozen=True)
@@ -147,6 +150,9 @@ class DriverSettings:
     camera_frames: tuple[str, str] = ("camera_left_optical_frame", "camera_right_optical_frame")
     #: Topic names of the ``topics`` driver.
     topics: TopicsDriverTopics = TopicsDriverTopics()
+    #: Topics driver: an image is used only if the joint states (and the odometry) it is interpolated
+    #: from lie at most this far [s] from its stamp (the larger distance to the two bracketing samples).
+    stamp_tolerance_s: float = 0.025
 
 
 #: ``factory(node, settings, reject)`` → a driver. ``node`` is the bridge node (the topics driver

@@ -10,6 +10,19 @@
   stamped with its planned time) on ``TopicsDriverTopics.walk_path_topic``.
 - Time is the robot's: the newest stamp of its joint-state/odometry messages. The cameras come from
   the robot's own camera driver, so :meth:`TopicsDriver.render` returns None.
+- Camera pose at the image stamp: the driver subscribes the robot's stereo set
+  (``{TopicsDriverTopics.stereo_prefix}/{left,right}/{image_rect,camera_info}``), pairs the four by
+  exact stamp (:class:`~gaze_nav.stereo_pairer.StereoPairer`) and, once joint states and odometry up
+  to the image stamp have arrived (they may come later than the images), interpolates both to the
+  stamp (:class:`~gaze_nav.core.stamped_samples.StampedSamples`) and builds the camera poses from the
+  interpolated neck angles and base pose. The set then goes to the handler the bridge registered
+  (:meth:`TopicsDriver.set_stereo_handler`), which publishes the transforms of that stamp and then
+  relays the four messages. The image↔joint (and image↔odometry) stamp gap, the larger distance from
+  the image stamp to the two bracketing samples, is reported (``image_joint_gap_ms``,
+  ``image_odom_gap_ms``); a set whose gap exceeds ``DriverSettings.stamp_tolerance_s``, or whose
+  joint states or odometry never arrive (more than ``MAX_PENDING_SETS`` sets waiting, or a stamp
+  older than the kept samples), is refused through ``reject`` (``image_joint_gap``,
+  ``image_odom_gap``, ``image_state_missing``): its image is not relayed, so not used.
 
 Robot messages are read best effort (so both reliable and best-effort robot publishers match); bad
 ones (NaN, missing neck joints) are rejected through the node's ``reject`` callback, the state kept.
@@ -18,7 +31,7 @@ ones (NaN, missing neck joints) are rejected through the node's ``reject`` callb
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -26,17 +39,29 @@ from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.node import Node
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import CameraInfo, Image, JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from gaze_nav.conversions.time import ns_to_stamp, stamp_to_ns
 from gaze_nav.core.kobian import camera_poses
 from gaze_nav.core.neck_trajectory import NeckTrajectory
+from gaze_nav.core.stamped_samples import StampedSamples
 from gaze_nav.drivers.base import DriverSettings, RejectFn
 from gaze_nav.geometry import matrix_to_quat, planar_transform, quat_to_matrix, rot_z, yaw_of
 from gaze_nav.ros.qos import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS
+from gaze_nav.stereo_pairer import StereoPairer, StereoSet
 
-__all__ = ["TopicsDriver", "create", "neck_trajectory", "neck_trajectory_msg"]
+__all__ = ["MAX_PENDING_SETS", "StereoHandler", "TopicsDriver", "create", "neck_trajectory", "neck_trajectory_msg"]
+
+#: Complete stereo sets waiting for joint states / odometry up to their stamp at most; the oldest beyond
+#: that is refused (``image_state_missing``).
+MAX_PENDING_SETS = 10
+#: How long [s] joint-state and odometry samples are kept for interpolation.
+STATE_WINDOW_S = 2.0
+
+#: ``handler(stamp_ns, T_odom_base, (T_base_left, T_base_right), stereo_set)``: a stereo set with the
+#: poses interpolated to its stamp (4×4 each).
+StereoHandler = Callable[[int, np.ndarray, tuple[np.ndarray, np.ndarray], StereoSet], None]
 
 
 def neck_trajectory(
@@ -98,9 +123,23 @@ class TopicsDriver:
             node.create_subscription(JointState, topics.joint_states_topic, self._on_joint_state, SENSOR_QOS),
             node.create_subscription(Odometry, topics.odom_topic, self._on_odometry, SENSOR_QOS),
         ]
+        prefix = topics.stereo_prefix.rstrip("/")
+        for slot, msg_type, topic in (("left_image", Image, "left/image_rect"),
+                                      ("right_image", Image, "right/image_rect"),
+                                      ("left_info", CameraInfo, "left/camera_info"),
+                                      ("right_info", CameraInfo, "right/camera_info")):
+            self._subs.append(node.create_subscription(
+                msg_type, f"{prefix}/{topic}", lambda msg, _slot=slot: self._on_stereo(_slot, msg), SENSOR_QOS))
         self._neck: tuple[float, float] | None = None
         self._base: np.ndarray | None = None
         self._stamp_ns = 0
+        self._joints = StampedSamples(2, STATE_WINDOW_S, angular=(0, 1))
+        self._odom = StampedSamples(3, STATE_WINDOW_S, angular=(2,))
+        self._pairer = StereoPairer(queue_size=MAX_PENDING_SETS)
+        self._pending: list[StereoSet] = []
+        self._handler: StereoHandler | None = None
+        self._gaps_ms: dict[str, float] = {}
+        self._relayed = 0
 
     # -- robot → driver ------------------------------------------------------------------------------
     def _on_joint_state(self, msg: JointState) -> None:
@@ -118,7 +157,11 @@ class TopicsDriver:
             self._reject("joint_state_nan", f"robot JointState neck positions are not finite: {angles}")
             return
         self._neck = (angles[0], angles[1])
-        self._stamp_ns = max(self._stamp_ns, stamp_to_ns(msg.header.stamp))
+        stamp_ns = stamp_to_ns(msg.header.stamp)
+        self._stamp_ns = max(self._stamp_ns, stamp_ns)
+        if stamp_ns > 0:
+            self._joints.add(stamp_ns, angles)
+            self._resolve()
 
     def _on_odometry(self, msg: Odometry) -> None:
         p = msg.pose.pose.position
@@ -132,7 +175,58 @@ class TopicsDriver:
             return
         yaw = yaw_of(quat_to_matrix(q.x, q.y, q.z, q.w))
         self._base = planar_transform(p.x, p.y, yaw)
-        self._stamp_ns = max(self._stamp_ns, stamp_to_ns(msg.header.stamp))
+        stamp_ns = stamp_to_ns(msg.header.stamp)
+        self._stamp_ns = max(self._stamp_ns, stamp_ns)
+        if stamp_ns > 0:
+            self._odom.add(stamp_ns, (p.x, p.y, yaw))
+            self._resolve()
+
+    def _on_stereo(self, slot: str, msg: Any) -> None:
+        complete = self._pairer.add(slot, stamp_to_ns(msg.header.stamp), msg)
+        if complete is not None:
+            self._pending.append(complete)
+            self._pending.sort(key=lambda item: item.stamp_ns)
+            self._resolve()
+
+    def _resolve(self) -> None:
+        """Hand over (or refuse) the waiting stereo sets whose joint states and odometry have arrived."""
+        tolerance_ns = int(self._settings.stamp_tolerance_s * 1e9)
+        while self._pending:
+            stereo = self._pending[0]
+            stamp_ns = stereo.stamp_ns
+            joints, odom = self._joints.at(stamp_ns), self._odom.at(stamp_ns)
+            if joints is None or odom is None:
+                waiting = all(
+                    samples.newest_ns is None or samples.newest_ns < stamp_ns
+                    for samples, value in ((self._joints, joints), (self._odom, odom)) if value is None
+                )
+                if waiting and len(self._pending) <= MAX_PENDING_SETS:
+                    return  # the state up to the image stamp may still come
+                self._pending.pop(0)
+                self._reject("image_state_missing",
+                             f"stereo set at {stamp_ns * 1e-9:.3f} s: no joint states / odometry around its "
+                             "stamp: image not used")
+                continue
+            self._pending.pop(0)
+            self._gaps_ms = {"image_joint_gap_ms": joints[1] * 1e-6, "image_odom_gap_ms": odom[1] * 1e-6}
+            for key, what, (_, gap_ns) in (("image_joint_gap", "joint states", joints),
+                                           ("image_odom_gap", "odometry", odom)):
+                if gap_ns > tolerance_ns:
+                    self._reject(key, f"stereo set at {stamp_ns * 1e-9:.3f} s: the {what} around it are "
+                                      f"{gap_ns * 1e-6:.1f} ms away (> {tolerance_ns * 1e-6:.1f} ms): image not used")
+                    break
+            else:
+                yaw, pitch = joints[0]
+                x, y, base_yaw = odom[0]
+                left, right = camera_poses(self._settings.geometry, float(yaw), float(pitch))
+                self._relayed += 1
+                if self._handler is not None:
+                    self._handler(stamp_ns, planar_transform(float(x), float(y), float(base_yaw)), (left, right),
+                                  stereo)
+
+    def set_stereo_handler(self, handler: StereoHandler | None) -> None:
+        """Where stereo sets go once their poses are known (the bridge: transforms, then the images)."""
+        self._handler = handler
 
     # -- KobianDriver --------------------------------------------------------------------------------
     def ready(self) -> bool:
@@ -201,7 +295,9 @@ class TopicsDriver:
 
     def diagnostics(self) -> dict[str, Any]:
         """Whether the robot's state has been received, and its newest stamp [s]."""
-        return {"robot_state_received": self.ready(), "robot_stamp_s": self._stamp_ns * 1e-9}
+        return {"robot_state_received": self.ready(), "robot_stamp_s": self._stamp_ns * 1e-9,
+                "stereo_sets_relayed": self._relayed, "stereo_sets_waiting": len(self._pending),
+                **{key: round(value, 3) for key, value in self._gaps_ms.items()}}
 
     def close(self) -> None:
         """Destroy the driver's publishers and subscriptions."""

@@ -14,6 +14,12 @@ Publishes (all stamped with the driver's time: the simulated camera time, or the
 - with the mock: ``/stereo/{left,right}/image_rect`` (mono8) and ``/stereo/{left,right}/camera_info``
   at ``camera_rate_hz``, the four with one stamp, after the transforms of that stamp, and
   ``/clock`` (``rosgraph_msgs/Clock``) with every new simulated time,
+- with the topics driver: the same four topics, relayed unchanged from the robot's camera driver
+  (``robot_stereo_prefix``) once the joint states and odometry around their stamp have arrived, after
+  the transforms at that stamp (neck angles and base pose interpolated to it); a set whose state
+  samples are more than ``stamp_tolerance_s`` away is refused (``rejected.image_joint_gap`` /
+  ``image_odom_gap`` / ``image_state_missing``, a throttled warning) and not relayed, so not used;
+  ``/diagnostics`` reports ``image_joint_gap_ms`` and ``image_odom_gap_ms`` of the last set,
 - ``/diagnostics``.
 
 Subscribes ``/gaze/target`` (``geometry_msgs/PointStamped`` in odom, base_footprint or a camera
@@ -344,6 +350,23 @@ PARAMETERS: tuple[ParamSpec, ...] = (
         validate=check_name,
     ),
     ParamSpec(
+        "robot_stereo_prefix",
+        _DEFAULT_TOPICS.stereo_prefix,
+        "Topics driver: the robot's rectified stereo set is PREFIX/{left,right}/{image_rect,camera_info}; the "
+        "bridge relays each set to /stereo/... after the transforms at its stamp.",
+        read_only=True,
+        validate=check_name,
+    ),
+    ParamSpec(
+        "stamp_tolerance_s",
+        0.025,
+        "Topics driver: a stereo set is used only if the joint states and the odometry interpolated to its "
+        "stamp lie at most this far [s] from it (the farther bracketing sample); else it is refused.",
+        minimum=0.001,
+        maximum=1.0,
+        read_only=True,
+    ),
+    ParamSpec(
         "walk_path_topic",
         _DEFAULT_TOPICS.walk_path_topic,
         "Topics driver: where the timed path to walk goes (nav_msgs/Path).",
@@ -368,6 +391,8 @@ def _check_all(values: dict[str, Any]) -> str | None:
     for name in _ROBOT_TOPIC_PARAMS:
         if values[name] in OUTPUT_TOPICS:
             return f"{name}: {values[name]!r} is one of the bridge's own output topics"
+    if values["robot_stereo_prefix"].rstrip("/") == "/stereo":
+        return "robot_stereo_prefix: /stereo is where the bridge relays the robot's stereo set"
     if values["lockstep"] and values["driver"] != "mock":
         return "lockstep: only a simulated driver (mock) can be stepped"
     return None
@@ -392,6 +417,7 @@ class BridgeConfig:
     left_frame: str
     right_frame: str
     topics: TopicsDriverTopics
+    stamp_tolerance_s: float = 0.025
 
     @classmethod
     def from_parameters(cls, values: Any) -> BridgeConfig:
@@ -428,7 +454,9 @@ class BridgeConfig:
                 joint_states_topic=values["robot_joint_states_topic"],
                 odom_topic=values["robot_odom_topic"],
                 walk_path_topic=values["walk_path_topic"],
+                stereo_prefix=values["robot_stereo_prefix"],
             ),
+            stamp_tolerance_s=float(values["stamp_tolerance_s"]),
         )
 
     @property
@@ -445,6 +473,7 @@ class BridgeConfig:
             seed=self.noise_seed,
             camera_frames=(self.left_frame, self.right_frame),
             topics=self.topics,
+            stamp_tolerance_s=self.stamp_tolerance_s,
         )
 
 
@@ -508,6 +537,15 @@ class KobianBridge(Node):
                 self.create_publisher(CameraInfo, "/stereo/left/camera_info", SENSOR_QOS),
                 self.create_publisher(CameraInfo, "/stereo/right/camera_info", SENSOR_QOS),
             )
+        set_stereo_handler = getattr(self.driver, "set_stereo_handler", None)
+        if set_stereo_handler is not None and not self._image_pubs:  # the robot's cameras: relayed
+            self._image_pubs = (
+                self.create_publisher(Image, "/stereo/left/image_rect", SENSOR_QOS),
+                self.create_publisher(Image, "/stereo/right/image_rect", SENSOR_QOS),
+                self.create_publisher(CameraInfo, "/stereo/left/camera_info", SENSOR_QOS),
+                self.create_publisher(CameraInfo, "/stereo/right/camera_info", SENSOR_QOS),
+            )
+            set_stereo_handler(self._relay_stereo)
         self.create_subscription(PointStamped, "/gaze/target", self._on_gaze_target, RELIABLE_QOS)
         if self.config.walk:
             self.create_subscription(Path, "/planner/path", self._on_path, LATCHED_QOS)
@@ -872,10 +910,26 @@ class KobianBridge(Node):
             self._publish_transforms(stamp_ns, t_odom_base)
         self._last_published = {"stamp_ns": stamp_ns, "neck": neck, "base": t_odom_base}
 
-    def _publish_transforms(self, stamp_ns: int, t_odom_base: np.ndarray) -> None:
-        """Publish (and remember) odom → base and base → both optical frames at ``stamp_ns``."""
+    def _relay_stereo(self, stamp_ns: int, t_odom_base: np.ndarray, cameras: tuple[np.ndarray, np.ndarray],
+                      stereo: Any) -> None:
+        """Topics driver: the robot's stereo set with its poses interpolated to its stamp: the transforms
+        of that stamp, then the four messages unchanged on /stereo/...."""
+        with self._lock:
+            self._publish_transforms(stamp_ns, t_odom_base, cameras)
+            left_pub, right_pub, left_info_pub, right_info_pub = self._image_pubs
+            left_pub.publish(stereo.left_image)
+            right_pub.publish(stereo.right_image)
+            left_info_pub.publish(stereo.left_info)
+            right_info_pub.publish(stereo.right_info)
+            self.health.count("frames_relayed")
+            self._report_driver()
+
+    def _publish_transforms(self, stamp_ns: int, t_odom_base: np.ndarray,
+                            cameras: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+        """Publish (and remember) odom → base and base → both optical frames at ``stamp_ns``
+        (``cameras``: the optical frames in the base; None: the driver's current ones)."""
         cfg = self.config
-        left, right = self.driver.camera_poses_base()
+        left, right = self.driver.camera_poses_base() if cameras is None else cameras
         stamp = ns_to_stamp(stamp_ns)
         for parent, child, matrix in (
             (cfg.odom_frame, cfg.base_frame, t_odom_base),

@@ -20,6 +20,10 @@ From a rosbag2 bag of the graph (see ``gaze_nav.tools.recording``) it writes, as
 - ``fig7_frames.png``: for several evenly spaced iterations, the left camera image, the occupancy
   map with trajectory and gaze target (``/gaze/target``, cyan) and the uncertainty map.
 - ``fig9_path_entropy.png``: ``/gaze/path_entropy`` over the iterations (recorded and recomputed).
+- ``fig_neck_motion.png``: the neck's yaw and pitch angle and velocity over the run: as commanded (the
+  ``/kobian_bridge/neck_command`` trajectories, each followed from its stamp until the next one starts,
+  interpolated as a joint trajectory controller does) and as reported (``/joint_states``), with the
+  speed limit; :func:`render_neck_figure` draws it from any bag with those topics (no map needed).
 
 and ``figures.json`` with the numbers behind them. Everything is drawn in the egocentric grid frame
 (``gaze_grid``) of the iteration shown; poses in other frames are transformed with the recorded
@@ -67,6 +71,7 @@ from gaze_nav.core.gaze import (
     select_candidate,
     window_maxima,
 )
+from gaze_nav.core.neck_trajectory import hermite
 from gaze_nav.ros.gaze_parameters import PARAMETERS as GAZE_PARAMETERS
 from gaze_nav.ros.gaze_parameters import config_from_params
 from gaze_nav.tools.bag_reader import BagMessage, BagReader
@@ -81,6 +86,8 @@ TARGET_TOPIC = "/gaze/target"
 CANDIDATES_TOPIC = "/gaze/candidates"
 PATH_ENTROPY_TOPIC = "/gaze/path_entropy"
 IMAGE_TOPIC = "/stereo/left/image_rect"
+JOINT_TOPIC = "/joint_states"
+NECK_COMMAND_TOPIC = "/kobian_bridge/neck_command"
 TRANSFORM_TOPICS = ("/occupancy_node/transforms", "/kobian_bridge/transforms")
 
 #: Markers of ``/gaze/candidates`` that are window maxima (gaze_node's namespace).
@@ -98,6 +105,7 @@ FILES = {
     "fig5": "fig5_column_entropy.png",
     "fig7": "fig7_frames.png",
     "fig9": "fig9_path_entropy.png",
+    "neck": "fig_neck_motion.png",
 }
 
 
@@ -657,6 +665,119 @@ def draw_fig9(run: Run, recomputed: Sequence[tuple[int, float]], config_values: 
     fig.savefig(path, dpi=110)
 
 
+# -- neck motion -----------------------------------------------------------------------------------------
+def neck_motion(commands: Sequence[Any], joint_states: Sequence[Any], step_s: float = 0.005) -> dict[str, Any]:
+    """The commanded neck motion (``JointTrajectory`` messages, each followed from its ``header.stamp``
+    until the next one's, cubic Hermite between its points) sampled every ``step_s`` [s] and at every
+    point, and the reported one (``JointState``: the command's joint names, else the first two).
+
+    Returns arrays (``command_t_s`` (M,), ``command_deg``, ``command_dps`` (M, 2), ``joint_t_s`` (K,),
+    ``joint_deg``, ``joint_dps`` (K, 2); times from the first stamp) and numbers: ``commands``,
+    ``max_command_dps``, ``max_command_dps2`` (largest |acceleration|), ``max_velocity_jump_dps`` (between
+    a trajectory's start and its predecessor at that time), ``max_joint_dps`` (reported).
+    """
+    names = list(commands[0].joint_names) if commands else ["neck_yaw", "neck_pitch"]
+    trajectories = []
+    for msg in commands:
+        times = np.array([p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec for p in msg.points])
+        positions = np.array([list(p.positions)[:2] for p in msg.points], dtype=float).reshape(-1, 2)
+        velocities = np.array([list(p.velocities)[:2] or [0.0, 0.0] for p in msg.points], dtype=float).reshape(-1, 2)
+        if times.size and np.all(np.diff(times) > 0):
+            trajectories.append((stamp_to_ns(msg.header.stamp), times, positions, velocities))
+    stamps = [t[0] for t in trajectories] + [stamp_to_ns(m.header.stamp) for m in joint_states]
+    origin = min(stamps) if stamps else 0
+
+    def state(trajectory: Any, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        _, times, positions, velocities = trajectory
+        if t_s >= times[-1] or times.size == 1:
+            return positions[-1], np.zeros(2), np.zeros(2)
+        k = max(int(np.searchsorted(times, t_s, side="right")) - 1, 0)
+        return hermite(times[k], positions[k], velocities[k], times[k + 1], positions[k + 1], velocities[k + 1],
+                       max(t_s, 0.0))
+
+    t_out, p_out, v_out, a_max, jump = [], [], [], 0.0, 0.0
+    for i, trajectory in enumerate(trajectories):
+        start = trajectory[0]
+        end = trajectories[i + 1][0] if i + 1 < len(trajectories) else start + int(round(trajectory[1][-1] * 1e9))
+        if i > 0:
+            previous = trajectories[i - 1]
+            _, v_before, _ = state(previous, (start - previous[0]) * 1e-9)
+            jump = max(jump, float(np.max(np.abs(trajectory[3][0] - v_before))))
+        local = np.unique(np.concatenate([np.arange(0.0, (end - start) * 1e-9, step_s),
+                                          trajectory[1][trajectory[1] < (end - start) * 1e-9]]))
+        for t_s in local:
+            position, velocity, acceleration = state(trajectory, float(t_s))
+            t_out.append((start - origin) * 1e-9 + float(t_s))
+            p_out.append(position)
+            v_out.append(velocity)
+            a_max = max(a_max, float(np.max(np.abs(acceleration))))
+    joint_t, joint_p, joint_v = [], [], []
+    for msg in joint_states:
+        index = [list(msg.name).index(n) for n in names if n in msg.name]
+        if len(index) != 2 or len(msg.position) <= max(index):
+            continue
+        joint_t.append((stamp_to_ns(msg.header.stamp) - origin) * 1e-9)
+        joint_p.append([msg.position[k] for k in index])
+        joint_v.append([msg.velocity[k] for k in index] if len(msg.velocity) > max(index) else [math.nan] * 2)
+    deg = math.degrees(1.0)
+    command_dps = np.array(v_out).reshape(-1, 2) * deg
+    joint_dps = np.array(joint_v, dtype=float).reshape(-1, 2) * deg
+    return {
+        "command_t_s": np.array(t_out), "command_deg": np.array(p_out).reshape(-1, 2) * deg,
+        "command_dps": command_dps, "joint_t_s": np.array(joint_t),
+        "joint_deg": np.array(joint_p, dtype=float).reshape(-1, 2) * deg, "joint_dps": joint_dps,
+        "commands": len(trajectories),
+        "max_command_dps": float(np.abs(command_dps).max()) if command_dps.size else None,
+        "max_command_dps2": a_max * deg if trajectories else None,
+        "max_velocity_jump_dps": jump * deg if len(trajectories) > 1 else None,
+        "max_joint_dps": float(np.nanmax(np.abs(joint_dps))) if joint_dps.size else None,
+        "joint_names": names,
+    }
+
+
+def draw_neck(motion: dict[str, Any], path: Path, max_speed_dps: float | None = None) -> None:
+    """Neck angle (top) and velocity (bottom) over the run, commanded and reported."""
+    fig = Figure(figsize=(9.0, 5.6), layout="constrained")
+    top, bottom = fig.subplots(2, 1, sharex=True)
+    colours = ("tab:blue", "tab:orange")
+    for j, name in enumerate(motion["joint_names"]):
+        if motion["command_t_s"].size:
+            top.plot(motion["command_t_s"], motion["command_deg"][:, j], color=colours[j], lw=1.2,
+                     label=f"{name} commanded")
+            bottom.plot(motion["command_t_s"], motion["command_dps"][:, j], color=colours[j], lw=1.2,
+                        label=f"{name} commanded")
+        if motion["joint_t_s"].size:
+            top.plot(motion["joint_t_s"], motion["joint_deg"][:, j], ".", color=colours[j], ms=2.5,
+                     label=f"{name} /joint_states")
+            bottom.plot(motion["joint_t_s"], motion["joint_dps"][:, j], ".", color=colours[j], ms=2.5,
+                        label=f"{name} /joint_states")
+    if not motion["command_t_s"].size and not motion["joint_t_s"].size:
+        _no_data(top, f"no {NECK_COMMAND_TOPIC} or {JOINT_TOPIC} recorded")
+    if max_speed_dps:
+        for sign in (1.0, -1.0):
+            bottom.axhline(sign * max_speed_dps, color="0.5", ls="--", lw=0.8,
+                           label="speed limit" if sign > 0 else None)
+    top.set_ylabel("angle [deg]")
+    bottom.set_ylabel("velocity [deg/s]")
+    bottom.set_xlabel("time [s]")
+    top.legend(fontsize=7, ncol=2)
+    bottom.legend(fontsize=7, ncol=3)
+    numbers = ", ".join(f"{label} {motion[key]:.1f}" for key, label in (
+        ("max_command_dps", "max |v| [deg/s]"), ("max_command_dps2", "max |a| [deg/s^2]"),
+        ("max_velocity_jump_dps", "max jump [deg/s]")) if motion[key] is not None)
+    top.set_title(f"Neck motion: {motion['commands']} trajectories" + (f"; {numbers}" if numbers else ""))
+    fig.savefig(path, dpi=110)
+
+
+def render_neck_figure(bag: str | Path, path: str | Path, max_speed_dps: float | None = 90.0) -> dict[str, Any]:
+    """Draw ``fig_neck_motion.png`` (to ``path``) from ``bag``; returns its numbers (see :func:`neck_motion`)."""
+    with BagReader(bag) as reader:
+        recorded = reader.read([NECK_COMMAND_TOPIC, JOINT_TOPIC])
+    motion = neck_motion([m.msg for m in recorded[NECK_COMMAND_TOPIC]], [m.msg for m in recorded[JOINT_TOPIC]])
+    draw_neck(motion, Path(path), max_speed_dps)
+    return {key: value for key, value in motion.items() if not isinstance(value, np.ndarray)}
+
+
 # -- the whole thing ------------------------------------------------------------------------------------
 def gaze_parameters(config_file: str | Path | None = None, overrides: dict[str, Any] | None = None
                     ) -> dict[str, Any]:
@@ -737,6 +858,7 @@ def render_figures(bag: str | Path, out_dir: str | Path, iteration: int | None =
             if math.isfinite(value):
                 recomputed.append((u.index, value))
     draw_fig9(run, recomputed, values, files["fig9"])
+    neck = render_neck_figure(bag, files["neck"])
 
     result = {
         "bag": str(bag),
@@ -763,6 +885,7 @@ def render_figures(bag: str | Path, out_dir: str | Path, iteration: int | None =
         },
         "fig9": {"recorded": [list(item) for item in run.path_entropy],
                  "recomputed": [list(item) for item in recomputed]},
+        "neck": neck,
         "problems": problems + ([f"{run.rejected_transforms} malformed transforms left out"]
                                 if run.rejected_transforms else []),
     }
