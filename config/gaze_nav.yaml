@@ -12,6 +12,15 @@
     # Neck joint limits: used by the bridge (clamping) and by the random-gaze baseline.
     neck_yaw_limits_deg: [-60.0, 60.0]
     neck_pitch_limits_deg: [-20.0, 50.0]  # positive = looking down (REP-103 pitch about y)
+    # The robot's own body in base_footprint, 7 numbers per box: cx cy cz sx sy sz [m] yaw [deg]. The mock
+    # renders it; occupancy_node removes it from clouds (self_filter). KOBIAN: torso, legs, feet, arms.
+    body_boxes: [0.0, 0.0, 0.85, 0.25, 0.36, 0.50, 0.0,
+                 0.0, 0.10, 0.325, 0.12, 0.12, 0.55, 0.0,
+                 0.0, -0.10, 0.325, 0.12, 0.12, 0.55, 0.0,
+                 0.05, 0.10, 0.03, 0.24, 0.11, 0.06, 0.0,
+                 0.05, -0.10, 0.03, 0.24, 0.11, 0.06, 0.0,
+                 0.0, 0.24, 0.75, 0.09, 0.09, 0.60, 0.0,
+                 0.0, -0.24, 0.75, 0.09, 0.09, 0.60, 0.0]
 
 stereo_node:
   ros__parameters:
@@ -45,6 +54,8 @@ occupancy_node:
     transform_wait_s: 0.2     # read-only; a cloud ahead of its transforms waits this long (wall) for them
     max_pending_clouds: 5     # read-only; clouds waiting for their transforms at most
     iteration_period_s: 1.0   # read-only; one iteration (map published, plan, gaze) per 1 s of camera time
+    self_filter: true         # read-only; the robot's own body (body_boxes + body_margin_m) is removed from clouds
+    body_margin_m: 0.05
 
 planner_node:
   ros__parameters:

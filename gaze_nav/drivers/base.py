@@ -23,6 +23,8 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from gaze_nav.core.body import KOBIAN_BODY_BOXES
+
 if TYPE_CHECKING:
     from gaze_nav.camera_model import CameraModel
     from gaze_nav.core.kobian import HeadGeometry
@@ -153,6 +155,8 @@ class DriverSettings:
     #: Topics driver: an image is used only if the joint states (and the odometry) it is interpolated
     #: from lie at most this far [s] from its stamp (the larger distance to the two bracketing samples).
     stamp_tolerance_s: float = 0.025
+    #: The robot's own body (flat ``body_boxes``, :mod:`gaze_nav.core.body`); the mock renders it.
+    body_boxes: tuple[float, ...] = KOBIAN_BODY_BOXES
 
 
 #: ``factory(node, settings, reject)`` → a driver. ``node`` is the bridge node (the topics driver

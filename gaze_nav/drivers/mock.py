@@ -5,7 +5,8 @@ A thin adapter from :class:`~gaze_nav.drivers.base.KobianDriver` to
 :meth:`MockDriver.step`, so a run driven step by step (lockstep) is reproducible; a live bridge first
 moves the clock to the wall time (:meth:`MockDriver.set_time_ns`) and then steps it by the elapsed
 wall time. The rectified stereo pair is rendered by ray casting the scenario room
-(:mod:`gaze_nav.sim.render`, a compiled kernel that releases the GIL). No rclpy here.
+(:mod:`gaze_nav.sim.render`, a compiled kernel that releases the GIL), with the robot's own body
+(``DriverSettings.body_boxes``) riding on the base. No rclpy here.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from gaze_nav.camera_model import CameraModel
+from gaze_nav.core.body import BodyModel
 from gaze_nav.core.neck_trajectory import NeckTrajectory
 from gaze_nav.drivers.base import DriverSettings, RejectFn
 from gaze_nav.sim.render import StereoRig
@@ -46,7 +48,8 @@ class MockDriver:
         scenario = load_scenario(settings.scenario_path or default_scenario_path())
         left_frame, right_frame = settings.camera_frames
         rig = StereoRig.for_geometry(settings.geometry, left_frame_id=left_frame, right_frame_id=right_frame)
-        return cls(Simulator(scenario, settings.geometry, rig, seed=settings.seed))
+        body = BodyModel.from_flat(settings.body_boxes)
+        return cls(Simulator(scenario, settings.geometry, rig, seed=settings.seed, body=body))
 
     def ready(self) -> bool:
         """Always True: the simulated state exists from the start."""

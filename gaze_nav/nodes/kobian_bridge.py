@@ -112,6 +112,7 @@ from gaze_nav.ros.diagnostics import Health
 from gaze_nav.ros.params import ParamSpec, check_limit_pair, check_name, declare_parameters
 from gaze_nav.ros.qos import DEFAULT_QOS, LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, TRANSFORM_QOS
 from gaze_nav.ros.runner import run_node
+from gaze_nav.ros.self_filter import BODY_PARAMETERS
 from gaze_nav.transform_history import TransformHistory, TransformLookupError
 
 __all__ = ["BridgeConfig", "KobianBridge", "PARAMETERS", "main"]
@@ -375,6 +376,8 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ),
 )
 
+PARAMETERS = PARAMETERS + BODY_PARAMETERS
+
 _ROBOT_TOPIC_PARAMS = (
     "neck_command_topic",
     "robot_joint_states_topic",
@@ -418,6 +421,7 @@ class BridgeConfig:
     right_frame: str
     topics: TopicsDriverTopics
     stamp_tolerance_s: float = 0.025
+    body_boxes: tuple[float, ...] = ()
 
     @classmethod
     def from_parameters(cls, values: Any) -> BridgeConfig:
@@ -457,6 +461,7 @@ class BridgeConfig:
                 stereo_prefix=values["robot_stereo_prefix"],
             ),
             stamp_tolerance_s=float(values["stamp_tolerance_s"]),
+            body_boxes=tuple(float(v) for v in values["body_boxes"]),
         )
 
     @property
@@ -474,6 +479,7 @@ class BridgeConfig:
             camera_frames=(self.left_frame, self.right_frame),
             topics=self.topics,
             stamp_tolerance_s=self.stamp_tolerance_s,
+            body_boxes=self.body_boxes,
         )
 
 

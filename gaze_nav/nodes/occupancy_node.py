@@ -6,6 +6,7 @@ origin) and the robot's transforms on ``/kobian_bridge/transforms``. Every cloud
 arrives, with its sensor pose ``odom → header.frame_id`` and head pose ``odom → head_frame`` (which gives
 the gaze_grid frame) at its stamp, into :class:`gaze_nav.core.occupancy.EgocentricOccupancyGrid` (the
 paper's five steps, eq. 1, 2; the memory under motion: that module's docstring).
+The robot's own body is removed from every cloud first (``self_filter``: :mod:`gaze_nav.ros.self_filter`).
 
 **The iteration clock.** The map owns the graph's clock of *iterations* (the paper's cycle: map, plan,
 gaze), in message time: the integrated clouds' stamps, so live runs, bag replays and lockstep runs count
@@ -73,6 +74,7 @@ from gaze_nav.ros.message_filter import MessageFilter, PoseHistory
 from gaze_nav.ros.params import ParamSpec, check_frame_name, declare_parameters
 from gaze_nav.ros.qos import CLOUD_QOS, LATCHED_QOS
 from gaze_nav.ros.runner import run_node
+from gaze_nav.ros.self_filter import SELF_FILTER_PARAMETERS, SelfFilter
 from gaze_nav.ros.transform_listener import TransformListener
 from gaze_nav.transform_history import TransformLookupError
 
@@ -129,7 +131,7 @@ PARAMETERS = (
               "origin projected on the floor with the yaw of its viewing axis.", read_only=True,
               validate=check_frame_name),
     ParamSpec("grid_frame", "gaze_grid", "Name of the egocentric grid frame.", read_only=True,
-              validate=check_frame_name),
+              validate=check_frame_name), *SELF_FILTER_PARAMETERS,
 )
 
 
@@ -183,6 +185,7 @@ class OccupancyNode(Node):
         for key in ("clouds_integrated", "clouds_dropped", "iterations"):
             self.health.count(key, 0)
         self.history = PoseHistory(tolerance_s=self.params["transform_tolerance_s"])
+        self.self_filter = SelfFilter.from_params(self.params, self.health)  # the robot's own body out
         odom, head = self.params["odom_frame"], self.params["head_frame"]
         self.clouds: MessageFilter[_Cloud] = MessageFilter(
             self.history, lambda cloud: ((odom, cloud.frame), (odom, head)), lambda cloud: cloud.stamp_ns,
@@ -237,7 +240,7 @@ class OccupancyNode(Node):
         except TransformLookupError as error:
             self._on_no_pose(cloud, "", str(error))
             return
-        self._integrate(cloud, t_odom_sensor, t_odom_head)
+        self._integrate(self.self_filter.apply(cloud, t_odom_sensor, self.history), t_odom_sensor, t_odom_head)
 
     def _on_no_pose(self, cloud: _Cloud, _reason: str, text: str) -> None:
         self._drop("no_pose", f"no pose for the cloud at {cloud.stamp_ns * 1e-9:.3f} s: {text}")

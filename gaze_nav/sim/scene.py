@@ -42,6 +42,9 @@ ROBOT_HEIGHT_M = 1.4
 ROBOT_FOOTPRINT_M = 0.60
 
 _TEXTURE_SEED = 0x6A2E5
+_BODY_TEXTURE_SEED = 0xB0D1
+#: Grey level of the robot's body surfaces (before shading).
+BODY_ALBEDO = 0.35
 #: Lattice cells [m] and amplitudes of the texture's octaves, and the texture contrast.
 _CELLS = np.array([0.011, 0.023, 0.047, 0.097])
 _AMPLITUDES = np.array([0.8, 1.0, 1.0, 0.8])
@@ -205,6 +208,35 @@ class Scene:
             rng if rng is not None else _NO_RNG, float(noise_std),
             depth_t, texture, surface, obstacle, points, image,
         )
+
+    def with_body(self, boxes: list[tuple[tuple[float, float, float], tuple[float, float, float], float]],
+                  albedo: float = BODY_ALBEDO) -> Scene:
+        """This scene plus the robot's body boxes ``[(centre (3,) [m], size (3,) [m], yaw [rad]), ...]`` in
+        odom, for rendering only (footprint ground truth stays the room's). The room's surfaces keep their
+        texture (the body's surfaces are appended with offsets of their own); the body is obstacle index
+        ``len(scenario.obstacles)`` in :class:`RayHits`."""
+        body = object.__new__(Scene)
+        body.__dict__.update(self.__dict__)
+        index = len(self.scenario.obstacles)
+        rows, albedos = [], []
+        first_surface = len(self._albedo)
+        for centre, size, yaw in boxes:
+            c, s = math.cos(yaw), math.sin(yaw)
+            rotation = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+            half = np.asarray(size, dtype=float) / 2.0
+            rows.append([*centre, *half, c, s, first_surface + len(albedos), index, float(np.linalg.norm(half)) + 1e-6])
+            albedos += [albedo * _shade(sign * rotation[:, axis]) for axis in range(3) for sign in (-1.0, 1.0)]
+        if not rows:
+            return body
+        centres = np.array([row[:3] for row in rows])
+        reach = max(float(np.linalg.norm(np.array(row[:3]) - centres.mean(axis=0))) + row[10] for row in rows)
+        body._boxes = np.vstack([self._boxes, np.array(rows)])
+        body._groups = np.vstack([self._groups, [[*centres.mean(axis=0), reach + 1e-3, len(self._boxes),
+                                                  len(body._boxes), len(self._cylinders), len(self._cylinders)]]])
+        body._albedo = np.concatenate([self._albedo, np.clip(albedos, 0.0, 1.0)])
+        offsets = np.random.default_rng(_BODY_TEXTURE_SEED).uniform(0.0, 100.0, size=(len(albedos), 2))
+        body._offsets = np.vstack([self._offsets, offsets])
+        return body
 
     # ------------------------------------------------------------------------------------ ground truth
     def footprint_overlaps(self, x: float, y: float, yaw: float, size_m: float = ROBOT_FOOTPRINT_M) -> bool:
