@@ -286,3 +286,29 @@ def test_a_walk_with_gaze_changes_keeps_every_limit_and_has_no_velocity_jumps(ro
     assert len(errors) > 150 and max(errors) < 0.5, (len(errors), max(errors))  # on the optical axis while walking
     print(f"tracking updates {snapshot['neck_tracking_updates']}, commands {controller.received}, "
           f"gaze error max {max(errors):.3f} deg, median {np.median(errors):.3f} deg over {len(errors)} steps")
+
+
+def test_the_tracker_sends_only_what_is_needed_and_resyncs_a_neck_that_did_not_follow():
+    from gaze_nav.core.neck_tracker import COMMAND_EPSILON_RAD, TRACK_MIN_PERIOD_S, NeckTracker
+    from gaze_nav.geometry import planar_transform
+
+    tracker = NeckTracker(GEOMETRY)
+    base, point = planar_transform(0.0, 0.0, 0.0), np.array([2.0, 1.0, 0.5])
+    tracker.observe_base(0, base)
+    first = tracker.update(0, base, point, (0.4, 0.1), (0.0, 0.0), new_target=True)
+    assert first is not None and first.target == (0.4, 0.1) and first.target_rate == (0.0, 0.0)
+    # standing: the same target (within the epsilon) is not sent again, a new one is
+    assert tracker.update(200_000_000, base, point, (0.4 + 0.5 * COMMAND_EPSILON_RAD, 0.1), None, False) is None
+    assert tracker.update(300_000_000, base, point, (0.5, 0.1), None, False) is not None
+    # walking at 0.15 m/s: the target's rate comes from the base's twist, updates at most every 0.1 s
+    moving_base = planar_transform(0.06, 0.0, 0.0)  # 0.06 m in 0.4 s
+    tracker.observe_base(400_000_000, moving_base)
+    assert tracker.base_twist == pytest.approx([0.15, 0.0, 0.0])
+    update = tracker.update(400_000_000, moving_base, point, (0.5, 0.1), None, False)
+    assert update is not None and update.target_rate[0] > 0.0  # the point drifts to the left
+    assert tracker.update(400_000_000 + int(TRACK_MIN_PERIOD_S * 1e9) - 1, moving_base, point, (0.6, 0.1),
+                          None, False) is None
+    # the neck reports 10 deg off the commanded state: start from the reported angles at rest
+    resync = tracker.update(900_000_000, moving_base, point, (0.5, 0.1), (0.0, 0.5), True)
+    assert tracker.resyncs == 1 and list(resync.positions[0]) == [0.0, 0.5]
+    assert list(resync.velocities[0]) == [0.0, 0.0]

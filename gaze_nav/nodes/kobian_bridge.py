@@ -29,11 +29,10 @@ multi-point trajectories (:mod:`gaze_nav.core.neck_trajectory`: positions, veloc
 ``time_from_start``, within the joint limits, ``neck_max_speed_dps`` and ``neck_max_accel_dps2``),
 each starting from the previous one's position *and velocity* at its start, so the command stream has
 no velocity jumps. The target is kept in odom and re-tracked as the base walks (neck only, as in the
-paper): the trajectory moves with the target at its predicted rate (from the base's twist) for
-``TRACK_S`` and then brakes to rest; a new short trajectory replaces it (at most every
-``TRACK_MIN_PERIOD_S``) when the target drifts from that line by more than ``TRACK_TOLERANCE_RAD``
-(now or ``TRACK_LOOKAHEAD_S`` ahead) or before it would brake, not a new stop-and-go target per state
-tick; a standing robot's neck gets a new trajectory only for a target ``COMMAND_EPSILON_RAD`` away. A
+paper): the trajectory moves with the target at its predicted rate (from the base's twist) and then
+brakes to rest; a new short trajectory replaces it when the target drifts from that line, not a new
+stop-and-go target per state tick (:class:`gaze_nav.core.neck_tracker.NeckTracker`: ``neck_commands``,
+``neck_tracking_updates``, ``neck_resync`` in ``/diagnostics``). A
 clamped target is normal operation (the goal or a window maximum at a bearing or a depression the neck
 cannot reach: the neck looks as close to it as it can): it is counted (``gaze_clamped``) and logged at
 info level, throttled.
@@ -103,11 +102,11 @@ from gaze_nav.conversions.image import array_to_image
 from gaze_nav.conversions.time import ns_to_stamp, stamp_to_ns
 from gaze_nav.conversions.transforms import matrix_to_pose, matrix_to_transform
 from gaze_nav.core.kobian import HeadGeometry, clamp_angles, gaze_angles
-from gaze_nav.core.neck_trajectory import NeckTrajectory, plan_neck_trajectory
+from gaze_nav.core.neck_tracker import NeckTracker
 from gaze_nav.core.walk_path import deviation, reanchor
 from gaze_nav.drivers.base import DRIVERS, DriverSettings, KobianDriver, TopicsDriverTopics, make_driver
 from gaze_nav.drivers.topics import neck_trajectory_msg
-from gaze_nav.geometry import invert, planar_transform, quat_to_matrix, transform_points, yaw_of
+from gaze_nav.geometry import invert, quat_to_matrix, transform_points, yaw_of
 from gaze_nav.ros.diagnostics import Health
 from gaze_nav.ros.params import ParamSpec, check_limit_pair, check_name, declare_parameters
 from gaze_nav.ros.qos import DEFAULT_QOS, LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, TRANSFORM_QOS
@@ -117,22 +116,6 @@ from gaze_nav.transform_history import TransformHistory, TransformLookupError
 
 __all__ = ["BridgeConfig", "KobianBridge", "PARAMETERS", "main"]
 
-#: A new neck command is sent only when it differs from the last one by more than this [rad]
-#: (0.05°, about a fifth of a pixel at the mock's 277 px focal length).
-COMMAND_EPSILON_RAD = math.radians(0.05)
-#: While the target moves (the base walks): a new trajectory when the planned target line is this far
-#: [rad] from the current target, now or ``TRACK_LOOKAHEAD_S`` ahead (0.2°: 1 cm at 3 m).
-TRACK_TOLERANCE_RAD = math.radians(0.2)
-#: How far ahead [s] a tracking trajectory is checked against the target's predicted motion; it is also
-#: renewed this long before it would start braking.
-TRACK_LOOKAHEAD_S = 0.3
-#: Tracking updates come at most this often [s] (a new gaze target is sent at once).
-TRACK_MIN_PERIOD_S = 0.1
-#: The target's rate is estimated from the base pose this far [s] ahead at the current base twist.
-RATE_DELTA_S = 0.1
-#: A commanded neck state this far [rad] from the reported one is abandoned: the next trajectory
-#: starts from the reported angles at rest (a real neck that did not follow; counted ``neck_resync``).
-NECK_RESYNC_RAD = math.radians(5.0)
 #: A camera frame counts as due this fraction of a frame period early (steps that do not add up exactly
 #: to the period still render on time; the lockstep experiment runner relies on it).
 FRAME_EARLY_FRACTION = 0.1
@@ -509,10 +492,10 @@ class KobianBridge(Node):
         self.history = TransformHistory()
         self._gaze_target_odom: np.ndarray | None = None
         self._command: tuple[float, float] | None = None
-        self._trajectory: NeckTrajectory | None = None
+        #: Plans the neck trajectories and decides when a new one is due.
+        self.tracker = NeckTracker(self.config.geometry)
         #: The path the driver walks: (times [s], poses (N, 3), its t = 0 [ns]); None: standing.
         self._walk_path: tuple[np.ndarray, np.ndarray, int] | None = None
-        self._base_motion: tuple[int, np.ndarray, np.ndarray] | None = None  # (stamp, pose, twist)
         self._last_published: dict[str, Any] = {}
         self._next_frame_ns: int | None = None
         self._expected_tick_s: float | None = None
@@ -720,42 +703,9 @@ class KobianBridge(Node):
         yaw, pitch = gaze_angles(self.config.geometry, point_base)
         return clamp_angles(self.config.geometry, yaw, pitch)
 
-    def _target_rate(self, point_odom: np.ndarray) -> np.ndarray:
-        """How fast [rad/s] the neck angles of ``point_odom`` change as the base moves at its current
-        twist (the unclamped angles ``RATE_DELTA_S`` ahead); zeros when the base stands."""
-        if self._base_motion is None or not np.any(self._base_motion[2]):
-            return np.zeros(2)
-        vx, vy, wz = self._base_motion[2] * RATE_DELTA_S
-        ahead = self.driver.T_odom_base() @ planar_transform(vx, vy, wz)
-        try:
-            point_base = transform_points(invert(ahead), point_odom.reshape(1, 3))[0]
-            later = np.array(gaze_angles(self.config.geometry, point_base))
-        except ValueError:
-            return np.zeros(2)
-        now = np.array(gaze_angles(self.config.geometry, transform_points(
-            invert(self.driver.T_odom_base()), point_odom.reshape(1, 3))[0]))
-        delta = later - now
-        delta[0] = math.atan2(math.sin(delta[0]), math.cos(delta[0]))
-        return delta / RATE_DELTA_S
-
-    def _update_base_motion(self) -> None:
-        """The base twist (vx, vy [m/s], wz [rad/s] in the base frame) since the previous driver time."""
-        stamp_ns, pose = self.driver.time_ns(), self.driver.T_odom_base()
-        if self._base_motion is None:
-            self._base_motion = (stamp_ns, pose, np.zeros(3))
-            return
-        last_ns, last_pose, twist = self._base_motion
-        if stamp_ns <= last_ns:
-            return
-        dt_s = (stamp_ns - last_ns) * 1e-9
-        delta = invert(last_pose) @ pose
-        twist = np.array([delta[0, 3], delta[1, 3], yaw_of(delta[:3, :3])]) / dt_s
-        twist[np.abs(twist) < 1e-9] = 0.0
-        self._base_motion = (stamp_ns, pose, twist)
-
     def _track(self) -> None:
         """Keep aiming at the current gaze target from the current base pose (neck only)."""
-        self._update_base_motion()
+        self.tracker.observe_base(self.driver.time_ns(), self.driver.T_odom_base())
         if self._gaze_target_odom is None:
             return
         try:
@@ -766,12 +716,9 @@ class KobianBridge(Node):
         self._send(*angles, new_target=False)
 
     def _send(self, yaw: float, pitch: float, clamped: bool, new_target: bool) -> None:
-        """Plan and send a neck trajectory (a new target, or the moving target drifted from the plan)
-        and publish it on /kobian_bridge/neck_command.
-
-        The trajectory starts from the previous one's position and velocity now (no velocity jump) and
-        follows the target as it moves with the base (:func:`plan_neck_trajectory`).
-        """
+        """Send the neck trajectory the tracker plans (a new target, or the moving target drifted from
+        the plan: :class:`~gaze_nav.core.neck_tracker.NeckTracker`) and publish it on
+        /kobian_bridge/neck_command."""
         if clamped and new_target:
             # normal operation (a goal or a window maximum the neck cannot face): counted, not a warning
             self.health.count("gaze_clamped")
@@ -781,48 +728,23 @@ class KobianBridge(Node):
                 throttle_duration_sec=CLAMP_LOG_PERIOD_S,
             )
         assert self._gaze_target_odom is not None
-        now_ns = self.driver.time_ns()
-        goal = np.array([yaw, pitch])
-        previous = self._trajectory
-        if previous is not None and not new_target and now_ns - previous.start_ns < TRACK_MIN_PERIOD_S * 1e9:
-            return
-        if previous is None:
-            position = np.array(self.driver.neck_angles() if self.driver.ready() else (yaw, pitch))
-            velocity = np.zeros(2)
-        else:
-            position, velocity, _ = previous.sample(now_ns)
-            if self.driver.ready() and np.max(np.abs(position - self.driver.neck_angles())) > NECK_RESYNC_RAD:
-                self.health.count("neck_resync")
-                position, velocity = np.array(self.driver.neck_angles()), np.zeros(2)
-        trajectory = plan_neck_trajectory(self.config.geometry, now_ns, position, velocity, goal,
-                                          self._target_rate(self._gaze_target_odom))
-        rate = np.array(trajectory.target_rate)  # as the planner keeps it (clamped joints: 0)
-        if previous is not None and not new_target and not self._drifted(previous, goal, rate, now_ns):
+        resyncs = self.tracker.resyncs
+        trajectory = self.tracker.update(self.driver.time_ns(), self.driver.T_odom_base(), self._gaze_target_odom,
+                                         (yaw, pitch), self.driver.neck_angles() if self.driver.ready() else None,
+                                         new_target)
+        self.health.count("neck_resync", self.tracker.resyncs - resyncs)
+        if trajectory is None:
             return
         send = getattr(self.driver, "send_neck_trajectory", None)
         if send is not None:
             send(trajectory)
         else:
             self.driver.set_neck_target(yaw, pitch)
-        self._trajectory = trajectory
         self._command = (yaw, pitch)
         self._command_pub.publish(neck_trajectory_msg(self.config.joint_names, trajectory))
         self.health.count("neck_commands")
         if not new_target:
             self.health.count("neck_tracking_updates")
-
-    @staticmethod
-    def _drifted(trajectory: NeckTrajectory, goal: np.ndarray, rate: np.ndarray, now_ns: int) -> bool:
-        """True if ``trajectory`` no longer follows the target at ``goal`` moving at ``rate`` (rad, rad/s)."""
-        moving = bool(np.any(rate)) or bool(np.any(trajectory.target_rate))
-        tolerance = TRACK_TOLERANCE_RAD if moving else COMMAND_EPSILON_RAD
-        elapsed_s = (now_ns - trajectory.start_ns) * 1e-9
-        planned = np.array(trajectory.target) + np.array(trajectory.target_rate) * elapsed_s
-        if np.max(np.abs(planned - goal)) > tolerance:
-            return True
-        if np.max(np.abs(np.array(trajectory.target_rate) - rate)) * TRACK_LOOKAHEAD_S > tolerance:
-            return True
-        return moving and now_ns + TRACK_LOOKAHEAD_S * 1e9 >= trajectory.tracks_until_ns
 
     @property
     def neck_command(self) -> tuple[float, float] | None:
