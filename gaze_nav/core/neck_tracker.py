@@ -17,6 +17,7 @@ one:
 
 A commanded state more than ``NECK_RESYNC_RAD`` from the reported neck angles is abandoned: the next
 trajectory starts from the reported angles at rest (a real neck that did not follow; :attr:`resyncs`).
+A target within ``LIMIT_SNAP_RAD`` of a joint limit is taken at the limit (no chatter at the limit).
 """
 
 from __future__ import annotations
@@ -29,8 +30,8 @@ from gaze_nav.core.kobian import HeadGeometry, gaze_angles
 from gaze_nav.core.neck_trajectory import NeckTrajectory, plan_neck_trajectory
 from gaze_nav.geometry import invert, planar_transform, transform_points, yaw_of
 
-__all__ = ["COMMAND_EPSILON_RAD", "NECK_RESYNC_RAD", "RATE_DELTA_S", "TRACK_LOOKAHEAD_S", "TRACK_MIN_PERIOD_S",
-           "TRACK_TOLERANCE_RAD", "NeckTracker"]
+__all__ = ["COMMAND_EPSILON_RAD", "LIMIT_SNAP_RAD", "NECK_RESYNC_RAD", "RATE_DELTA_S", "TRACK_LOOKAHEAD_S",
+           "TRACK_MIN_PERIOD_S", "TRACK_TOLERANCE_RAD", "NeckTracker"]
 
 #: A standing robot's neck gets a new trajectory only for a target this far [rad] from the last one
 #: (0.05°, about a fifth of a pixel at the mock's 277 px focal length).
@@ -47,6 +48,9 @@ TRACK_MIN_PERIOD_S = 0.1
 RATE_DELTA_S = 0.1
 #: A commanded neck state this far [rad] from the reported one is abandoned (module docstring).
 NECK_RESYNC_RAD = math.radians(5.0)
+#: A target this close [rad] to a joint limit is taken at the limit: a target hovering at the limit (the
+#: floor just ahead while walking) would otherwise alternate between clamped and free every update.
+LIMIT_SNAP_RAD = math.radians(0.5)
 
 
 class NeckTracker:
@@ -109,7 +113,13 @@ class NeckTracker:
             if reported is not None and np.max(np.abs(position - np.asarray(reported))) > NECK_RESYNC_RAD:
                 self.resyncs += 1
                 position, velocity = np.array(reported, dtype=float), np.zeros(2)
-        trajectory = plan_neck_trajectory(self.geometry, now_ns, position, velocity, np.asarray(goal, dtype=float),
+        goal = np.asarray(goal, dtype=float).copy()
+        for j, (low, high) in enumerate((self.geometry.yaw_limits_rad, self.geometry.pitch_limits_rad)):
+            if goal[j] > high - LIMIT_SNAP_RAD:
+                goal[j] = high + 1e-9  # beyond it: clamped, so its rate is dropped
+            elif goal[j] < low + LIMIT_SNAP_RAD:
+                goal[j] = low - 1e-9
+        trajectory = plan_neck_trajectory(self.geometry, now_ns, position, velocity, goal,
                                           self.target_rate(t_odom_base, point_odom))
         if previous is not None and not new_target and not _drifted(previous, trajectory, now_ns):
             return None
