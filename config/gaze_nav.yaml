@@ -111,6 +111,7 @@ kobian_bridge:
     lockstep: false           # false: the mock runs in real time (system clock, /clock published);
                               # true: time advances only in step(dt) (experiment runner)
     noise_seed: 0             # mock image noise
+    mock_render_body: false   # mock: the cameras see the robot's own body (body_boxes under /**)
     neck_max_speed_dps: 90.0  # per neck joint
     neck_max_accel_dps2: 360.0  # per neck joint: full speed in 0.25 s; smooth trajectories within both limits
     # head geometry (KOBIAN-like; cameras 1.25 m above the floor with the neck level)

@@ -55,13 +55,13 @@ def body_pixels(sim: Simulator) -> int:
 
 
 def test_the_mock_renders_the_body_when_looking_down():
-    sim = Simulator(parse_scenario(EMPTY_ROOM))
+    sim = Simulator(parse_scenario(EMPTY_ROOM), body=BODY)
     assert body_pixels(sim) == 0  # level: the body is below the view
     sim.set_neck_target(math.radians(20.0), math.radians(50.0))  # down and to the left: the left arm
     sim.step(1.0)
     seen = body_pixels(sim)
     assert seen > 1000
-    without = Simulator(parse_scenario(EMPTY_ROOM), body=None)
+    without = Simulator(parse_scenario(EMPTY_ROOM))  # the default: no body
     without.set_neck_target(math.radians(20.0), math.radians(50.0))
     without.step(1.0)
     assert body_pixels(without) == 0
@@ -69,7 +69,7 @@ def test_the_mock_renders_the_body_when_looking_down():
     left_without, _ = without.render()
     assert np.sum(left_with != left_without) >= seen * 0.9  # the image shows it (noise drawn alike)
     # a wide-angle camera looking straight down sees the torso and the feet too
-    wide = Simulator(parse_scenario(EMPTY_ROOM), rig=StereoRig(hfov_rad=math.radians(110.0)))
+    wide = Simulator(parse_scenario(EMPTY_ROOM), rig=StereoRig(hfov_rad=math.radians(110.0)), body=BODY)
     wide.set_neck_target(0.0, math.radians(50.0))
     wide.step(1.0)
     assert body_pixels(wide) > 5000
@@ -96,7 +96,7 @@ def test_walking_while_looking_down_leaves_the_footprint_free(self_filter):
     stereo_node keeps them): with the self-filter nothing under the robot's footprint becomes occupied;
     without it the legs and feet do."""
     rig = StereoRig(hfov_rad=math.radians(110.0))
-    sim = Simulator(load_scenario(default_scenario_path()), rig=rig)
+    sim = Simulator(load_scenario(default_scenario_path()), rig=rig, body=BODY)
     sim.set_neck_target(math.radians(-25.0), math.radians(50.0))
     sim.step(1.0)
     x0, y0, yaw0 = sim.base_pose
@@ -161,3 +161,13 @@ def test_occupancy_node_drops_the_robots_own_points_before_integration(ros):
         k: v for k, v in node.health.snapshot().items() if "reject" in k or "drop" in k}
     snapshot = node.health.snapshot()
     assert snapshot["self_points_removed"] == 30 and snapshot["self_filtered_clouds"] == 1
+
+
+def test_the_mock_driver_renders_the_body_when_asked():
+    from gaze_nav.core.kobian import HeadGeometry
+    from gaze_nav.drivers.base import DriverSettings, make_driver
+
+    assert make_driver("mock", None, DriverSettings(geometry=HeadGeometry())).simulator.body is None
+    driver = make_driver("mock", None, DriverSettings(geometry=HeadGeometry(), render_body=True,
+                                                       body_boxes=(0.0, 0.0, 0.5, 0.2, 0.2, 0.2, 0.0)))
+    np.testing.assert_array_equal(driver.simulator.body.boxes, [[0.0, 0.0, 0.5, 0.2, 0.2, 0.2, 0.0]])

@@ -155,8 +155,10 @@ class DriverSettings:
     #: Topics driver: an image is used only if the joint states (and the odometry) it is interpolated
     #: from lie at most this far [s] from its stamp (the larger distance to the two bracketing samples).
     stamp_tolerance_s: float = 0.025
-    #: The robot's own body (flat ``body_boxes``, :mod:`gaze_nav.core.body`); the mock renders it.
+    #: The robot's own body (flat ``body_boxes``, :mod:`gaze_nav.core.body`).
     body_boxes: tuple[float, ...] = KOBIAN_BODY_BOXES
+    #: Mock: render the body riding on the base (the cameras see the robot's own torso, arms, feet).
+    render_body: bool = False
 
 
 #: ``factory(node, settings, reject)`` → a driver. ``node`` is the bridge node (the topics driver

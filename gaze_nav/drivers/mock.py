@@ -6,7 +6,7 @@ A thin adapter from :class:`~gaze_nav.drivers.base.KobianDriver` to
 moves the clock to the wall time (:meth:`MockDriver.set_time_ns`) and then steps it by the elapsed
 wall time. The rectified stereo pair is rendered by ray casting the scenario room
 (:mod:`gaze_nav.sim.render`, a compiled kernel that releases the GIL), with the robot's own body
-(``DriverSettings.body_boxes``) riding on the base. No rclpy here.
+(``DriverSettings.body_boxes``) riding on the base if ``DriverSettings.render_body``. No rclpy here.
 """
 
 from __future__ import annotations
@@ -48,7 +48,7 @@ class MockDriver:
         scenario = load_scenario(settings.scenario_path or default_scenario_path())
         left_frame, right_frame = settings.camera_frames
         rig = StereoRig.for_geometry(settings.geometry, left_frame_id=left_frame, right_frame_id=right_frame)
-        body = BodyModel.from_flat(settings.body_boxes)
+        body = BodyModel.from_flat(settings.body_boxes) if settings.render_body else None
         return cls(Simulator(scenario, settings.geometry, rig, seed=settings.seed, body=body))
 
     def ready(self) -> bool:

@@ -184,6 +184,13 @@ PARAMETERS: tuple[ParamSpec, ...] = (
         read_only=True,
     ),
     ParamSpec(
+        "mock_render_body",
+        False,
+        "Mock: render the robot's own body (body_boxes) riding on the base, so the cameras see its torso and "
+        "arms when looking down (off by default: see the README on the live fault walk).",
+        read_only=True,
+    ),
+    ParamSpec(
         "camera_rate_hz",
         30.0,
         "Mock: stereo frame rate (and the timer rate that advances simulated "
@@ -405,6 +412,7 @@ class BridgeConfig:
     topics: TopicsDriverTopics
     stamp_tolerance_s: float = 0.025
     body_boxes: tuple[float, ...] = ()
+    render_body: bool = False
 
     @classmethod
     def from_parameters(cls, values: Any) -> BridgeConfig:
@@ -445,6 +453,7 @@ class BridgeConfig:
             ),
             stamp_tolerance_s=float(values["stamp_tolerance_s"]),
             body_boxes=tuple(float(v) for v in values["body_boxes"]),
+            render_body=bool(values["mock_render_body"]),
         )
 
     @property
@@ -463,6 +472,7 @@ class BridgeConfig:
             topics=self.topics,
             stamp_tolerance_s=self.stamp_tolerance_s,
             body_boxes=self.body_boxes,
+            render_body=self.render_body,
         )
 
 

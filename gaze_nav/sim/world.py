@@ -19,8 +19,8 @@ handed over while the robot is off it is joined at the point nearest to the robo
 the schedule has reached); the robot's offset from that point then shrinks at ``converge_speed_mps``
 (and its heading offset at ``converge_turn_rate_rad_s``) while it walks, so it converges slowly onto
 the path instead of cutting across to a later point. An empty path stops the robot where it stands.
-The cameras also see the robot's own body (:mod:`gaze_nav.core.body` boxes riding on the base, for
-rendering only). After every step the robot's 0.60 m square footprint is checked against the obstacles'
+With a ``body`` the cameras also see the robot's own body (:mod:`gaze_nav.core.body` boxes riding on
+the base, for rendering only). After every step the robot's 0.60 m square footprint is checked against the obstacles'
 footprints and the walls at intermediate poses along the way no more than 2 cm (2°) apart, and
 :attr:`Simulator.collided` latches.
 """
@@ -31,7 +31,7 @@ import math
 
 import numpy as np
 
-from gaze_nav.core.body import KOBIAN_BODY_BOXES, BodyModel
+from gaze_nav.core.body import BodyModel
 from gaze_nav.core.kobian import HeadGeometry, camera_poses, clamp_angles, gaze_angles
 from gaze_nav.core.neck_trajectory import NeckTrajectory, plan_neck_trajectory
 from gaze_nav.core.walk_path import pose_at, progress_at, project
@@ -63,8 +63,8 @@ class Simulator:
         max_turn_rate_rad_s: turning-rate limit of the base [rad/s].
         converge_speed_mps: how fast the base's offset from a path it was handed off shrinks [m/s].
         converge_turn_rate_rad_s: how fast its heading offset from such a path shrinks [rad/s].
-        body: the robot's own body, rendered riding on the base (default: the KOBIAN boxes of
-            :mod:`gaze_nav.core.body`; None: not rendered).
+        body: the robot's own body, rendered riding on the base (e.g. the KOBIAN boxes of
+            :mod:`gaze_nav.core.body`); None (default): not rendered.
     """
 
     def __init__(
@@ -78,7 +78,7 @@ class Simulator:
         max_turn_rate_rad_s: float = math.radians(90.0),
         converge_speed_mps: float = 0.05,
         converge_turn_rate_rad_s: float = math.radians(90.0),
-        body: BodyModel | None | str = "default",
+        body: BodyModel | None = None,
     ) -> None:
         geometry = geometry or HeadGeometry()
         rig = rig or StereoRig.for_geometry(geometry)
@@ -90,7 +90,7 @@ class Simulator:
         self.geometry = geometry
         self.rig = rig
         self.scene = Scene.from_scenario(scenario)
-        self.body = BodyModel.from_flat(KOBIAN_BODY_BOXES) if isinstance(body, str) else body
+        self.body = body
         self._rng = np.random.default_rng(seed)
         self._max_walk = float(max_walk_speed_mps)
         self._max_turn = float(max_turn_rate_rad_s)
