@@ -187,7 +187,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
         "mock_render_body",
         False,
         "Mock: render the robot's own body (body_boxes) riding on the base, so the cameras see its torso and "
-        "arms when looking down (off by default: see the README on the live fault walk).",
+        "arms when looking down. Off by default: with it the live fault walk (test_faults) collided.",
         read_only=True,
     ),
     ParamSpec(
