@@ -12,6 +12,15 @@
     # Neck joint limits: used by the bridge (clamping) and by the random-gaze baseline.
     neck_yaw_limits_deg: [-60.0, 60.0]
     neck_pitch_limits_deg: [-20.0, 50.0]  # positive = looking down (REP-103 pitch about y)
+    # The robot's own body in base_footprint, 7 numbers per box: cx cy cz sx sy sz [m] yaw [deg]. The mock
+    # renders it; occupancy_node removes it from clouds (self_filter). KOBIAN: torso, legs, feet, arms.
+    body_boxes: [0.0, 0.0, 0.85, 0.25, 0.36, 0.50, 0.0,
+                 0.0, 0.10, 0.325, 0.12, 0.12, 0.55, 0.0,
+                 0.0, -0.10, 0.325, 0.12, 0.12, 0.55, 0.0,
+                 0.05, 0.10, 0.03, 0.24, 0.11, 0.06, 0.0,
+                 0.05, -0.10, 0.03, 0.24, 0.11, 0.06, 0.0,
+                 0.0, 0.24, 0.75, 0.09, 0.09, 0.60, 0.0,
+                 0.0, -0.24, 0.75, 0.09, 0.09, 0.60, 0.0]
 
 stereo_node:
   ros__parameters:
@@ -49,6 +58,8 @@ occupancy_node:
     transform_wait_s: 0.2     # read-only; a cloud ahead of its transforms waits this long (wall) for them
     max_pending_clouds: 5     # read-only; clouds waiting for their transforms at most
     iteration_period_s: 1.0   # read-only; one iteration (map published, plan, gaze) per 1 s of camera time
+    self_filter: true         # read-only; the robot's own body (body_boxes + body_margin_m) is removed from clouds
+    body_margin_m: 0.05
 
 planner_node:
   ros__parameters:
@@ -98,11 +109,15 @@ kobian_bridge:
     driver: mock              # mock (simulated KOBIAN, cameras, room) | topics (real robot)
     scenario: ""              # empty: the installed config/scenarios/paper.yaml
     walk: false
+    path_change_tolerance_m: 0.10  # walking: a replan within 10 cm of the walked path (3 s ahead) changes nothing
+    path_compare_horizon_s: 3.0
     camera_rate_hz: 30.0      # paper: 30 Hz cameras; mock live: frames on the system clock, late ones dropped
     lockstep: false           # false: the mock runs in real time (system clock, /clock published);
                               # true: time advances only in step(dt) (experiment runner)
     noise_seed: 0             # mock image noise
+    mock_render_body: false   # mock: the cameras see the robot's own body (body_boxes under /**)
     neck_max_speed_dps: 90.0  # per neck joint
+    neck_max_accel_dps2: 360.0  # per neck joint: full speed in 0.25 s; smooth trajectories within both limits
     # head geometry (KOBIAN-like; cameras 1.25 m above the floor with the neck level)
     neck_x_m: 0.0
     neck_height_m: 1.15
@@ -116,3 +131,5 @@ kobian_bridge:
     robot_joint_states_topic: /kobian/joint_states
     robot_odom_topic: /kobian/odom
     walk_path_topic: /kobian/walk_path
+    robot_stereo_prefix: /kobian/stereo  # the robot's stereo set, relayed to /stereo/... after its transforms
+    stamp_tolerance_s: 0.025  # an image is used only with joint states / odometry this close around its stamp

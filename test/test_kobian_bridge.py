@@ -31,6 +31,7 @@ from gaze_nav.conversions.image import image_to_array
 from gaze_nav.conversions.time import ns_to_stamp, stamp_to_ns
 from gaze_nav.conversions.transforms import transform_to_matrix
 from gaze_nav.core.kobian import HeadGeometry, clamp_angles, gaze_angles
+from gaze_nav.core.neck_trajectory import GRID_S
 from gaze_nav.drivers.mock import MockDriver
 from gaze_nav.geometry import (
     invert,
@@ -59,6 +60,28 @@ STEREO = {
 EMPTY_ROOM = {"name": "empty", "room": {"size_m": [8.0, 8.0], "wall_height_m": 2.5},
               "robot": {"x": 0.0, "y": 0.0, "yaw_deg": 0.0}, "goal": {"x": 2.0, "y": 0.0}, "obstacles": []}
 SPEED_RAD_S = GEOMETRY.max_speed_rad_s
+ACCEL_RAD_S2 = GEOMETRY.max_accel_rad_s2
+
+
+def trapezoid(distance: float, t: float) -> float:
+    """Position [rad] at ``t`` [s] of the planner's rest-to-rest move over ``distance`` [rad] at the
+    default neck's limits: the time-optimal ramp / coast / brake, each piece rounded up to whole
+    milliseconds (``GRID_S``), the coasting speed solved for the distance."""
+    d, v, a, g = abs(distance), SPEED_RAD_S, ACCEL_RAD_S2, GRID_S
+    peak = min(v, math.sqrt(a * d))
+    ramp = math.ceil(peak / a / g - 1e-9) * g
+    coast = math.ceil((d - peak * peak / a) / peak / g - 1e-9) * g if peak == v else 0.0
+    top = d / (ramp + coast)
+    total = 2.0 * ramp + coast
+    if t >= total:
+        return distance
+    if t <= ramp:
+        x = 0.5 * top / ramp * t * t
+    elif t <= ramp + coast:
+        x = 0.5 * top * ramp + top * (t - ramp)
+    else:
+        x = d - 0.5 * top / ramp * (total - t) ** 2
+    return math.copysign(x, distance)
 
 
 def small_mock(scenario=None) -> MockDriver:
@@ -156,7 +179,10 @@ def test_gaze_target_converges_onto_the_image_centre(ros):
     gaze.publish(point_msg(*target))
     assert ros.spin_until(lambda: len(commands) == 1)
     yaw, pitch = gaze_angles(GEOMETRY, target)  # the base is at the odom origin
-    assert list(commands[0].points[0].positions) == pytest.approx([yaw, pitch])
+    # a multi-point trajectory from the neck at rest to the target, at rest
+    assert list(commands[0].points[0].positions) == [0.0, 0.0]
+    assert list(commands[0].points[-1].positions) == pytest.approx([yaw, pitch])
+    assert list(commands[0].points[-1].velocities) == [0.0, 0.0]
     assert list(commands[0].joint_names) == ["neck_yaw", "neck_pitch"]
 
     stamps = [node.step(0.5) for _ in range(2)]  # 0.5 s at 90 deg/s covers the ~37 deg of yaw
@@ -192,9 +218,13 @@ def test_neck_respects_limits_and_speed_and_clamps_unreachable_targets(ros):
     assert raw_yaw > GEOMETRY.yaw_limits_rad[1]
     yaw, pitch, clamped = clamp_angles(GEOMETRY, raw_yaw, raw_pitch)
     assert clamped and yaw == GEOMETRY.yaw_limits_rad[1]
-    assert list(commands[0].points[0].positions) == pytest.approx([yaw, pitch])
-    duration = commands[0].points[0].time_from_start
-    assert duration.sec + 1e-9 * duration.nanosec == pytest.approx(yaw / SPEED_RAD_S, abs=1e-8)
+    assert list(commands[0].points[-1].positions) == pytest.approx([yaw, pitch])
+    duration = commands[0].points[-1].time_from_start
+    # trapezoidal: the yaw move (the longer one) accelerates for SPEED / ACCEL, coasts, brakes as long
+    # (the coasting rounded up to whole milliseconds)
+    coast = math.ceil((yaw / SPEED_RAD_S - SPEED_RAD_S / ACCEL_RAD_S2) / GRID_S) * GRID_S
+    assert duration.sec + 1e-9 * duration.nanosec == pytest.approx(2 * SPEED_RAD_S / ACCEL_RAD_S2 + coast,
+                                                                   abs=1e-9)
     assert node.health.snapshot()["gaze_clamped"] == 1
 
     dt_s = 0.1
@@ -209,11 +239,18 @@ def test_neck_respects_limits_and_speed_and_clamps_unreachable_targets(ros):
     assert np.all((positions[:, 1] >= low) & (positions[:, 1] <= high))
     assert positions[-1] == pytest.approx([yaw, pitch], abs=1e-9)
     assert list(joints[0].name) == ["neck_yaw", "neck_pitch"]
-    assert joints[5].velocity.tolist() == pytest.approx([SPEED_RAD_S, 0.0])  # mid-turn, pitch already there
+    # mid-turn (0.5 s to 0.6 s): yaw cruising at the speed limit, pitch braking onto its target
+    assert joints[5].velocity.tolist() == pytest.approx(
+        [(trapezoid(yaw, 0.6) - trapezoid(yaw, 0.5)) / dt_s, (trapezoid(pitch, 0.6) - trapezoid(pitch, 0.5)) / dt_s],
+        abs=1e-6)
+    assert joints[5].velocity[0] == pytest.approx(SPEED_RAD_S, rel=1e-3)
+    for k in range(10):
+        assert joints[k].position.tolist() == pytest.approx(
+            [trapezoid(yaw, (k + 1) * dt_s), trapezoid(pitch, (k + 1) * dt_s)], abs=1e-8)
 
     gaze.publish(point_msg(0.6, 0.0, 0.0))  # the floor just ahead: pitch ~ 68 deg > 50 deg
     assert ros.spin_until(lambda: len(commands) == 2)
-    assert commands[1].points[0].positions[1] == pytest.approx(GEOMETRY.pitch_limits_rad[1])
+    assert commands[1].points[-1].positions[1] == pytest.approx(GEOMETRY.pitch_limits_rad[1])
     assert node.health.snapshot()["gaze_clamped"] == 2
 
 
@@ -457,7 +494,7 @@ def test_a_normal_start_logs_no_warning_and_counts_a_clamped_first_target(ros):
     snapshot = node.health.snapshot()
     assert snapshot["gaze_clamped"] == 2 and snapshot["gaze_targets"] == 2
     assert node.health.level() == "OK"
-    assert commands[1].points[0].positions[0] == pytest.approx(GEOMETRY.yaw_limits_rad[1])
+    assert commands[1].points[-1].positions[0] == pytest.approx(GEOMETRY.yaw_limits_rad[1])
 
 
 def test_lockstep_time_starts_at_the_simulators_epoch(ros):
@@ -516,7 +553,8 @@ def test_bridge_over_the_topics_driver_with_a_fake_robot(ros):
     transforms = ros.collect("/kobian_bridge/transforms", TransformStamped, TRANSFORM_QOS)
     gaze = ros.publisher("/gaze/target", PointStamped, RELIABLE_QOS)
     wait_matched(ros, robot_joints, robot_odom, gaze, node._joint_pub, node._transform_pub)
-    assert node._image_pubs == ()
+    # no images of its own: the robot's stereo set is relayed to the same topics (see the next test)
+    assert [p.topic_name for p in node._image_pubs] == list(STEREO) and node.driver.camera_models() is None
     with pytest.raises(RuntimeError, match="not simulated"):
         node.step(0.1)
 
@@ -538,5 +576,69 @@ def test_bridge_over_the_topics_driver_with_a_fake_robot(ros):
     gaze.publish(point_msg(4.0, 0.0, 1.25))
     assert ros.spin_until(lambda: len(robot_neck) == 1)
     expected = gaze_angles(GEOMETRY, np.array([2.0, 0.0, 1.25]))
-    assert list(robot_neck[0].points[0].positions) == pytest.approx(expected)
+    assert list(robot_neck[0].points[0].positions) == pytest.approx([0.2, 0.1])  # from the reported angles
+    assert list(robot_neck[0].points[-1].positions) == pytest.approx(expected)
     assert list(robot_neck[0].joint_names) == ["neck_yaw", "neck_pitch"]
+
+
+def test_bridge_relays_the_robots_stereo_set_after_its_interpolated_transforms(ros):
+    node = ros.node(KobianBridge, parameter_overrides={
+        "driver": "topics", "camera_rate_hz": 20.0, "robot_joint_states_topic": "/robot/joints",
+        "robot_odom_topic": "/robot/odom", "neck_command_topic": "/robot/neck", "robot_stereo_prefix": "/robot/stereo"})
+    robot_joints = ros.publisher("/robot/joints", JointState)
+    robot_odom = ros.publisher("/robot/odom", Odometry)
+    robot_stereo = [ros.publisher(f"/robot/stereo/{topic}", msg_type, SENSOR_QOS) for topic, msg_type in (
+        ("left/image_rect", Image), ("right/image_rect", Image), ("left/camera_info", CameraInfo),
+        ("right/camera_info", CameraInfo))]
+    received = {topic: ros.collect(topic, msg_type, SENSOR_QOS) for topic, msg_type in STEREO.items()}
+    transforms = ros.collect("/kobian_bridge/transforms", TransformStamped, TRANSFORM_QOS)
+    order: list[tuple[str, int]] = []
+    for name, pub in [("transform", node._transform_pub)] + [(p.topic_name, p) for p in node._image_pubs]:
+        original = pub.publish
+        pub.publish = lambda msg, _name=name, _orig=original: (
+            order.append((_name, stamp_to_ns(msg.header.stamp))), _orig(msg))
+    wait_matched(ros, robot_joints, robot_odom, *robot_stereo, *node._image_pubs, node._transform_pub)
+
+    def state(stamp_ns, yaw, pitch, x):
+        robot_joints.publish(JointState(header=Header(stamp=ns_to_stamp(stamp_ns)), name=["neck_yaw", "neck_pitch"],
+                                        position=[yaw, pitch]))
+        odom = Odometry(header=Header(stamp=ns_to_stamp(stamp_ns), frame_id="odom"))
+        odom.pose.pose.position.x = x
+        odom.pose.pose.orientation.w = 1.0
+        robot_odom.publish(odom)
+
+    def stereo(stamp_ns):
+        header = Header(stamp=ns_to_stamp(stamp_ns), frame_id=LEFT)
+        image = Image(header=header, height=2, width=2, encoding="mono8", step=2, data=bytes([1, 2, 3, 4]))
+        for pub, msg in zip(robot_stereo, (image, image, CameraInfo(header=header), CameraInfo(header=header))):
+            pub.publish(msg)
+
+    t = 50_000_000_000
+    state(t - 10_000_000, 0.2, 0.1, 1.0)
+    assert ros.spin_until(lambda: node.driver.ready())
+    stereo(t)  # before the joint states around its stamp
+    ros.spin_for(0.2)
+    assert all(len(msgs) == 0 for msgs in received.values())
+    state(t + 10_000_000, 0.3, 0.1, 1.1)
+    assert ros.spin_until(lambda: all(len(msgs) == 1 for msgs in received.values()))
+    assert [stamp_to_ns(m.header.stamp) for m in received["/stereo/left/image_rect"]] == [t]
+    assert ros.spin_until(lambda: len(transforms_at(transforms, t)) == 3)
+    assert bytes(received["/stereo/left/image_rect"][0].data) == bytes([1, 2, 3, 4])  # unchanged
+    edges = transforms_at(transforms, t)
+    np.testing.assert_allclose(edges[("odom", "base_footprint")], planar_transform(1.05, 0.0, 0.0), atol=1e-12)
+    from gaze_nav.core.kobian import camera_poses
+
+    np.testing.assert_allclose(edges[("base_footprint", LEFT)], camera_poses(GEOMETRY, 0.25, 0.1)[0], atol=1e-12)
+    first_image = next(i for i, o in enumerate(order) if o[0] != "transform" and o[1] == t)
+    assert [o for o in order[:first_image] if o[1] == t] == [("transform", t)] * 3
+    assert node.health.snapshot()["frames_relayed"] == 1
+
+    # joint states 60 ms from the image: refused (counted, warned), not relayed
+    state(t + 100_000_000, 0.3, 0.1, 1.1)
+    stereo(t + 160_000_000)
+    state(t + 220_000_000, 0.3, 0.1, 1.1)
+    assert ros.spin_until(lambda: node.health.snapshot().get("rejected.image_joint_gap") == 1)
+    ros.spin_for(0.2)
+    assert all(len(msgs) == 1 for msgs in received.values())
+    node.health.publish()
+    assert node.health.snapshot()["image_joint_gap_ms"] == 60.0

@@ -23,9 +23,12 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from gaze_nav.core.body import KOBIAN_BODY_BOXES
+
 if TYPE_CHECKING:
     from gaze_nav.camera_model import CameraModel
     from gaze_nav.core.kobian import HeadGeometry
+    from gaze_nav.core.neck_trajectory import NeckTrajectory
 
 __all__ = [
     "DRIVERS",
@@ -63,6 +66,14 @@ class KobianDriver(Protocol):
 
     def set_neck_target(self, yaw_rad: float, pitch_rad: float) -> None:
         """Command the neck towards (yaw, pitch) [rad]; already within limits (the node clamps)."""
+        ...
+
+    def send_neck_trajectory(self, trajectory: NeckTrajectory) -> None:
+        """Make the neck follow ``trajectory`` from its ``start_ns`` on (replacing the current one).
+
+        The bridge plans it (:mod:`gaze_nav.core.neck_trajectory`) from the previous one's state at
+        the start, within the joint, speed and acceleration limits; what ``kobian_bridge`` uses.
+        """
         ...
 
     def neck_angles(self) -> tuple[float, float]:
@@ -120,13 +131,16 @@ class TopicsDriverTopics:
     odom_topic: str = "/kobian/odom"
     #: Where the timed path to walk goes (``nav_msgs/Path`` in odom, poses stamped with their times).
     walk_path_topic: str = "/kobian/walk_path"
+    #: Where the robot's camera driver publishes the rectified stereo set:
+    #: ``{prefix}/{left,right}/image_rect`` and ``{prefix}/{left,right}/camera_info``.
+    stereo_prefix: str = "/kobian/stereo"
 
 
 @dataclass(frozen=True)
 class DriverSettings:
     """Everything a driver factory needs, built by ``kobian_bridge`` from its parameters."""
 
-    #: Neck/camera geometry, joint limits and neck speed limit.
+    #: Neck/camera geometry, joint limits and neck speed and acceleration limits.
     geometry: HeadGeometry
     #: Names of the neck (yaw, pitch) joints.
     joint_names: tuple[str, str] = ("neck_yaw", "neck_pitch")
@@ -138,6 +152,13 @@ class DriverSettings:
     camera_frames: tuple[str, str] = ("camera_left_optical_frame", "camera_right_optical_frame")
     #: Topic names of the ``topics`` driver.
     topics: TopicsDriverTopics = TopicsDriverTopics()
+    #: Topics driver: an image is used only if the joint states (and the odometry) it is interpolated
+    #: from lie at most this far [s] from its stamp (the larger distance to the two bracketing samples).
+    stamp_tolerance_s: float = 0.025
+    #: The robot's own body (flat ``body_boxes``, :mod:`gaze_nav.core.body`).
+    body_boxes: tuple[float, ...] = KOBIAN_BODY_BOXES
+    #: Mock: render the body riding on the base (the cameras see the robot's own torso, arms, feet).
+    render_body: bool = False
 
 
 #: ``factory(node, settings, reject)`` → a driver. ``node`` is the bridge node (the topics driver

@@ -5,7 +5,8 @@ A thin adapter from :class:`~gaze_nav.drivers.base.KobianDriver` to
 :meth:`MockDriver.step`, so a run driven step by step (lockstep) is reproducible; a live bridge first
 moves the clock to the wall time (:meth:`MockDriver.set_time_ns`) and then steps it by the elapsed
 wall time. The rectified stereo pair is rendered by ray casting the scenario room
-(:mod:`gaze_nav.sim.render`, a compiled kernel that releases the GIL). No rclpy here.
+(:mod:`gaze_nav.sim.render`, a compiled kernel that releases the GIL), with the robot's own body
+(``DriverSettings.body_boxes``) riding on the base if ``DriverSettings.render_body``. No rclpy here.
 """
 
 from __future__ import annotations
@@ -15,6 +16,8 @@ from typing import Any
 import numpy as np
 
 from gaze_nav.camera_model import CameraModel
+from gaze_nav.core.body import BodyModel
+from gaze_nav.core.neck_trajectory import NeckTrajectory
 from gaze_nav.drivers.base import DriverSettings, RejectFn
 from gaze_nav.sim.render import StereoRig
 from gaze_nav.sim.scenario import default_scenario_path, load_scenario
@@ -45,7 +48,8 @@ class MockDriver:
         scenario = load_scenario(settings.scenario_path or default_scenario_path())
         left_frame, right_frame = settings.camera_frames
         rig = StereoRig.for_geometry(settings.geometry, left_frame_id=left_frame, right_frame_id=right_frame)
-        return cls(Simulator(scenario, settings.geometry, rig, seed=settings.seed))
+        body = BodyModel.from_flat(settings.body_boxes) if settings.render_body else None
+        return cls(Simulator(scenario, settings.geometry, rig, seed=settings.seed, body=body))
 
     def ready(self) -> bool:
         """Always True: the simulated state exists from the start."""
@@ -60,8 +64,12 @@ class MockDriver:
         self.simulator.set_time_ns(time_ns)
 
     def set_neck_target(self, yaw_rad: float, pitch_rad: float) -> None:
-        """Set the simulated neck's target [rad]; it moves there at the speed limit as time advances."""
+        """Set the simulated neck's target [rad]; it moves there within the speed and acceleration limits."""
         self.simulator.set_neck_target(yaw_rad, pitch_rad)
+
+    def send_neck_trajectory(self, trajectory: NeckTrajectory) -> None:
+        """The simulated neck follows ``trajectory`` exactly (its head pose at an image stamp comes from it)."""
+        self.simulator.set_neck_trajectory(trajectory)
 
     def neck_angles(self) -> tuple[float, float]:
         """Simulated neck (yaw, pitch) [rad]."""

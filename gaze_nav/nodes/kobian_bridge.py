@@ -14,16 +14,47 @@ Publishes (all stamped with the driver's time: the simulated camera time, or the
 - with the mock: ``/stereo/{left,right}/image_rect`` (mono8) and ``/stereo/{left,right}/camera_info``
   at ``camera_rate_hz``, the four with one stamp, after the transforms of that stamp, and
   ``/clock`` (``rosgraph_msgs/Clock``) with every new simulated time,
+- with the topics driver: the same four topics, relayed unchanged from the robot's camera driver
+  (``robot_stereo_prefix``) once the joint states and odometry around their stamp have arrived, after
+  the transforms at that stamp (neck angles and base pose interpolated to it); a set whose state
+  samples are more than ``stamp_tolerance_s`` away is refused (``rejected.image_joint_gap`` /
+  ``image_odom_gap`` / ``image_state_missing``, a throttled warning) and not relayed, so not used;
+  ``/diagnostics`` reports ``image_joint_gap_ms`` and ``image_odom_gap_ms`` of the last set,
 - ``/diagnostics``.
 
 Subscribes ``/gaze/target`` (``geometry_msgs/PointStamped`` in odom, base_footprint or a camera
 frame): the neck yaw/pitch that put the point on the left camera's optical axis
-(:func:`gaze_nav.core.kobian.gaze_angles`), clamped to the joint limits, reached at the neck speed
-limit; the target is kept in odom and re-tracked as the base walks (neck only, as in the paper). A
+(:func:`gaze_nav.core.kobian.gaze_angles`), clamped to the joint limits. The neck is driven by smooth
+multi-point trajectories (:mod:`gaze_nav.core.neck_trajectory`: positions, velocities and
+``time_from_start``, within the joint limits, ``neck_max_speed_dps`` and ``neck_max_accel_dps2``),
+each starting from the previous one's position *and velocity* at its start, so the command stream has
+no velocity jumps. The target is kept in odom and re-tracked as the base walks (neck only, as in the
+paper): the trajectory moves with the target at its predicted rate (from the base's twist) and then
+brakes to rest; a new short trajectory replaces it when the target drifts from that line, not a new
+stop-and-go target per state tick (:class:`gaze_nav.core.neck_tracker.NeckTracker`: ``neck_commands``,
+``neck_tracking_updates``, ``neck_resync`` in ``/diagnostics``). A
 clamped target is normal operation (the goal or a window maximum at a bearing or a depression the neck
 cannot reach: the neck looks as close to it as it can): it is counted (``gaze_clamped``) and logged at
-info level, throttled. With ``walk: true`` it also subscribes ``/planner/path`` and hands the timed
-poses to the driver.
+info level, throttled.
+
+Walking (``walk: true``): it also subscribes ``/planner/path`` and hands paths to the driver's walking
+controller (:meth:`~gaze_nav.drivers.base.KobianDriver.follow_path`):
+
+- only when the new plan differs materially from the path being walked: the two, both re-anchored at
+  the robot now, deviate laterally by more than ``path_change_tolerance_m`` within the next
+  ``path_compare_horizon_s`` (either stretch from the other's polyline), or their headings at equal
+  times by more than ``PATH_HEADING_TOLERANCE_RAD``; otherwise the controller keeps what it has
+  (``paths_unchanged``; ``path_deviation_m`` in ``/diagnostics``);
+- re-anchored: the handed path starts at the robot's current pose (not at the older grid stamp's pose
+  it was planned from) and joins the plan at the pose after the robot's projection on it
+  (:func:`gaze_nav.core.walk_path.reanchor`);
+- with true timing: re-timed from now (t = 0 = the driver's current time) with the plan's own segment
+  durations (``paths_handed``);
+- an empty path means **stop**: the controller is handed an empty path and the robot stands where it
+  is (``paths_stop``) until a non-empty path comes.
+
+Every accepted path counts as ``paths``; a path in another frame, or whose poses are not stamped in
+order after a non-zero plan time, is rejected.
 
 Time base:
 
@@ -71,23 +102,26 @@ from gaze_nav.conversions.image import array_to_image
 from gaze_nav.conversions.time import ns_to_stamp, stamp_to_ns
 from gaze_nav.conversions.transforms import matrix_to_pose, matrix_to_transform
 from gaze_nav.core.kobian import HeadGeometry, clamp_angles, gaze_angles
+from gaze_nav.core.neck_tracker import NeckTracker
+from gaze_nav.core.walk_path import deviation, reanchor
 from gaze_nav.drivers.base import DRIVERS, DriverSettings, KobianDriver, TopicsDriverTopics, make_driver
-from gaze_nav.drivers.topics import neck_trajectory
+from gaze_nav.drivers.topics import neck_trajectory_msg
 from gaze_nav.geometry import invert, quat_to_matrix, transform_points, yaw_of
 from gaze_nav.ros.diagnostics import Health
 from gaze_nav.ros.params import ParamSpec, check_limit_pair, check_name, declare_parameters
 from gaze_nav.ros.qos import DEFAULT_QOS, LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, TRANSFORM_QOS
 from gaze_nav.ros.runner import run_node
+from gaze_nav.ros.self_filter import BODY_PARAMETERS
 from gaze_nav.transform_history import TransformHistory, TransformLookupError
 
 __all__ = ["BridgeConfig", "KobianBridge", "PARAMETERS", "main"]
 
-#: A new neck command is sent only when it differs from the last one by more than this [rad]
-#: (0.05°, about a fifth of a pixel at the mock's 277 px focal length).
-COMMAND_EPSILON_RAD = math.radians(0.05)
 #: A camera frame counts as due this fraction of a frame period early (steps that do not add up exactly
 #: to the period still render on time; the lockstep experiment runner relies on it).
 FRAME_EARLY_FRACTION = 0.1
+#: A new path also differs materially when its heading over the compared stretch differs by more than
+#: this [rad] at equal times (15°: the planner's heading step; a turn in place has no lateral deviation).
+PATH_HEADING_TOLERANCE_RAD = math.radians(15.0)
 #: At most one info line per this many seconds [s] about gaze targets clamped to the joint limits.
 CLAMP_LOG_PERIOD_S = 10.0
 #: The bridge's own output topics; the topics driver's robot topics must differ from them.
@@ -132,6 +166,31 @@ PARAMETERS: tuple[ParamSpec, ...] = (
         "walk", False, "Subscribe /planner/path and walk along it at the path's timing.", read_only=True
     ),
     ParamSpec(
+        "path_change_tolerance_m",
+        0.10,
+        "Walking: a new /planner/path replaces the one walked only if it deviates laterally from it by "
+        "more than this [m] within path_compare_horizon_s (or turns differently); replans on a shifted "
+        "lattice (up to half a cell at a turn) do not.",
+        minimum=0.0,
+        maximum=2.0,
+        read_only=True,
+    ),
+    ParamSpec(
+        "path_compare_horizon_s",
+        3.0,
+        "Walking: how far ahead [s] the walked and the new path are compared (the gaze window d).",
+        minimum=0.1,
+        maximum=60.0,
+        read_only=True,
+    ),
+    ParamSpec(
+        "mock_render_body",
+        False,
+        "Mock: render the robot's own body (body_boxes) riding on the base, so the cameras see its torso and "
+        "arms when looking down. Off by default: with it the live fault walk (test_faults) collided.",
+        read_only=True,
+    ),
+    ParamSpec(
         "camera_rate_hz",
         30.0,
         "Mock: stereo frame rate (and the timer rate that advances simulated "
@@ -174,6 +233,15 @@ PARAMETERS: tuple[ParamSpec, ...] = (
         "Maximum speed of each neck joint [deg/s].",
         minimum=1.0,
         maximum=720.0,
+        read_only=True,
+    ),
+    ParamSpec(
+        "neck_max_accel_dps2",
+        round(math.degrees(_DEFAULT_GEOMETRY.max_accel_rad_s2), 6),
+        "Maximum acceleration of each neck joint [deg/s^2]: gaze changes are trapezoidal-velocity "
+        "trajectories within it (360: full speed in 0.25 s).",
+        minimum=1.0,
+        maximum=20000.0,
         read_only=True,
     ),
     ParamSpec(
@@ -273,6 +341,23 @@ PARAMETERS: tuple[ParamSpec, ...] = (
         validate=check_name,
     ),
     ParamSpec(
+        "robot_stereo_prefix",
+        _DEFAULT_TOPICS.stereo_prefix,
+        "Topics driver: the robot's rectified stereo set is PREFIX/{left,right}/{image_rect,camera_info}; the "
+        "bridge relays each set to /stereo/... after the transforms at its stamp.",
+        read_only=True,
+        validate=check_name,
+    ),
+    ParamSpec(
+        "stamp_tolerance_s",
+        0.025,
+        "Topics driver: a stereo set is used only if the joint states and the odometry interpolated to its "
+        "stamp lie at most this far [s] from it (the farther bracketing sample); else it is refused.",
+        minimum=0.001,
+        maximum=1.0,
+        read_only=True,
+    ),
+    ParamSpec(
         "walk_path_topic",
         _DEFAULT_TOPICS.walk_path_topic,
         "Topics driver: where the timed path to walk goes (nav_msgs/Path).",
@@ -280,6 +365,8 @@ PARAMETERS: tuple[ParamSpec, ...] = (
         validate=check_name,
     ),
 )
+
+PARAMETERS = PARAMETERS + BODY_PARAMETERS
 
 _ROBOT_TOPIC_PARAMS = (
     "neck_command_topic",
@@ -297,6 +384,8 @@ def _check_all(values: dict[str, Any]) -> str | None:
     for name in _ROBOT_TOPIC_PARAMS:
         if values[name] in OUTPUT_TOPICS:
             return f"{name}: {values[name]!r} is one of the bridge's own output topics"
+    if values["robot_stereo_prefix"].rstrip("/") == "/stereo":
+        return "robot_stereo_prefix: /stereo is where the bridge relays the robot's stereo set"
     if values["lockstep"] and values["driver"] != "mock":
         return "lockstep: only a simulated driver (mock) can be stepped"
     return None
@@ -309,6 +398,8 @@ class BridgeConfig:
     driver: str
     scenario: str
     walk: bool
+    path_change_tolerance_m: float
+    path_compare_horizon_s: float
     camera_rate_hz: float
     lockstep: bool
     noise_seed: int
@@ -319,6 +410,9 @@ class BridgeConfig:
     left_frame: str
     right_frame: str
     topics: TopicsDriverTopics
+    stamp_tolerance_s: float = 0.025
+    body_boxes: tuple[float, ...] = ()
+    render_body: bool = False
 
     @classmethod
     def from_parameters(cls, values: Any) -> BridgeConfig:
@@ -332,12 +426,15 @@ class BridgeConfig:
             yaw_limits_rad=tuple(math.radians(v) for v in values["neck_yaw_limits_deg"]),
             pitch_limits_rad=tuple(math.radians(v) for v in values["neck_pitch_limits_deg"]),
             max_speed_rad_s=math.radians(values["neck_max_speed_dps"]),
+            max_accel_rad_s2=math.radians(values["neck_max_accel_dps2"]),
         )
         names = tuple(values["joint_names"])
         return cls(
             driver=values["driver"],
             scenario=values["scenario"],
             walk=bool(values["walk"]),
+            path_change_tolerance_m=float(values["path_change_tolerance_m"]),
+            path_compare_horizon_s=float(values["path_compare_horizon_s"]),
             camera_rate_hz=float(values["camera_rate_hz"]),
             lockstep=bool(values["lockstep"]),
             noise_seed=int(values["noise_seed"]),
@@ -352,7 +449,11 @@ class BridgeConfig:
                 joint_states_topic=values["robot_joint_states_topic"],
                 odom_topic=values["robot_odom_topic"],
                 walk_path_topic=values["walk_path_topic"],
+                stereo_prefix=values["robot_stereo_prefix"],
             ),
+            stamp_tolerance_s=float(values["stamp_tolerance_s"]),
+            body_boxes=tuple(float(v) for v in values["body_boxes"]),
+            render_body=bool(values["mock_render_body"]),
         )
 
     @property
@@ -369,6 +470,9 @@ class BridgeConfig:
             seed=self.noise_seed,
             camera_frames=(self.left_frame, self.right_frame),
             topics=self.topics,
+            stamp_tolerance_s=self.stamp_tolerance_s,
+            body_boxes=self.body_boxes,
+            render_body=self.render_body,
         )
 
 
@@ -398,6 +502,10 @@ class KobianBridge(Node):
         self.history = TransformHistory()
         self._gaze_target_odom: np.ndarray | None = None
         self._command: tuple[float, float] | None = None
+        #: Plans the neck trajectories and decides when a new one is due.
+        self.tracker = NeckTracker(self.config.geometry)
+        #: The path the driver walks: (times [s], poses (N, 3), its t = 0 [ns]); None: standing.
+        self._walk_path: tuple[np.ndarray, np.ndarray, int] | None = None
         self._last_published: dict[str, Any] = {}
         self._next_frame_ns: int | None = None
         self._expected_tick_s: float | None = None
@@ -428,6 +536,15 @@ class KobianBridge(Node):
                 self.create_publisher(CameraInfo, "/stereo/left/camera_info", SENSOR_QOS),
                 self.create_publisher(CameraInfo, "/stereo/right/camera_info", SENSOR_QOS),
             )
+        set_stereo_handler = getattr(self.driver, "set_stereo_handler", None)
+        if set_stereo_handler is not None and not self._image_pubs:  # the robot's cameras: relayed
+            self._image_pubs = (
+                self.create_publisher(Image, "/stereo/left/image_rect", SENSOR_QOS),
+                self.create_publisher(Image, "/stereo/right/image_rect", SENSOR_QOS),
+                self.create_publisher(CameraInfo, "/stereo/left/camera_info", SENSOR_QOS),
+                self.create_publisher(CameraInfo, "/stereo/right/camera_info", SENSOR_QOS),
+            )
+            set_stereo_handler(self._relay_stereo)
         self.create_subscription(PointStamped, "/gaze/target", self._on_gaze_target, RELIABLE_QOS)
         if self.config.walk:
             self.create_subscription(Path, "/planner/path", self._on_path, LATCHED_QOS)
@@ -597,7 +714,8 @@ class KobianBridge(Node):
         return clamp_angles(self.config.geometry, yaw, pitch)
 
     def _track(self) -> None:
-        """Re-aim at the current gaze target from the current base pose (neck only)."""
+        """Keep aiming at the current gaze target from the current base pose (neck only)."""
+        self.tracker.observe_base(self.driver.time_ns(), self.driver.T_odom_base())
         if self._gaze_target_odom is None:
             return
         try:
@@ -608,7 +726,9 @@ class KobianBridge(Node):
         self._send(*angles, new_target=False)
 
     def _send(self, yaw: float, pitch: float, clamped: bool, new_target: bool) -> None:
-        """Send the neck command (if it changed) and publish it on /kobian_bridge/neck_command."""
+        """Send the neck trajectory the tracker plans (a new target, or the moving target drifted from
+        the plan: :class:`~gaze_nav.core.neck_tracker.NeckTracker`) and publish it on
+        /kobian_bridge/neck_command."""
         if clamped and new_target:
             # normal operation (a goal or a window maximum the neck cannot face): counted, not a warning
             self.health.count("gaze_clamped")
@@ -617,23 +737,24 @@ class KobianBridge(Node):
                 f"pitch {math.degrees(pitch):.1f} deg (the joint limits)",
                 throttle_duration_sec=CLAMP_LOG_PERIOD_S,
             )
-        if self._command is not None and max(abs(yaw - self._command[0]), abs(pitch - self._command[1])) <= (
-            COMMAND_EPSILON_RAD
-        ):
+        assert self._gaze_target_odom is not None
+        resyncs = self.tracker.resyncs
+        trajectory = self.tracker.update(self.driver.time_ns(), self.driver.T_odom_base(), self._gaze_target_odom,
+                                         (yaw, pitch), self.driver.neck_angles() if self.driver.ready() else None,
+                                         new_target)
+        self.health.count("neck_resync", self.tracker.resyncs - resyncs)
+        if trajectory is None:
             return
-        current = self.driver.neck_angles() if self.driver.ready() else (yaw, pitch)
-        self.driver.set_neck_target(yaw, pitch)
+        send = getattr(self.driver, "send_neck_trajectory", None)
+        if send is not None:
+            send(trajectory)
+        else:
+            self.driver.set_neck_target(yaw, pitch)
         self._command = (yaw, pitch)
-        self._command_pub.publish(
-            neck_trajectory(
-                self.config.joint_names,
-                current,
-                (yaw, pitch),
-                self.config.geometry.max_speed_rad_s,
-                stamp_ns=self.driver.time_ns(),
-            )
-        )
+        self._command_pub.publish(neck_trajectory_msg(self.config.joint_names, trajectory))
         self.health.count("neck_commands")
+        if not new_target:
+            self.health.count("neck_tracking_updates")
 
     @property
     def neck_command(self) -> tuple[float, float] | None:
@@ -642,7 +763,9 @@ class KobianBridge(Node):
 
     # ------------------------------------------------------------------------------------ walking
     def _on_path(self, msg: Path) -> None:
-        """Hand a timed ``/planner/path`` (odom, pose i stamped plan time + t_i) to the driver."""
+        """Take a timed ``/planner/path`` (odom, pose i stamped plan time + t_i); hand it to the driver,
+        re-anchored at the robot and re-timed from now, if it differs materially from the one it walks
+        (module docstring, "Walking")."""
         odom = self.config.odom_frame
         if msg.header.frame_id != odom:
             self.health.reject("path_frame", f"path in frame {msg.header.frame_id!r}, expected {odom!r}")
@@ -652,19 +775,44 @@ class KobianBridge(Node):
             return
         start_ns = stamp_to_ns(msg.header.stamp)
         stamps = np.array([stamp_to_ns(pose.header.stamp) for pose in msg.poses], dtype=np.int64)
-        if msg.poses and (start_ns == 0 or np.any(stamps < start_ns)):
+        if msg.poses and (start_ns == 0 or np.any(stamps == 0) or np.any(np.diff(stamps) < 0)):
             self.health.reject(
-                "path_untimed", "path poses must be stamped plan time (header.stamp, non-zero) + their time"
+                "path_untimed", "path poses must be stamped plan time (header.stamp, non-zero) + their time, "
+                "in order"
             )
             return
         try:
             poses = np.array([_planar_pose(pose.pose) for pose in msg.poses], dtype=float).reshape(-1, 3)
             with self._lock:
-                self.driver.follow_path((stamps - start_ns) * 1e-9, poses, start_ns)
+                self._walk_along((stamps - start_ns) * 1e-9, poses, start_ns)
         except ValueError as error:
             self.health.reject("path_invalid", str(error))
             return
         self.health.count("paths")
+
+    def _walk_along(self, times_s: np.ndarray, poses: np.ndarray, start_ns: int) -> None:
+        """Hand the path (times after ``start_ns``) to the driver unless it is the one walked already."""
+        now_ns = self.driver.time_ns()
+        base = self.driver.T_odom_base()
+        current = np.array([base[0, 3], base[1, 3], yaw_of(base[:3, :3])])
+        if times_s.size == 0:
+            if self._walk_path is not None:
+                self.driver.follow_path(np.zeros(0), np.zeros((0, 3)), now_ns)
+                self.health.count("paths_stop")
+            self._walk_path = None
+            return
+        new = reanchor(times_s, poses, (now_ns - start_ns) * 1e-9, current)
+        if self._walk_path is not None:
+            old_times, old_poses, old_start_ns = self._walk_path
+            old = reanchor(old_times, old_poses, (now_ns - old_start_ns) * 1e-9, current)
+            lateral, heading = deviation(old, new, self.config.path_compare_horizon_s)
+            self.health.set("path_deviation_m", round(lateral, 4))
+            if lateral <= self.config.path_change_tolerance_m and heading <= PATH_HEADING_TOLERANCE_RAD:
+                self.health.count("paths_unchanged")
+                return
+        self.driver.follow_path(new[0], new[1], now_ns)
+        self._walk_path = (new[0], new[1], now_ns)
+        self.health.count("paths_handed")
 
     # ------------------------------------------------------------------------------------ publishing
     def _publish_state(self, stamp_ns: int, force_transforms: bool) -> None:
@@ -700,10 +848,26 @@ class KobianBridge(Node):
             self._publish_transforms(stamp_ns, t_odom_base)
         self._last_published = {"stamp_ns": stamp_ns, "neck": neck, "base": t_odom_base}
 
-    def _publish_transforms(self, stamp_ns: int, t_odom_base: np.ndarray) -> None:
-        """Publish (and remember) odom → base and base → both optical frames at ``stamp_ns``."""
+    def _relay_stereo(self, stamp_ns: int, t_odom_base: np.ndarray, cameras: tuple[np.ndarray, np.ndarray],
+                      stereo: Any) -> None:
+        """Topics driver: the robot's stereo set with its poses interpolated to its stamp: the transforms
+        of that stamp, then the four messages unchanged on /stereo/...."""
+        with self._lock:
+            self._publish_transforms(stamp_ns, t_odom_base, cameras)
+            left_pub, right_pub, left_info_pub, right_info_pub = self._image_pubs
+            left_pub.publish(stereo.left_image)
+            right_pub.publish(stereo.right_image)
+            left_info_pub.publish(stereo.left_info)
+            right_info_pub.publish(stereo.right_info)
+            self.health.count("frames_relayed")
+            self._report_driver()
+
+    def _publish_transforms(self, stamp_ns: int, t_odom_base: np.ndarray,
+                            cameras: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+        """Publish (and remember) odom → base and base → both optical frames at ``stamp_ns``
+        (``cameras``: the optical frames in the base; None: the driver's current ones)."""
         cfg = self.config
-        left, right = self.driver.camera_poses_base()
+        left, right = self.driver.camera_poses_base() if cameras is None else cameras
         stamp = ns_to_stamp(stamp_ns)
         for parent, child, matrix in (
             (cfg.odom_frame, cfg.base_frame, t_odom_base),

@@ -8,6 +8,7 @@ from typing import Any
 
 from gaze_nav.core.occupancy import OccupancyConfig
 from gaze_nav.ros.params import ParamSpec, check_frame_name
+from gaze_nav.ros.self_filter import SELF_FILTER_PARAMETERS
 
 #: Parameters that are fields of :class:`OccupancyConfig` (the others are frames and the tolerance).
 CONFIG_PARAMETERS = ("size_cells", "resolution_xy_m", "resolution_z_m", "z_min_m", "p_occupied", "p_free",
@@ -66,7 +67,7 @@ PARAMETERS = (
               "origin projected on the floor with the yaw of its viewing axis.", read_only=True,
               validate=check_frame_name),
     ParamSpec("grid_frame", "gaze_grid", "Name of the egocentric grid frame.", read_only=True,
-              validate=check_frame_name),
+              validate=check_frame_name), *SELF_FILTER_PARAMETERS,
 )
 
 
