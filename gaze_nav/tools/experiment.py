@@ -546,7 +546,7 @@ def _run_tasks(tasks: Sequence[tuple[Any, ...]], jobs: int,
     for k in range(1, jobs + 1):
         domains.put((base + k) % 100)
     results = []
-    with ProcessPoolExecutor(jobs, mp_context=context, initializer=_take_domain, initargs=(domains,)) as pool:
+    with ProcessPoolExecutor(jobs, mp_context=context, initializer=_take_domain, initargs=(domains, jobs)) as pool:
         futures = [pool.submit(_run_task, task) for task in tasks]
         for future in futures:
             result, records = future.result()
@@ -556,16 +556,33 @@ def _run_tasks(tasks: Sequence[tuple[Any, ...]], jobs: int,
     return results
 
 
-def _take_domain(domains: Any) -> None:
+_DOMAIN_STRIDE = 1  # a worker's step to its next domain when another graph occupies its own
+
+
+def _take_domain(domains: Any, stride: int) -> None:
     """A worker process's initializer: its own ROS domain, so that parallel lockstep graphs never mix."""
+    global _DOMAIN_STRIDE
+    _DOMAIN_STRIDE = stride
     os.environ["ROS_DOMAIN_ID"] = str(domains.get())
 
 
 def _run_task(task: tuple[Any, ...]) -> tuple[RunResult, list[IterationRecord]]:
-    """One (strategy, room) run in a worker process; returns its result and records."""
-    records: list[IterationRecord] = []
-    result = _run_and_reduce(*task, lambda _strategy, _seed, record: records.append(record))[0]
-    return result, records
+    """One run in a worker process; returns its result and records. When another graph (not of this
+    experiment) runs in the worker's domain, the worker moves on by the number of workers (so that it never
+    lands on a sibling's domain) and tries again, up to 10 domains."""
+    from gaze_nav.tools.lockstep import LockstepError
+
+    for _attempt in range(10):
+        records: list[IterationRecord] = []
+        try:
+            result = _run_and_reduce(*task, lambda _strategy, _seed, record, sink=records: sink.append(record))[0]
+        except LockstepError as error:
+            if "another" not in str(error):
+                raise
+            os.environ["ROS_DOMAIN_ID"] = str((int(os.environ["ROS_DOMAIN_ID"]) + _DOMAIN_STRIDE) % 100)
+            continue
+        return result, records
+    raise RuntimeError("gaze-nav-experiment --jobs: every domain tried is taken by another graph")
 
 
 def plot_rooms(summary: Mapping[str, Any], path: Path) -> None:
