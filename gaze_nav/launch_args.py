@@ -34,14 +34,14 @@ NODES = ("kobian_bridge", "stereo_node", "occupancy_node", "planner_node", "gaze
 TF_RELAY = "tf_relay"
 
 #: Gaze strategies of gaze_node.
-STRATEGIES = ("active", "target", "random")
+STRATEGIES = ("active", "target", "random", "info_gain")
 
 #: Launch argument → (default, allowed values or None, description). An empty default keeps the
 #: params file's value; ``scenario``'s and ``params_file``'s defaults are set by the launch file
 #: (installed share paths).
 ARGUMENTS: dict[str, tuple[str, tuple[str, ...] | None, str]] = {
     "strategy": ("", ("", *STRATEGIES),
-                 "gaze_node strategy: active (the paper's), target or random; empty: the params file's"),
+                 "gaze_node strategy: active (the paper's), target, random or info_gain; empty: the params file's"),
     "walk": ("", ("", "true", "false"),
              "kobian_bridge walks the simulated robot along the planned path; empty: the params file's"),
     "scenario": ("", None, "scenario file (room, start, goal) of kobian_bridge and of the /goal_pose publisher"),

@@ -26,6 +26,11 @@ Pipeline of the ``active`` strategy:
    maximum are two regions, so the gaze goes into one of them (the plain centre of mass lands in
    the certain dip between them).
 
+Beyond the paper: ``info_gain`` scores whole views by expected entropy reduction along the swept
+footprint (:mod:`gaze_nav.core.info_gain`, which needs the robot's and the neck's pose and is called by
+the node); here it is a known strategy whose selector yields the window maxima (its candidates too) and
+the goal fallback.
+
 Baselines: ``target`` (always the goal, at ``target_height_m``) and ``random`` (pan and tilt drawn
 uniformly within the neck's joint limits from a seeded generator, turned into a point
 ``random_distance_m`` from the head along that view direction).
@@ -60,8 +65,8 @@ import numpy as np
 
 from gaze_nav.core.kobian import NECK_PITCH_LIMITS_RAD, NECK_YAW_LIMITS_RAD
 
-#: Strategies: the paper's active gaze and its two baselines.
-STRATEGIES = ("active", "target", "random")
+#: Strategies: the paper's active gaze, its two baselines and the information-gain gaze.
+STRATEGIES = ("active", "target", "random", "info_gain")
 
 #: Entropy of a cell never observed (prior P = 0.5) [bit]: used for cells missing from the cloud.
 UNKNOWN_CELL_BITS = 1.0

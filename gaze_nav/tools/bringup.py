@@ -482,7 +482,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="parameters file (default: the installed share/gaze_nav/config/gaze_nav.yaml)")
     parser.add_argument("--scenario", type=Path, default=None,
                         help="scenario file: room, robot start, goal (default: config/scenarios/paper.yaml)")
-    parser.add_argument("--strategy", choices=("active", "target", "random"), default=None,
+    parser.add_argument("--strategy", choices=("active", "target", "random", "info_gain"), default=None,
                         help="gaze strategy (gaze_node 'strategy'; default: the parameters file's)")
     parser.add_argument("--walk", action="store_true", help="the simulated robot walks along the planned path")
     parser.add_argument("--duration", type=float, default=None, metavar="S",
