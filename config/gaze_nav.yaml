@@ -12,6 +12,14 @@
     # Neck joint limits: used by the bridge (clamping) and by the random-gaze baseline.
     neck_yaw_limits_deg: [-60.0, 60.0]
     neck_pitch_limits_deg: [-20.0, 50.0]  # positive = looking down (REP-103 pitch about y)
+    # The map's inverse sensor model: the occupancy node integrates with it, the info_gain gaze predicts with it.
+    p_occupied: 0.7           # inverse sensor model, paper (after [8])
+    p_free: 0.4
+    logodds_limit: 10.0       # paper: L clamped to [-10, 10]
+    max_range_m: 3.5          # longer rays are cut here and only clear (block matching reads the far floor
+                              # too close: beyond 3.5 m it would land in the first layer as phantom obstacles)
+    # The robot's footprint: the planner dilates the map by it, the info_gain gaze weighs its swept cells.
+    footprint_m: 0.60         # paper: robot approx. 60 x 60 cm
 
 stereo_node:
   ros__parameters:
@@ -35,11 +43,7 @@ occupancy_node:
     resolution_xy_m: 0.15     # paper cell size 0.15 x 0.15 x 0.30 m
     resolution_z_m: 0.30
     z_min_m: 0.05             # grid bottom above the floor: floor points only clear
-    p_occupied: 0.7           # inverse sensor model, paper (after [8])
-    p_free: 0.4
-    logodds_limit: 10.0       # paper: L clamped to [-10, 10]
-    max_range_m: 3.5          # longer rays are cut here and only clear (block matching reads the far floor
-                              # too close: beyond 3.5 m it would land in the first layer as phantom obstacles)
+    # p_occupied, p_free, logodds_limit, max_range_m: shared (/**), the gaze predicts views with them
     min_points_occupied: 3    # a cell is occupied when >= 3 of a scan's points fall in it (paper: 1, the max)
     transform_tolerance_s: 0.05  # read-only; a cloud whose pose is further outside the history is dropped
     transform_wait_s: 0.2     # read-only; a cloud ahead of its transforms waits this long (wall) for them
@@ -48,7 +52,7 @@ occupancy_node:
 
 planner_node:
   ros__parameters:
-    footprint_m: 0.60         # paper: robot approx. 60 x 60 cm
+    # footprint_m: shared (/**), the gaze weighs the swept footprint with it
     footprint_model: disc     # disc (inscribed radius footprint_m / 2) | square (the paper's window)
     disc_margin_m: 0.13       # disc radius = footprint_m / 2 + this = the square footprint's circumscribed radius
     costmap_in_odom: true     # costmap on the odom-aligned lattice: head yaw does not change the blocked cells
@@ -72,7 +76,7 @@ planner_node:
 
 gaze_node:
   ros__parameters:
-    strategy: active          # active | target | random
+    strategy: active          # active | target | random | info_gain
     window_start_s: 3.0       # paper Fig. 4: windows start at 3 s
     window_s: 3.0             # d in eq. 6: 3 cells at 1 cell/s, shorter than the 0.60 m footprint
     uncertainty_threshold: 2.0  # TH_uncertain on H(x, y), bits (max n_z = 5): 0.4 bit per cell
@@ -88,6 +92,16 @@ gaze_node:
     recovery_radius_m: 3.0    # blocking cells searched this far from the robot (stereo maps up to ~3.5 m)
     recovery_spacing_m: 0.6   # skip blocking cells this close to a point already looked at: the gaze sweeps
     recovery_occupied_p: 0.65 # top view at or above this blocks (the planner's p_walkable)
+    # info_gain (beyond the paper): the view of largest expected entropy reduction along the swept path
+    camera_hfov_deg: 60.0     # the mock camera's field of view (320 x 240 px, 60 deg across)
+    camera_vfov_deg: 46.83
+    info_gain_ray_spacing_deg: 2.0  # predicted rays 12 cm apart at 3.5 m (a cell is 15 cm)
+    info_gain_scans: 5        # scans a held view integrates (one iteration at 5 Hz)
+    info_gain_horizon_s: 10.0 # a swept cell reached in t s weighs exp(-t / 10 s)
+    info_gain_travel_cost: 0.5  # bit per radian of neck travel (pan + tilt)
+    info_gain_min_gain: 0.1   # below this best expected gain [bit] the gaze goes to the goal
+    info_gain_pan_steps: 13   # 10 deg apart over the 120 deg pan range
+    info_gain_tilt_steps: 8   # 10 deg apart over the 70 deg tilt range
 
 kobian_bridge:
   ros__parameters:

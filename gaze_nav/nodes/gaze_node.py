@@ -21,31 +21,31 @@ first, the waiting one is evaluated with the latest path then. With ``wait_for_p
 evaluated at once with the latest path. Evaluating:
 
 - ``/gaze/path_entropy`` (std_msgs/Float32): mean cell entropy along the path [bit] (Fig. 9), every
-  iteration that has a path crossing the grid.
+  iteration that has a path crossing the grid; the swept-footprint mean goes to ``/diagnostics``.
 - On iterations ``first_gaze_update``, then every ``gaze_period`` (3, 7, 11, ... by default): a gaze
-  decision (:class:`gaze_nav.core.gaze.GazeSelector`, strategy ``active``/``target``/``random``),
-  published as ``/gaze/target`` (PointStamped in ``odom_frame``, stamped with the iteration's map stamp)
-  and ``/gaze/candidates`` (MarkerArray in ``odom_frame``:
-  :func:`~gaze_nav.ros.gaze_messages.candidate_markers`).
+  decision (:class:`gaze_nav.core.gaze.GazeSelector`, strategy ``active``/``target``/``random``; or
+  ``info_gain``, :mod:`gaze_nav.nodes.gaze_support`), published as ``/gaze/target`` (PointStamped in
+  ``odom_frame``, stamped with the iteration's map stamp) and ``/gaze/candidates`` (MarkerArray in
+  ``odom_frame``: :func:`~gaze_nav.nodes.gaze_support.decision_markers`); its time on ``/diagnostics``.
 
-No path (:mod:`gaze_nav.core.recovery`): each iteration with an empty path is a try (WARN): ``active`` gazes at
-the best blocking cell within the neck's reach (source ``recovery``) or, if none, publishes ``/gaze/turn_request``
-(PoseStamped in ``odom_frame``, map stamp: the robot's x, y, z = 0 and the base yaw to turn to in place).
-``recovery_max_tries`` tries, then ``goal unreachable`` (ERROR); a path that moves the robot or a new goal ends
-it; a turn in place does not (no try; looks only). ``target``/``random``: the same tries and report only.
+No path (:mod:`gaze_nav.core.recovery`): each iteration with an empty path is a try (WARN): ``active`` and
+``info_gain`` gaze at the best blocking cell within the neck's reach (source ``recovery``) or, if none, publish
+``/gaze/turn_request`` (PoseStamped in ``odom_frame``, map stamp: the robot's x, y, z = 0 and the base yaw to
+turn to in place). ``recovery_max_tries`` tries, then ``goal unreachable`` (ERROR); a path that moves the robot
+or a new goal ends it; a turn in place does not (no try; looks only). ``target``/``random``: the same tries and
+report only.
 
 Bad input is rejected with a throttled warning and a ``rejected.<reason>`` count on ``/diagnostics``
 and changes nothing: malformed voxels, a path with non-finite points or stamps that do not strictly
 increase, a non-finite goal or one in a frame that cannot be related to odom. A decision that cannot
 be made (no goal and an empty path, no transform of the voxels' or the path's frame, no head pose for
-``random``) holds the previous gaze (counted as ``held.<reason>``).
+``random``/``info_gain``) holds the previous gaze (counted as ``held.<reason>``).
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -58,19 +58,16 @@ from visualization_msgs.msg import MarkerArray
 
 from gaze_nav.conversions.time import ns_to_stamp, stamp_to_ns
 from gaze_nav.conversions.transforms import pose_to_matrix
-from gaze_nav.core.gaze import EntropyGrid, GazeDecision, GazeSelector, TimedPath, path_entropy_bits
+from gaze_nav.core.gaze import GazeDecision, GazeSelector, TimedPath, path_entropy_bits
+from gaze_nav.core.info_gain import InfoGainSelector, swept_path_entropy_bits, warm_up
 from gaze_nav.core.recovery import Recovery
-from gaze_nav.geometry import invert, transform_points, yaw_of
+from gaze_nav.geometry import invert, transform_points
+from gaze_nav.nodes import gaze_support as support
+from gaze_nav.nodes.gaze_support import Iteration as _Iteration
+from gaze_nav.ros import gaze_messages as messages
+from gaze_nav.ros import gaze_parameters as parameters
 from gaze_nav.ros.diagnostics import Health
-from gaze_nav.ros.gaze_messages import (
-    StampedPath,
-    candidate_markers,
-    entropy_grid_from_msg,
-    recovery_messages,
-    target_msg,
-    timed_path_from_msg,
-)
-from gaze_nav.ros.gaze_parameters import PARAMETERS, check_all, config_from_params, recovery_config_from_params
+from gaze_nav.ros.gaze_parameters import PARAMETERS, check_all, config_from_params
 from gaze_nav.ros.goal_subscription import GoalSubscription
 from gaze_nav.ros.message_filter import MessageFilter, PoseHistory
 from gaze_nav.ros.params import declare_parameters
@@ -85,16 +82,6 @@ TRANSFORM_TOPICS = ("/occupancy_node/transforms", "/kobian_bridge/transforms")
 MAX_PENDING_ITERATIONS = 4
 
 
-@dataclass(frozen=True, eq=False)
-class _Iteration:
-    """One accepted voxels message: its 1-based iteration number, stamp [ns], frame and grid."""
-
-    index: int
-    stamp_ns: int
-    frame_id: str
-    grid: EntropyGrid
-
-
 class GazeNode(Node):
     """Iterations (voxels) and paths in, gaze targets out (see the module docstring). ``diagnostics_period_s``:
     ``/diagnostics`` report period [s]; ``**kwargs`` go to ``rclpy.node.Node`` (``parameter_overrides``, ...)."""
@@ -103,7 +90,9 @@ class GazeNode(Node):
         super().__init__(node_name, **kwargs)
         self.params = declare_parameters(self, PARAMETERS, check_all=check_all)
         self.selector = GazeSelector(config_from_params(self.params), seed=int(self.params["random_seed"]))
-        self.recovery = Recovery(recovery_config_from_params(self.params))
+        self.recovery = Recovery(parameters.recovery_config_from_params(self.params))
+        self.info_gain = InfoGainSelector(*parameters.info_gain_from_params(self.params))
+        warm_up()  # the ray kernel's JIT (or numba's cache load) happens here, not in the first decision
         self.params.on_change(self._on_params_changed)
         self.health = Health(self, "gaze", period_s=diagnostics_period_s)
         for key in ("iterations", "evaluations", "decisions", "path_entropy_published"):
@@ -118,9 +107,11 @@ class GazeNode(Node):
         self.maps.attach_timer(self)
         self.iterations = 0
         self._ready: _Iteration | None = None  # its transform is there; waits for the path planned on it
-        self._path: StampedPath | None = None
+        self._path: messages.StampedPath | None = None
         self._goal_odom_m: np.ndarray | None = None
         self.last_decision: GazeDecision | None = None
+        self.last_decision_time_s: float | None = None  # wall time of the latest gaze decision [s]
+        self.last_swept_entropy_bits = math.nan  # swept-footprint path entropy of the latest evaluation [bit]
         self.target_pub = self.create_publisher(PointStamped, "/gaze/target", RELIABLE_QOS)
         self.candidates_pub = self.create_publisher(MarkerArray, "/gaze/candidates", RELIABLE_QOS)
         self.entropy_pub = self.create_publisher(Float32, "/gaze/path_entropy", RELIABLE_QOS)
@@ -135,7 +126,8 @@ class GazeNode(Node):
     # -- parameters ---------------------------------------------------------------------------
     def _on_params_changed(self, _changed: dict[str, Any]) -> None:
         self.selector.config = config_from_params(self.params)
-        self.recovery.config = recovery_config_from_params(self.params)
+        self.recovery.config = parameters.recovery_config_from_params(self.params)
+        self.info_gain.config, self.info_gain.head = parameters.info_gain_from_params(self.params)
 
     def is_decision_iteration(self, index: int) -> bool:
         """True for iterations ``first_gaze_update + k * gaze_period`` (k >= 0)."""
@@ -145,7 +137,7 @@ class GazeNode(Node):
     # -- inputs -------------------------------------------------------------------------------
     def _on_voxels(self, msg: PointCloud2) -> None:
         try:
-            grid = entropy_grid_from_msg(msg)
+            grid = messages.entropy_grid_from_msg(msg)
         except ValueError as error:
             self.health.reject("voxels", str(error))
             return
@@ -174,7 +166,7 @@ class GazeNode(Node):
 
     def _on_path(self, msg: Path) -> None:
         try:
-            path = timed_path_from_msg(msg)
+            path = messages.timed_path_from_msg(msg)
         except ValueError as error:
             self.health.reject("path", str(error))
             return
@@ -209,6 +201,7 @@ class GazeNode(Node):
             return
         self.health.count("evaluations")
         path, related = None, True
+        self.last_swept_entropy_bits, self.last_decision_time_s = math.nan, None
         if self._path is not None and self._path.points_m.shape[0] == 0:
             path = TimedPath(np.zeros((0, 2)), np.zeros(0))
         elif self._path is not None:
@@ -224,6 +217,9 @@ class GazeNode(Node):
                 self.entropy_pub.publish(Float32(data=value))
                 self.health.count("path_entropy_published")
                 self.health.set("path_entropy_bits", value)
+            footprint = self.info_gain.config.footprint_m
+            self.last_swept_entropy_bits = swept_path_entropy_bits(iteration.grid, path, footprint)
+            self.health.set("swept_path_entropy_bits", self.last_swept_entropy_bits)
         if not (related and self._recover(iteration, grid_from_odom)) and self.is_decision_iteration(iteration.index):
             if not related:
                 self.health.count("held.frames")
@@ -240,7 +236,7 @@ class GazeNode(Node):
             level, text = self.recovery.status()
             self.health.set("recovery_state", text)
             getattr(self.health, level)(text)
-        if state not in ("try", "turning") or self.selector.config.strategy != "active":
+        if state not in ("try", "turning") or self.selector.config.strategy not in ("active", "info_gain"):
             return False
         try:
             grid_from_base = self.history.lookup(iteration.frame_id, self.params["base_frame"], iteration.stamp_ns)
@@ -249,7 +245,7 @@ class GazeNode(Node):
             return False
         action = self.recovery.decide(iteration.grid, grid_from_base, self._goal_odom_m[:2], invert(grid_from_odom))
         header = Header(stamp=ns_to_stamp(iteration.stamp_ns), frame_id=self.params["odom_frame"])
-        markers, target, turn = recovery_messages(header, action, invert(grid_from_odom), grid_from_base)
+        markers, target, turn = messages.recovery_messages(header, action, invert(grid_from_odom), grid_from_base)
         self.candidates_pub.publish(markers)
         self.health.count(f"recovery.{action.kind}")  # recovery decisions (look, goal, turn) by kind
         self.health.set("recovery_reason", action.reason)
@@ -261,28 +257,32 @@ class GazeNode(Node):
         return True
 
     def _decide(self, iteration: _Iteration, path: TimedPath | None, grid_from_odom: np.ndarray) -> None:
-        goal_xy = None
-        if self._goal_odom_m is not None:
-            goal_xy = transform_points(grid_from_odom, self._goal_odom_m[None, :])[0, :2]
-        head, base_yaw = None, None
-        if self.selector.config.strategy == "random":
+        started = time.perf_counter()
+        goal = self._goal_odom_m
+        goal_xy = None if goal is None else transform_points(grid_from_odom, goal[None, :])[0, :2]
+        strategy, head, base = self.selector.config.strategy, None, None
+        if strategy in ("random", "info_gain"):
             try:
                 head = self.history.lookup(iteration.frame_id, self.params["head_frame"], iteration.stamp_ns)
                 base = self.history.lookup(iteration.frame_id, self.params["base_frame"], iteration.stamp_ns)
             except TransformLookupError as error:
                 self.health.count("held.no_head_pose")
-                self.health.reject("transform", f"head pose for random gaze: {error}")
+                self.health.reject("transform", f"head pose for {strategy} gaze: {error}")
                 return
-            head, base_yaw = head[:3, 3], yaw_of(base[:3, :3])
-        decision = self.selector.decide(iteration.grid, path, goal_xy, head, base_yaw)
+        age = 0.0 if self._path is None else max(0.0, (iteration.stamp_ns - self._path.plan_stamp_ns) * 1e-9)
+        decision, scored, why = support.decide(self.selector, self.info_gain, iteration.grid, path, goal_xy, base,
+                                               head, age)
+        self.health.count(f"decide.{why}")  # decisions tried, by strategy (info_gain: and outcome)
         if decision is None:
             self.health.count("held.no_target")
             return
         odom_from_grid = invert(grid_from_odom)
         header = Header(stamp=ns_to_stamp(iteration.stamp_ns), frame_id=self.params["odom_frame"])
-        self.candidates_pub.publish(candidate_markers(header, decision, odom_from_grid,
-                                                      self.selector.config.uncertainty_threshold_bits))
-        self._publish(target_msg(header, odom_from_grid, decision.point_m), decision)
+        self.candidates_pub.publish(support.decision_markers(header, decision, scored, odom_from_grid,
+                                                             self.selector.config.uncertainty_threshold_bits))
+        self._publish(messages.target_msg(header, odom_from_grid, decision.point_m), decision)
+        self.last_decision_time_s = time.perf_counter() - started
+        self.health.timing("decide", self.last_decision_time_s)
 
     def _publish(self, target: PointStamped, decision: GazeDecision) -> None:
         self.target_pub.publish(target)

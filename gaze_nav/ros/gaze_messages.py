@@ -3,9 +3,10 @@
 :func:`timed_path_from_msg` reads the planner's timed path (``t_i = pose stamp - header stamp``) with
 the checks the gaze core needs; :func:`candidate_markers` draws a :class:`~gaze_nav.core.gaze.GazeDecision`
 for RViz (the window maxima, the chosen one large and green, the others orange above the threshold and
-grey below, plus the target in cyan); :func:`recovery_markers` draws a recovery decision
-(:class:`~gaze_nav.core.recovery.RecoveryAction`) the same way and :func:`turn_request_msg` is the
-``/gaze/turn_request`` message.
+grey below, plus the target in cyan); :func:`info_gain_markers` draws the scored views of the
+``info_gain`` strategy (:class:`~gaze_nav.core.info_gain.InfoGainDecision`); :func:`recovery_markers`
+draws a recovery decision (:class:`~gaze_nav.core.recovery.RecoveryAction`) the same way and
+:func:`turn_request_msg` is the ``/gaze/turn_request`` message.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from gaze_nav.conversions.pointcloud import read_fields
 from gaze_nav.conversions.time import stamp_to_ns
 from gaze_nav.core.gaze import EntropyGrid, GazeDecision, TimedPath, entropy_grid_from_cells
+from gaze_nav.core.info_gain import KIND_NAMES, InfoGainDecision
 from gaze_nav.core.recovery import RecoveryAction
 from gaze_nav.geometry import transform_points, yaw_of
 
@@ -112,6 +114,29 @@ def candidate_markers(header: Header, decision: GazeDecision, odom_from_grid: np
     return MarkerArray(markers=markers)
 
 
+def info_gain_markers(header: Header, scored: InfoGainDecision, decision: GazeDecision,
+                      odom_from_grid: np.ndarray) -> MarkerArray:
+    """``/gaze/candidates`` of an ``info_gain`` decision: a DELETEALL, one sphere per scored view at its gaze
+    point (namespace ``gaze_info_gain``; the chosen one 0.3 m green; the others 0.12 m, from grey (score
+    <= 0) to orange (the best score); text: kind, pan, tilt [deg], gain, cost, score [bit]), then the
+    target (``gaze_target``, cyan, the decision's source), in ``header.frame_id``."""
+    markers = [Marker(header=header, action=Marker.DELETEALL)]
+    odom_points = transform_points(odom_from_grid, np.vstack([scored.point_m, [decision.point_m]]))
+    top = float(scored.score_bits.max(initial=0.0))
+    for i in range(scored.score_bits.size):
+        level = min(max(float(scored.score_bits[i]) / top, 0.0), 1.0) if top > 0.0 else 0.0
+        color = (ColorRGBA(r=0.1, g=0.9, b=0.1, a=1.0) if i == scored.chosen else
+                 ColorRGBA(r=0.6 + 0.4 * level, g=0.6 - 0.05 * level, b=0.6 - 0.6 * level, a=0.5 + 0.4 * level))
+        text = (f"{KIND_NAMES[int(scored.kind[i])]} pan {math.degrees(scored.pan_rad[i]):.0f} tilt "
+                f"{math.degrees(scored.tilt_rad[i]):.0f} deg: gain {scored.gain_bits[i]:.2f} - cost "
+                f"{scored.cost_bits[i]:.2f} = {scored.score_bits[i]:.2f} bit")
+        markers.append(sphere_marker(header, "gaze_info_gain", i, odom_points[i], 0.3 if i == scored.chosen
+                                     else 0.12, color, text))
+    markers.append(sphere_marker(header, "gaze_target", 0, odom_points[-1], 0.2,
+                                 ColorRGBA(r=0.0, g=1.0, b=1.0, a=1.0), decision.source))
+    return MarkerArray(markers=markers)
+
+
 def recovery_markers(header: Header, action: RecoveryAction, odom_from_grid: np.ndarray,
                      robot_odom_m: np.ndarray, yaw_odom_rad: float | None) -> MarkerArray:
     """``/gaze/candidates`` of a recovery decision: a DELETEALL, the best-ranked blocking cells (namespace
@@ -175,5 +200,6 @@ def recovery_messages(header: Header, action: RecoveryAction, odom_from_grid: np
     return markers, target_msg(header, odom_from_grid, action.point_m), None
 
 
-__all__ = ["MAX_RECOVERY_MARKERS", "StampedPath", "candidate_markers", "entropy_grid_from_msg", "recovery_markers",
+__all__ = ["MAX_RECOVERY_MARKERS", "StampedPath", "candidate_markers", "entropy_grid_from_msg", "info_gain_markers",
+           "recovery_markers",
            "recovery_messages", "sphere_marker", "target_msg", "timed_path_from_msg", "turn_request_msg"]

@@ -1,5 +1,11 @@
 """gaze_node's parameters (declared by the node; also read by the tools that redo its computations, such
-as ``gaze-nav-figures``, without a node): specs, the combined check, and the core configuration."""
+as ``gaze-nav-figures``, without a node): specs, the combined check, and the core configurations.
+
+The ``info_gain`` strategy predicts views under the map's own sensor model and along the planner's
+footprint: ``p_occupied``, ``p_free``, ``logodds_limit``, ``max_range_m`` (the occupancy node's) and
+``footprint_m`` (the planner's) are declared here under the same names and set once for all nodes in
+the parameters file's shared section. The head model is the default KOBIAN geometry with the node's
+neck limits (as for the recovery)."""
 
 from __future__ import annotations
 
@@ -7,6 +13,7 @@ import math
 from typing import Any
 
 from gaze_nav.core.gaze import STRATEGIES, GazeConfig
+from gaze_nav.core.info_gain import DEFAULT_HFOV_RAD, DEFAULT_VFOV_RAD, InfoGainConfig
 from gaze_nav.core.kobian import HeadGeometry
 from gaze_nav.core.recovery import RecoveryConfig
 from gaze_nav.ros.params import ParamSpec, check_frame_name, check_limit_pair
@@ -14,8 +21,8 @@ from gaze_nav.ros.params import ParamSpec, check_frame_name, check_limit_pair
 FRAME_PARAMETERS = ("odom_frame", "base_frame", "head_frame")
 
 PARAMETERS = (
-    ParamSpec("strategy", "active", "Gaze strategy: the paper's active gaze or one of its two baselines.",
-              choices=STRATEGIES),
+    ParamSpec("strategy", "active", "Gaze strategy: the paper's active gaze, one of its two baselines, or the "
+              "view of largest expected entropy reduction along the swept path (info_gain).", choices=STRATEGIES),
     ParamSpec("window_start_s", 3.0, "Start of the first search window along the timed path [s] "
               "(paper Fig. 4: 3 s, closer is too near the robot to be seen).", minimum=0.0, maximum=600.0),
     ParamSpec("window_s", 3.0, "Window duration d of eq. 6 [s].", minimum=0.1, maximum=600.0),
@@ -50,6 +57,34 @@ PARAMETERS = (
               "at in a previous try is skipped, so the gaze sweeps.", minimum=0.0, maximum=5.0),
     ParamSpec("recovery_occupied_p", 0.65, "Recovery: a column whose top view (max_z P) is at least this "
               "blocks the way (the planner's p_walkable).", minimum=0.5, maximum=1.0),
+    ParamSpec("camera_hfov_deg", round(math.degrees(DEFAULT_HFOV_RAD), 2), "info_gain: the camera's horizontal "
+              "field of view [deg] (the mock's 320 x 240 px camera: 60).", minimum=1.0, maximum=179.0),
+    ParamSpec("camera_vfov_deg", round(math.degrees(DEFAULT_VFOV_RAD), 2), "info_gain: the camera's vertical "
+              "field of view [deg] (the mock's: 46.83).", minimum=1.0, maximum=179.0),
+    ParamSpec("info_gain_ray_spacing_deg", 2.0, "info_gain: angle between the predicted view's rays [deg] "
+              "(2: 12 cm apart at 3.5 m, less than a cell).", minimum=0.1, maximum=30.0),
+    ParamSpec("info_gain_scans", 5, "info_gain: scans a held view integrates in the prediction (one "
+              "iteration at 5 Hz).", minimum=1, maximum=1000),
+    ParamSpec("info_gain_horizon_s", 10.0, "info_gain: a swept cell reached t seconds from now weighs "
+              "exp(-t / horizon) [s].", minimum=0.1, maximum=1000.0),
+    ParamSpec("info_gain_travel_cost", 0.5, "info_gain: cost of neck travel, pan plus tilt [bit/rad].",
+              minimum=0.0, maximum=1000.0),
+    ParamSpec("info_gain_min_gain", 0.1, "info_gain: below this best expected gain [bit] the gaze goes to "
+              "the goal (the path is known).", minimum=0.0, maximum=1000.0),
+    ParamSpec("info_gain_pan_steps", 13, "info_gain: pan angles of the candidate lattice, limits included "
+              "(13: 10 deg apart over 120 deg).", minimum=1, maximum=181),
+    ParamSpec("info_gain_tilt_steps", 8, "info_gain: tilt angles of the candidate lattice, limits included "
+              "(8: 10 deg apart over 70 deg).", minimum=1, maximum=181),
+    ParamSpec("footprint_m", 0.60, "info_gain: width of the swept footprint [m] (shared with the planner's "
+              "footprint).", minimum=0.01, maximum=5.0),
+    ParamSpec("max_range_m", 3.5, "info_gain: mapping range of a predicted view [m] (shared with the "
+              "occupancy node).", minimum=0.1, maximum=100.0),
+    ParamSpec("p_occupied", 0.7, "info_gain: inverse sensor model p(O|z) of a hit cell (shared with the "
+              "occupancy node).", minimum=0.501, maximum=0.999),
+    ParamSpec("p_free", 0.4, "info_gain: inverse sensor model p(O|z) of a crossed cell (shared with the "
+              "occupancy node).", minimum=0.001, maximum=0.499),
+    ParamSpec("logodds_limit", 10.0, "info_gain: the map's log-odds clamp (shared with the occupancy node).",
+              minimum=0.1, maximum=100.0),
     ParamSpec("odom_frame", "odom", "World frame of the gaze target and the goal.",
               validate=check_frame_name),
     ParamSpec("base_frame", "base_footprint", "Robot base frame (its yaw orients the random pan).",
@@ -74,6 +109,37 @@ def config_from_params(values: Any) -> GazeConfig:
     )
 
 
+def info_gain_config_from_params(values: Any) -> InfoGainConfig:
+    """The information-gain core's :class:`InfoGainConfig` (degrees → radians)."""
+    return InfoGainConfig(
+        hfov_rad=math.radians(float(values["camera_hfov_deg"])),
+        vfov_rad=math.radians(float(values["camera_vfov_deg"])),
+        ray_spacing_rad=math.radians(float(values["info_gain_ray_spacing_deg"])),
+        max_range_m=float(values["max_range_m"]),
+        p_occupied=float(values["p_occupied"]),
+        p_free=float(values["p_free"]),
+        logodds_limit=float(values["logodds_limit"]),
+        scans_per_view=int(values["info_gain_scans"]),
+        footprint_m=float(values["footprint_m"]),
+        horizon_s=float(values["info_gain_horizon_s"]),
+        travel_cost_bits_per_rad=float(values["info_gain_travel_cost"]),
+        min_gain_bits=float(values["info_gain_min_gain"]),
+        pan_steps=int(values["info_gain_pan_steps"]),
+        tilt_steps=int(values["info_gain_tilt_steps"]),
+    )
+
+
+def info_gain_from_params(values: Any) -> tuple[InfoGainConfig, HeadGeometry]:
+    """The information-gain core's configuration and head model."""
+    return info_gain_config_from_params(values), head_from_params(values)
+
+
+def head_from_params(values: Any) -> HeadGeometry:
+    """The head model of the gaze decisions: the default geometry with the node's neck limits."""
+    gaze = config_from_params(values)
+    return HeadGeometry(yaw_limits_rad=gaze.neck_yaw_limits_rad, pitch_limits_rad=gaze.neck_pitch_limits_rad)
+
+
 def recovery_config_from_params(values: Any) -> RecoveryConfig:
     """The recovery core's :class:`RecoveryConfig` (the default head geometry with the node's neck limits)."""
     gaze = config_from_params(values)
@@ -85,7 +151,7 @@ def recovery_config_from_params(values: Any) -> RecoveryConfig:
         uncertainty_threshold_bits=gaze.uncertainty_threshold_bits,
         region_level=gaze.region_level,
         target_height_m=gaze.target_height_m,
-        head=HeadGeometry(yaw_limits_rad=gaze.neck_yaw_limits_rad, pitch_limits_rad=gaze.neck_pitch_limits_rad),
+        head=head_from_params(values),
     )
 
 
@@ -96,9 +162,11 @@ def check_all(values: dict[str, Any]) -> str | None:
         return f"{', '.join(FRAME_PARAMETERS)} must be three different frames, got {frames}"
     try:
         recovery_config_from_params(values)
+        info_gain_config_from_params(values)
     except (ValueError, TypeError) as error:
         return str(error)
     return None
 
 
-__all__ = ["FRAME_PARAMETERS", "PARAMETERS", "check_all", "config_from_params", "recovery_config_from_params"]
+__all__ = ["FRAME_PARAMETERS", "PARAMETERS", "check_all", "config_from_params", "head_from_params",
+           "info_gain_config_from_params", "info_gain_from_params", "recovery_config_from_params"]
