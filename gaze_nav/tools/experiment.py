@@ -1,11 +1,11 @@
 """``gaze-nav-experiment``: the paper's comparison (Fig. 8, 9) as deterministic lockstep runs.
 
-For every strategy (``active``, ``target``, ``random``) and seed ``0 .. N-1`` it runs the whole graph
-in this process (:class:`gaze_nav.tools.lockstep.LockstepGraph`, mock driver) for ``K`` iterations and
-writes to ``--out DIR``. An *iteration* is the occupancy node's: ``--iteration-period`` seconds of
-simulated camera time (default 1 s), whose stereo pairs (``--camera-rate``, default 5 Hz: 5 pairs; the
-first iteration has one) are all integrated; its last pair closes it and stamps the map, which is then
-planned on and, on the gaze schedule, gazed at.
+For every strategy (``active``, ``target``, ``random``; beyond the paper ``info_gain``) and seed
+``0 .. N-1`` it runs the whole graph in this process (:class:`gaze_nav.tools.lockstep.LockstepGraph`, mock
+driver) for ``K`` iterations and writes to ``--out DIR``. An *iteration* is the occupancy node's:
+``--iteration-period`` seconds of simulated camera time (default 1 s), whose stereo pairs
+(``--camera-rate``, default 5 Hz: 5 pairs; the first iteration has one) are all integrated; its last
+pair closes it and stamps the map, which is then planned on and, on the gaze schedule, gazed at.
 
 ``summary.json``
     ``{"scenario", "iterations", "seeds", "strategies": {name: {...}}}`` with, per strategy:
@@ -18,6 +18,13 @@ planned on and, on the gaze schedule, gazed at.
     simulator's ground truth; 0 without walking), ``reached_goal`` (with ``--walk``: seeds whose robot
     came within 0.3 m of the goal at the end of an iteration; without: seeds whose final plan reaches
     the goal).
+    Beside the paper's centre-line metric, the swept-footprint one (the mean cell entropy over the
+    columns within ``footprint_m / 2`` of the path, :func:`gaze_nav.core.info_gain.swept_path_entropy_bits`):
+    ``swept_entropy_median``, ``swept_entropy_mean`` (per iteration) and ``swept_entropy_runs``;
+    ``entropy_at``: at iterations 3, 7, 11 and 20 (those the runs reach), ``{"centre_median",
+    "centre_mean", "swept_median", "swept_mean"}``; ``gaze_decision_time_s``: ``{"p50", "p99", "max",
+    "n"}`` of the gaze node's decision wall times [s] over every decision of every run (machine-dependent,
+    unlike the rest).
     Also recorded: ``path_entropy_mean`` per iteration, ``final_plan_status`` per seed,
     ``no_path_iterations`` per seed (iterations whose plan was empty or missing), and the run settings
     (``walk``, ``iteration_period_s``, ``camera_rate_hz``, ``first_gaze_update``, ``gaze_period``,
@@ -82,6 +89,9 @@ import yaml
 from gaze_nav.tools.lockstep import IterationRecord, LockstepGraph, LockstepSettings, default_config_path
 
 __all__ = [
+    "DEFAULT_STRATEGIES",
+    "ENTROPY_AT",
+    "STRATEGIES",
     "RunResult",
     "build_parser",
     "main",
@@ -96,7 +106,11 @@ __all__ = [
     "summarize",
 ]
 
-STRATEGIES = ("active", "target", "random")
+STRATEGIES = ("active", "target", "random", "info_gain")
+#: ``--strategies`` default: the paper's comparison.
+DEFAULT_STRATEGIES = ("active", "target", "random")
+#: Iterations at which the summary reports both entropy metrics (``entropy_at``).
+ENTROPY_AT = (3, 7, 11, 20)
 #: Sampling of the swept footprint along a path (as the simulator's collision check) [m], [rad].
 SWEEP_STEP_M = 0.02
 SWEEP_STEP_RAD = math.radians(2.0)
@@ -158,6 +172,8 @@ class RunResult:
     plan_status_counts: Mapping[str, int] = field(default_factory=dict)
     last_no_path_reason: str = ""
     collided_with: tuple[Mapping[str, Any], ...] = ()
+    swept_entropy: list[float] = field(default_factory=list)
+    decision_times_s: list[float] = field(default_factory=list)
 
     @property
     def time_to_goal_ratio(self) -> float | None:
@@ -208,7 +224,8 @@ class RunResult:
             gt_length_m=None if route is None or not route.solvable else float(route.length_m),
             solvable=solvable, iterations_run=len(records), first_collision_iteration=collided_at,
             plan_status_counts=counts, last_no_path_reason=no_path[-1].plan_reason if no_path else "",
-            collided_with=collided_with,
+            collided_with=collided_with, swept_entropy=[r.swept_entropy_bits for r in records],
+            decision_times_s=[r.decision_time_s for r in records if r.decision_time_s is not None],
         )
 
 
@@ -232,6 +249,24 @@ def _ratio_stats(values: Sequence[float]) -> dict[str, Any]:
     array = np.asarray(values, dtype=float)
     return {"median": _json_number(float(np.median(array))), "p90": _json_number(float(np.percentile(array, 90))),
             "n": int(array.size)}
+
+
+def _time_stats(values: Sequence[float]) -> dict[str, Any]:
+    """``{"p50", "p99", "max", "n"}`` of decision times [s] (None for no values)."""
+    if not values:
+        return {"p50": None, "p99": None, "max": None, "n": 0}
+    array = np.asarray(values, dtype=float)
+    return {"p50": _json_number(float(np.percentile(array, 50))), "p99": _json_number(float(np.percentile(array, 99))),
+            "max": _json_number(float(array.max())), "n": int(array.size)}
+
+
+def _series_matrix(series: Sequence[Sequence[float]], iterations: int) -> np.ndarray:
+    """Runs x iterations, NaN-padded (runs may be shorter or longer than ``iterations``)."""
+    matrix = np.full((len(series), iterations), np.nan)
+    for row, values in zip(matrix, series, strict=True):
+        values = np.asarray(values, dtype=float)[:iterations]
+        row[:values.size] = values
+    return matrix
 
 
 def _room_detail(r: RunResult) -> dict[str, Any]:
@@ -259,15 +294,15 @@ def summarize(results: Sequence[RunResult], scenario_name: str, iterations: int,
     strategies: dict[str, Any] = {}
     for name in dict.fromkeys(r.strategy for r in results):
         runs = [r for r in results if r.strategy == name]
-        matrix = np.full((len(runs), iterations), np.nan)
-        for row, run in zip(matrix, runs, strict=True):
-            values = np.asarray(run.path_entropy, dtype=float)[:iterations]
-            row[:values.size] = values
+        matrix = _series_matrix([r.path_entropy for r in runs], iterations)
+        swept = _series_matrix([r.swept_entropy for r in runs], iterations)
+        centre_median, centre_mean = _column_stat(matrix, np.median), _column_stat(matrix, np.mean)
+        swept_median, swept_mean = _column_stat(swept, np.median), _column_stat(swept, np.mean)
         solvable = [r for r in runs if r.solvable]
         reached = sum(r.reached_goal for r in solvable)
         ratios = [r.time_to_goal_ratio for r in solvable if r.reached_goal and r.time_to_goal_ratio is not None]
         strategies[name] = {
-            "path_entropy_median": _column_stat(matrix, np.median),
+            "path_entropy_median": centre_median,
             "path_entropy_runs": [[_json_number(v) for v in row] for row in matrix],
             "final_path_collides": sum(r.final_path_collides for r in runs),
             "walk_collisions": sum(r.walk_collided for r in runs),
@@ -276,7 +311,14 @@ def summarize(results: Sequence[RunResult], scenario_name: str, iterations: int,
             "reached_goal_fraction": _json_number(reached / len(solvable)) if solvable else None,
             "solvable": len(solvable),
             "time_to_goal_ratio": _ratio_stats(ratios),
-            "path_entropy_mean": _column_stat(matrix, np.mean),
+            "path_entropy_mean": centre_mean,
+            "swept_entropy_median": swept_median,
+            "swept_entropy_mean": swept_mean,
+            "swept_entropy_runs": [[_json_number(v) for v in row] for row in swept],
+            "entropy_at": {str(i): {"centre_median": centre_median[i - 1], "centre_mean": centre_mean[i - 1],
+                                    "swept_median": swept_median[i - 1], "swept_mean": swept_mean[i - 1]}
+                           for i in ENTROPY_AT if i <= iterations},
+            "gaze_decision_time_s": _time_stats([t for r in runs for t in r.decision_times_s]),
             "final_plan_status": [r.final_plan_status for r in runs],
             "no_path_iterations": [r.no_path_iterations for r in runs],
             "wall_time_s": round(sum(r.wall_time_s for r in runs), 2),
@@ -299,7 +341,7 @@ def plot_path_entropy(summary: Mapping[str, Any], path: Path) -> None:
     fig, ax = plt.subplots(figsize=(7.0, 4.2), dpi=120)
     iterations = int(summary["iterations"])
     x = np.arange(1, iterations + 1)
-    colors = {"active": "tab:blue", "target": "tab:green", "random": "tab:red"}
+    colors = {"active": "tab:blue", "target": "tab:green", "random": "tab:red", "info_gain": "tab:purple"}
     for name, data in summary["strategies"].items():
         runs = np.array([[np.nan if v is None else v for v in row] for row in data["path_entropy_runs"]],
                         dtype=float).reshape(-1, iterations)
@@ -530,7 +572,7 @@ def plot_rooms(summary: Mapping[str, Any], path: Path) -> None:
     import matplotlib.pyplot as plt
 
     names = list(summary["strategies"])
-    colors = {"active": "tab:blue", "target": "tab:green", "random": "tab:red"}
+    colors = {"active": "tab:blue", "target": "tab:green", "random": "tab:red", "info_gain": "tab:purple"}
     fig, (left, right) = plt.subplots(1, 2, figsize=(9.0, 3.8), dpi=120)
     x = np.arange(len(names))
     reached = [summary["strategies"][n]["reached_goal"] for n in names]
@@ -572,8 +614,9 @@ def build_parser() -> argparse.ArgumentParser:
                     "strategy (paper Fig. 9), collisions, goal reached.")
     parser.add_argument("--scenario", type=Path, default=None,
                         help="scenario file (default: the installed config/scenarios/paper.yaml)")
-    parser.add_argument("--strategies", default=",".join(STRATEGIES),
-                        help="comma-separated gaze strategies (default: active,target,random)")
+    parser.add_argument("--strategies", default=",".join(DEFAULT_STRATEGIES),
+                        help=f"comma-separated gaze strategies, of {','.join(STRATEGIES)} (default: "
+                             f"{','.join(DEFAULT_STRATEGIES)})")
     parser.add_argument("--seeds", type=int, default=None,
                         help="seeds 0..N-1 per strategy (default 10; not with --rooms)")
     parser.add_argument("--iterations", type=int, default=20,
@@ -701,16 +744,26 @@ def format_report(summary: Mapping[str, Any]) -> str:
                 return "-"
             return f"{values[iteration - 1]:.3f}"
 
+        def swept_at(iteration: int, data: Mapping[str, Any] = data) -> str:
+            values = data.get("swept_entropy_mean") or []
+            if iteration > len(values) or values[iteration - 1] is None:
+                return "-"
+            return f"{values[iteration - 1]:.3f}"
+
         ratio = data.get("time_to_goal_ratio") or {}
+        decide = data.get("gaze_decision_time_s") or {}
+        decide_text = "" if not decide.get("n") else (f" | decision p50 {1e3 * decide['p50']:.1f} ms p99 "
+                                                       f"{1e3 * decide['p99']:.1f} ms")
         timing = ""
         if summary.get("walk") and ratio.get("n"):
             timing = f" | time to goal / GT route median {ratio['median']:.2f} p90 {ratio['p90']:.2f}"
         lines.append(
             f"  {name:7s} mean path entropy i1 {at(1)} i3 {at(3)} i7 {at(7)} i{iterations} "
-            f"{at(iterations)} | final path collides {data['final_path_collides']}"
+            f"{at(iterations)} | swept i3 {swept_at(3)} i7 {swept_at(7)} i{iterations} {swept_at(iterations)}"
+            f" | final path collides {data['final_path_collides']}"
             f" | walk collisions {data['walk_collisions']} | reached goal {data['reached_goal']}"
             f" of {data.get('solvable', '?')} solvable{timing}"
-            f" | iterations without a path {sum(data['no_path_iterations'])}")
+            f" | iterations without a path {sum(data['no_path_iterations'])}{decide_text}")
         for room in data.get("rooms", []):
             ratio_text = "-" if room["time_to_goal_ratio"] is None else f"{room['time_to_goal_ratio']:.2f}"
             lines.append(

@@ -78,7 +78,7 @@ class LockstepSettings:
 
     Attributes:
         scenario: scenario file (None: the installed ``paper.yaml``).
-        strategy: gaze strategy (``active``, ``target``, ``random``); None: the parameters file's.
+        strategy: gaze strategy (``active``, ``target``, ``random``, ``info_gain``); None: the parameters file's.
         seed: seed of the simulator's image noise and of the random-gaze baseline.
         walk: the simulated robot walks along the planned path.
         iteration_period_s: simulated time per iteration [s] (the occupancy node's ``iteration_period_s``).
@@ -164,6 +164,10 @@ class IterationRecord:
         neck_angles: ground-truth neck (yaw, pitch) [rad] at the stamp.
         collided: the simulator's ground truth: the footprint has overlapped an obstacle so far.
         reached_goal: the simulator's ground truth: the base is within 0.3 m of the goal.
+        swept_entropy_bits: the gaze node's mean cell entropy over the path's swept footprint this iteration
+            [bit per cell] (``GazeNode.last_swept_entropy_bits``), NaN if none.
+        decision_time_s: wall time of the gaze node's decision on this iteration [s] (a strategy's
+            decision, not a recovery's), None if none; wall time, so not part of :meth:`same_numbers`.
     """
 
     index: int
@@ -179,6 +183,8 @@ class IterationRecord:
     neck_angles: tuple[float, float]
     collided: bool
     reached_goal: bool
+    swept_entropy_bits: float = math.nan
+    decision_time_s: float | None = None
 
     def same_numbers(self, other: IterationRecord) -> bool:
         """True when both records hold identical values (NaN equal to NaN)."""
@@ -189,6 +195,7 @@ class IterationRecord:
 
         return (self.index == other.index and self.stamp_ns == other.stamp_ns and self.pairs == other.pairs
                 and same(self.path_entropy_bits, other.path_entropy_bits)
+                and same(self.swept_entropy_bits, other.swept_entropy_bits)
                 and same(self.path_poses, other.path_poses) and self.plan_status == other.plan_status
                 and same(self.gaze_target, other.gaze_target) and self.gaze_source == other.gaze_source
                 and same(self.base_pose, other.base_pose) and same(self.neck_angles, other.neck_angles)
@@ -496,7 +503,7 @@ class LockstepGraph:
         }
         stamp_ns, pairs, mapped = self._advance()
         path_poses, status, reason = None, "no_map", "the iteration's last cloud was not integrated"
-        entropy, target, source = math.nan, None, None
+        entropy, target, source, swept, decision_time = math.nan, None, None, math.nan, None
         if mapped:
             def planned() -> bool:
                 return self._path_for(stamp_ns, before["paths"]) is not None or (
@@ -516,6 +523,9 @@ class LockstepGraph:
                                  "/gaze/path_entropy arriving")
                 if published:
                     entropy = float(self.probe.entropies[-1])
+                gaze = self.nodes["gaze_node"]
+                if self._count("gaze_node", "evaluations") > before["evaluations"]:
+                    swept = float(gaze.last_swept_entropy_bits)
                 decided = self._count("gaze_node", "decisions") - before["decisions"]
                 if decided:
                     self._spin_until(lambda: self._target_for(stamp_ns, before["targets"]) is not None,
@@ -523,8 +533,9 @@ class LockstepGraph:
                     self._spin_until(self._bridge_took_targets, "kobian_bridge taking the gaze target")
                     msg = self._target_for(stamp_ns, before["targets"])
                     target = (float(msg.point.x), float(msg.point.y), float(msg.point.z))
-                    decision = self.nodes["gaze_node"].last_decision
+                    decision = gaze.last_decision
                     source = None if decision is None else str(decision.source)
+                    decision_time = gaze.last_decision_time_s
                 # a recovery turn request (no path, the way blocked beyond the neck): the planner answers it
                 # with a turn-in-place path of the same stamp before the simulation goes on
                 self._spin_until(lambda: self._count("planner_node", "turn_requests")
@@ -543,7 +554,7 @@ class LockstepGraph:
             index=index, stamp_ns=stamp_ns, pairs=pairs, path_entropy_bits=entropy, path_poses=path_poses,
             plan_status=status, plan_reason=reason, gaze_target=target, gaze_source=source,
             base_pose=sim.base_pose, neck_angles=sim.neck_angles, collided=bool(sim.collided),
-            reached_goal=bool(sim.reached_goal()),
+            reached_goal=bool(sim.reached_goal()), swept_entropy_bits=swept, decision_time_s=decision_time,
         )
         self.records.append(record)
         return record
