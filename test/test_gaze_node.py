@@ -472,3 +472,92 @@ def test_lockstep_walk_recovers_from_no_path_the_gaze_moves_and_the_path_returns
     no_path = [r.index for r, e in zip(records, empty) if e]
     assert recovered, f"no recovery gaze was followed by a path (no path on iterations {no_path})"
     assert any(moved > 5.0 for _, moved in recovered), recovered  # the head turned towards the blocking cells
+
+
+def info_gain_map() -> tuple[np.ndarray, np.ndarray]:
+    """``(h, p)``: the path's swept band (|y| <= 0.30 m) beyond 0.3 m from the robot never observed
+    (p = 0.5), everything else observed free (p = 0.02)."""
+    from gaze_nav.core.occupancy import binary_entropy_bits
+
+    p = np.full((NY, NX, NZ), 0.02)
+    p[2:7, 13:] = 0.5
+    return binary_entropy_bits(p), p
+
+
+def test_info_gain_strategy_publishes_the_best_scored_view_and_the_scored_candidates(ros: Any) -> None:
+    from gaze_nav.core.kobian import HeadGeometry, camera_poses, gaze_angles
+
+    harness = Harness(ros, strategy="info_gain", first_gaze_update=1, gaze_period=1)
+    harness.goal(3.0, 2.0)
+    odom_from_base = ODOM_FROM_GRID  # the robot at the path's start (grid x = 0), facing along it
+    base_from_camera = camera_poses(HeadGeometry(), 0.0, 0.0)[0]  # neck level, straight ahead
+    h, p = info_gain_map()
+    stamp = START_NS + ITERATION_NS
+    harness.transform(harness.bridge_tf_pub, odom_from_base, "odom", "base_footprint", stamp)
+    harness.transform(harness.bridge_tf_pub, base_from_camera, "base_footprint", "camera_left_optical_frame", stamp)
+    harness.publish_iteration(h, stamp, p=p)
+    harness.plan(path_msg(stamp))
+    assert ros.spin_until(lambda: len(harness.targets) == 1 and len(harness.candidates) == 1)
+    target = harness.targets[0]
+    assert (target.header.frame_id, stamp_to_ns(target.header.stamp)) == ("odom", stamp)
+    markers = harness.candidates[0].markers
+    assert markers[0].action == Marker.DELETEALL
+    views = [m for m in markers if m.ns == "gaze_info_gain"]
+    assert len(views) == 1 + 3 + 13 * 8  # the current pose, the 3 window maxima, the 13 x 8 lattice
+    assert all(m.header.frame_id == "odom" for m in views)
+    chosen = [m for m in views if m.scale.x > 0.2]
+    assert len(chosen) == 1
+    position = chosen[0].pose.position
+    np.testing.assert_allclose([target.point.x, target.point.y, target.point.z], [position.x, position.y, position.z],
+                               atol=1e-9)
+    scores = [float(m.text.rsplit("= ", 1)[1].split(" ")[0]) for m in views]
+    assert float(chosen[0].text.rsplit("= ", 1)[1].split(" ")[0]) == max(scores)
+    # the view looks down the unknown band ahead: within one lattice step of straight ahead, looking down
+    point_base = transform_points(np.linalg.inv(odom_from_base), np.array([[target.point.x, target.point.y,
+                                                                           target.point.z]]))[0]
+    yaw, pitch = gaze_angles(HeadGeometry(), point_base)
+    assert abs(math.degrees(yaw)) <= 10.0 + 1e-6 and 0.0 < math.degrees(pitch) <= 50.0 + 1e-6
+    snap = harness.node.health.snapshot()
+    assert snap["decide.info_gain.scored"] == 1 and snap["targets.info_gain"] == 1
+    assert snap["decide_ms_last"] > 0.0 and harness.node.last_decision_time_s > 0.0
+    # the swept-footprint path entropy (the 0.60 m band around the path's 11 columns) on /diagnostics: the
+    # core's on the same cells (float32 as sent), above the centre line's (whose columns are all unknown
+    # beyond 0.45 m too, but the band's edges up to 0.45 m are known free)
+    from gaze_nav.core.gaze import TimedPath, entropy_grid_from_cells
+    from gaze_nav.core.info_gain import swept_path_entropy_bits
+
+    iy, ix, iz = np.meshgrid(np.arange(NY), np.arange(NX), np.arange(NZ), indexing="ij")
+    cells = [((ix - (NX - 1) / 2) * RES), ((iy - (NY - 1) / 2) * RES), (Z_MIN + (iz + 0.5) * RES_Z), h]
+    grid = entropy_grid_from_cells(*(c.astype(np.float32).astype(float).ravel() for c in cells))
+    path = TimedPath(np.column_stack([np.arange(11) * RES, np.zeros(11)]), np.arange(11.0))
+    assert snap["swept_path_entropy_bits"] == pytest.approx(swept_path_entropy_bits(grid, path, 0.60), rel=1e-6)
+    assert ros.spin_until(lambda: len(harness.entropies) == 1)
+    assert 0.0 < snap["swept_path_entropy_bits"] < harness.entropies[0].data
+
+
+def test_info_gain_without_a_head_pose_holds_and_without_probabilities_gazes_at_the_goal(ros: Any) -> None:
+    harness = Harness(ros, strategy="info_gain", first_gaze_update=1, gaze_period=1)
+    harness.goal(3.0, 2.0)
+    h, p = info_gain_map()
+    stamp = START_NS + ITERATION_NS
+    harness.publish_iteration(h, stamp, p=p)
+    harness.plan(path_msg(stamp))
+    assert ros.spin_until(lambda: harness.counter("held.no_head_pose") == 1)
+    assert harness.targets == [] and harness.counter("rejected.transform") == 1
+    # voxels without the probability field: nothing to predict views with, the goal fallback
+    stamp += ITERATION_NS
+    harness.transform(harness.bridge_tf_pub, ODOM_FROM_GRID, "odom", "base_footprint", stamp)
+    harness.transform(harness.bridge_tf_pub, make_transform(None, (0.08, 0.0, 1.25)), "base_footprint",
+                      "camera_left_optical_frame", stamp)
+    harness.transform(harness.grid_tf_pub, ODOM_FROM_GRID, "odom", "gaze_grid", stamp)
+    cloud = voxels(h, stamp)
+    iy, ix, iz = np.meshgrid(np.arange(NY), np.arange(NX), np.arange(NZ), indexing="ij")
+    columns = {"x": ((ix - (NX - 1) / 2) * RES).ravel(), "y": ((iy - (NY - 1) / 2) * RES).ravel(),
+               "z": (Z_MIN + (iz + 0.5) * RES_Z).ravel(), "entropy": h.ravel()}
+    cloud = make_cloud(cloud.header, {k: v.astype(np.float32) for k, v in columns.items()})
+    harness.voxels_pub.publish(cloud)
+    harness.plan(path_msg(stamp))
+    assert ros.spin_until(lambda: len(harness.targets) == 1)
+    np.testing.assert_allclose([harness.targets[0].point.x, harness.targets[0].point.y, harness.targets[0].point.z],
+                               [3.0, 2.0, 0.5], atol=1e-5)
+    assert harness.counter("decide.info_gain.no_probability") == 1 and harness.counter("targets.goal") == 1
