@@ -25,6 +25,7 @@ from gaze_nav.core.info_gain import (
     neck_angles_of_camera,
     swept_footprint,
     swept_path_entropy_bits,
+    unknown_occupancy_of,
     view_visibility,
 )
 from gaze_nav.core.kobian import HeadGeometry, camera_poses, gaze_angles
@@ -61,7 +62,7 @@ def straight_path(length_m: float = 3.0) -> TimedPath:
 def test_an_occluded_cell_contributes_nothing() -> None:
     #            camera  free?  free?  certain obstacle  ?    behind it
     grid = row_grid([0.5, 0.5, 0.5, CERTAIN_OCCUPIED, 0.5, 0.5, 0.5])
-    config = InfoGainConfig(max_range_m=10.0)
+    config = InfoGainConfig(max_range_m=10.0, unknown_occupancy=0.5)  # unknown cells block as the prior says
     cells = np.array([2, 3, 5, 6])  # flat index (iy nx + ix) nz + iz = ix
     visibility = view_visibility(grid, looking_along_x()[None], cells, config)[0]
     # cell 2: behind cell 1 (0.5 free); the obstacle itself: behind cells 1 and 2; behind it: nothing
@@ -78,10 +79,12 @@ def test_an_occluded_cell_contributes_nothing() -> None:
 def test_the_camera_cell_does_not_occlude_and_the_range_cuts_the_view() -> None:
     grid = row_grid([CERTAIN_OCCUPIED, CERTAIN_FREE, CERTAIN_FREE, 0.5, 0.5])
     cells = np.array([1, 3, 4])
-    visibility = view_visibility(grid, looking_along_x()[None], cells, InfoGainConfig(max_range_m=10.0))[0]
+    config = InfoGainConfig(max_range_m=10.0, unknown_occupancy=0.5)
+    visibility = view_visibility(grid, looking_along_x()[None], cells, config)[0]
     assert visibility.tolist() == [1.0, 1.0, 0.5]  # certain free cells do not occlude at all
     # max_range_m = 2.4 m: the ray from x = 0 ends inside cell 2 (its entry at 1.5 m): cells 3, 4 unseen
-    visibility = view_visibility(grid, looking_along_x()[None], cells, InfoGainConfig(max_range_m=2.4))[0]
+    config = InfoGainConfig(max_range_m=2.4, unknown_occupancy=0.5)
+    visibility = view_visibility(grid, looking_along_x()[None], cells, config)[0]
     assert visibility.tolist() == [1.0, 0.0, 0.0]
 
 
@@ -99,12 +102,27 @@ def test_a_certain_cell_contributes_nothing() -> None:
     assert gain[5] == pytest.approx(expected, rel=1e-12)
     assert expected == pytest.approx(0.6867, abs=1e-4)
     # certain cells occlude exactly: an obstacle at the clamp blocks, free space at the clamp does not
-    assert free_factor(p, config).tolist() == [0.0, 1.0, 1.0, 0.0, 0.0, 0.5]
+    assert free_factor(p, InfoGainConfig(unknown_occupancy=0.5)).tolist() == [0.0, 1.0, 1.0, 0.0, 0.0, 0.5]
     # a view of certain cells only gains nothing: every candidate scores 0 and the gaze goes to the goal
     grid = paper_grid(CERTAIN_FREE)
     decision = InfoGainSelector(config).decide(grid, straight_path(), np.eye(4), (0.0, 0.0))
     assert decision.gain_bits.max() == 0.0 and decision.footprint_cells == 0
     assert (decision.chosen, decision.source, decision.point_m_chosen) == (None, "goal", None)
+
+
+def test_never_observed_cells_block_as_often_as_the_observed_ones_are_occupied() -> None:
+    # 2 of the 8 observed cells are occupied (p > 0.5): an unknown cell (p = 0.5) blocks a ray with 0.25
+    p = np.array([0.9, 0.7, 0.3, 0.2, 0.1, 0.1, 0.4, 0.45, 0.5, 0.5])
+    assert unknown_occupancy_of(p) == 0.25
+    assert unknown_occupancy_of(np.full(4, 0.5)) == 0.5  # nothing observed: the prior
+    estimated = InfoGainConfig(unknown_occupancy=None)
+    np.testing.assert_allclose(free_factor(p, estimated), np.r_[1.0 - p[:8], 0.75, 0.75], rtol=0, atol=1e-15)
+    assert free_factor(p, InfoGainConfig())[8:].tolist() == [0.5, 0.5]  # the default: the map's prior
+    assert free_factor(p, InfoGainConfig(unknown_occupancy=0.0))[8:].tolist() == [1.0, 1.0]
+    # the ray test's row: cells 1, 2 never observed, the obstacle the only observed cell: they block fully
+    grid = row_grid([0.5, 0.5, 0.5, 0.9, 0.5])
+    config = InfoGainConfig(max_range_m=10.0, unknown_occupancy=None)
+    assert view_visibility(grid, looking_along_x()[None], np.array([1, 2, 3]), config)[0].tolist() == [1.0, 0.0, 0.0]
 
 
 def test_gains_are_never_negative() -> None:

@@ -21,7 +21,10 @@ at the 3.5 m mapping range, 12 cm between rays, less than a 15 cm cell). Each ra
 that only clear up to it) or until it leaves the grid (the bottom of the grid is just above the floor,
 which ends every downward ray). A cell's expected visibility on a ray is the probability that every cell
 before it is free, ``prod (1 - p)`` (the cell holding the camera does not occlude); over the rays of a
-view the largest. A ray stops once its visibility falls below ``1e-12``.
+view the largest. A ray stops once its visibility falls below ``1e-12``. A never-observed cell (``p``
+exactly the prior 0.5) blocks with ``unknown_occupancy`` (default: the prior, 0.5; None: the occupied
+fraction of the observed cells, :func:`unknown_occupancy_of`, which on generated rooms, walking, left
+more path entropy at iteration 7 than the prior: views through unknown space were overrated).
 
 **Expected entropy reduction of a cell** (:func:`cell_gain_bits`), under the map's own inverse sensor
 model: a visible cell that is occupied (probability ``p``) is measured occupied, ``L + n logit(P_occ)``;
@@ -73,6 +76,8 @@ from gaze_nav.geometry import OPTICAL_FROM_BODY
 KIND_CURRENT, KIND_WINDOW, KIND_LATTICE = 0, 1, 2
 KIND_NAMES = ("current", "window", "lattice")
 
+#: Occupancy probability of a never-observed cell (the map's prior).
+UNKNOWN_P = 0.5
 #: Log-odds this close to the clamp are certain [natural log-odds].
 CERTAIN_TOLERANCE = 0.01
 #: A ray stops once its visibility is below this.
@@ -100,6 +105,8 @@ class InfoGainConfig:
         travel_cost_bits_per_rad: cost of neck travel (pan plus tilt).
         min_gain_bits: below this best expected gain the gaze goes to the goal.
         pan_steps, tilt_steps: lattice size (>= 1; 1 = the middle of the range).
+        unknown_occupancy: the probability that a never-observed cell (p exactly the prior 0.5) blocks a
+            ray; None: estimated from the map (:func:`unknown_occupancy_of`).
     """
 
     hfov_rad: float = DEFAULT_HFOV_RAD
@@ -116,6 +123,7 @@ class InfoGainConfig:
     min_gain_bits: float = 0.1
     pan_steps: int = 13
     tilt_steps: int = 8
+    unknown_occupancy: float | None = 0.5
 
     def __post_init__(self) -> None:
         for name in ("hfov_rad", "vfov_rad"):
@@ -134,6 +142,8 @@ class InfoGainConfig:
             value = float(getattr(self, name))
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"{name} must be finite and >= 0, got {value}")
+        if self.unknown_occupancy is not None and not 0.0 <= self.unknown_occupancy <= 1.0:
+            raise ValueError(f"unknown_occupancy must be in [0, 1] or None, got {self.unknown_occupancy}")
         for name in ("scans_per_view", "pan_steps", "tilt_steps"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
@@ -167,11 +177,25 @@ def cell_gain_bits(probability: np.ndarray, config: InfoGainConfig) -> np.ndarra
     return np.where(certain, 0.0, gain)
 
 
+def unknown_occupancy_of(probability: np.ndarray) -> float:
+    """The occupied fraction of the observed cells (``p != 0.5``; occupied: ``p > 0.5``), the estimate of
+    how likely a never-observed cell is occupied; 0.5 (the prior) when no cell was observed."""
+    p = np.asarray(probability, dtype=float)
+    observed = p != UNKNOWN_P
+    count = int(np.count_nonzero(observed))
+    return float(np.count_nonzero(p[observed] > UNKNOWN_P)) / count if count else UNKNOWN_P
+
+
 def free_factor(probability: np.ndarray, config: InfoGainConfig) -> np.ndarray:
     """``1 - p`` per cell, the factor a cell multiplies a ray's visibility by: 0 for a certain occupied
-    cell, 1 for a certain free one (at the clamp)."""
-    L, certain = _logodds_and_certain(probability, config.logodds_limit)
-    q = 1.0 - np.clip(np.asarray(probability, dtype=float), 0.0, 1.0)
+    cell, 1 for a certain free one (at the clamp); a never-observed cell (``p`` exactly 0.5) blocks with
+    ``config.unknown_occupancy`` (None: :func:`unknown_occupancy_of` the given cells)."""
+    p = np.clip(np.asarray(probability, dtype=float), 0.0, 1.0)
+    L, certain = _logodds_and_certain(p, config.logodds_limit)
+    unknown = config.unknown_occupancy
+    if unknown is None:
+        unknown = unknown_occupancy_of(p)
+    q = np.where(p == UNKNOWN_P, 1.0 - unknown, 1.0 - p)
     return np.where(certain, (L < 0.0).astype(float), q)
 
 
@@ -537,6 +561,7 @@ __all__ = [
     "SweptFootprint",
     "cell_gain_bits",
     "free_factor",
+    "unknown_occupancy_of",
     "frustum_directions",
     "neck_angles_of_camera",
     "swept_footprint",

@@ -20,6 +20,11 @@ from gaze_nav.ros.params import ParamSpec, check_frame_name, check_limit_pair
 
 FRAME_PARAMETERS = ("odom_frame", "base_frame", "head_frame")
 
+
+def _check_unknown_occupancy(value: Any) -> str | None:
+    return None if value == -1.0 or 0.0 <= value <= 1.0 else "expected -1 (estimated) or a probability in [0, 1]"
+
+
 PARAMETERS = (
     ParamSpec("strategy", "active", "Gaze strategy: the paper's active gaze, one of its two baselines, or the "
               "view of largest expected entropy reduction along the swept path (info_gain).", choices=STRATEGIES),
@@ -75,6 +80,9 @@ PARAMETERS = (
               "(13: 10 deg apart over 120 deg).", minimum=1, maximum=181),
     ParamSpec("info_gain_tilt_steps", 8, "info_gain: tilt angles of the candidate lattice, limits included "
               "(8: 10 deg apart over 70 deg).", minimum=1, maximum=181),
+    ParamSpec("info_gain_unknown_occupancy", 0.5, "info_gain: probability that a never-observed cell blocks a "
+              "predicted ray; 0.5: the map's prior; -1: the occupied fraction of the map's observed cells.",
+              minimum=-1.0, maximum=1.0, validate=_check_unknown_occupancy),
     ParamSpec("footprint_m", 0.60, "info_gain: width of the swept footprint [m] (shared with the planner's "
               "footprint).", minimum=0.01, maximum=5.0),
     ParamSpec("max_range_m", 3.5, "info_gain: mapping range of a predicted view [m] (shared with the "
@@ -126,6 +134,8 @@ def info_gain_config_from_params(values: Any) -> InfoGainConfig:
         min_gain_bits=float(values["info_gain_min_gain"]),
         pan_steps=int(values["info_gain_pan_steps"]),
         tilt_steps=int(values["info_gain_tilt_steps"]),
+        unknown_occupancy=None if float(values["info_gain_unknown_occupancy"]) < 0.0
+        else float(values["info_gain_unknown_occupancy"]),
     )
 
 
