@@ -51,8 +51,11 @@ goes to the goal, as the paper's active gaze does once the path is certain.
 
 **Gaze point** (what ``/gaze/target`` carries; the bridge turns it back into neck angles and re-tracks it
 as the base walks): a window maximum reachable without clamping is published as that point (its angles
-are then exactly the scored ones); any other view as the point on its optical axis where the axis meets
-the floor, no farther than ``max_range_m`` and no nearer than 0.5 m.
+are then exactly the scored ones); any other view as the point on its optical axis at the mapping range
+``max_range_m`` (below the floor for a view looking down). The far point keeps the view while the robot
+walks: a tracked point ``d`` away turns the head by ``v / d`` rad/s. (The floor point under the axis, the
+first choice, was 1-2 m away: tracking it during a 4 s gaze period swung the neck to its limits, looking
+at the floor beside the robot, and a box ahead stayed unobserved until the robot walked into it.)
 
 Speed: one compiled kernel (``cache=True``, ``nogil=True``, single-threaded) traces every ray of every
 candidate; the rest is numpy over the footprint cells. :func:`warm_up` compiles it (or loads numba's
@@ -432,13 +435,9 @@ class InfoGainDecision:
 
 
 def _axis_point(pose: np.ndarray, max_range_m: float) -> np.ndarray:
-    """Where the optical axis of ``pose`` (grid frame) meets the floor z = 0, within
-    [MIN_AXIS_DISTANCE_M, max_range_m] of the camera."""
-    origin, axis = pose[:3, 3], pose[:3, 2]
-    distance = max_range_m
-    if axis[2] < -1e-9:
-        distance = min(distance, origin[2] / -axis[2])
-    return origin + max(distance, MIN_AXIS_DISTANCE_M) * axis
+    """The point on the optical axis of ``pose`` (grid frame) ``max_range_m`` from the camera (at least
+    MIN_AXIS_DISTANCE_M)."""
+    return pose[:3, 3] + max(max_range_m, MIN_AXIS_DISTANCE_M) * pose[:3, 2]
 
 
 class InfoGainSelector:
