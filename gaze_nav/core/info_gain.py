@@ -58,8 +58,15 @@ first choice, was 1-2 m away: tracking it during a 4 s gaze period swung the nec
 at the floor beside the robot, and a box ahead stayed unobserved until the robot walked into it.)
 
 Speed: one compiled kernel (``cache=True``, ``nogil=True``, single-threaded) traces every ray of every
-candidate; the rest is numpy over the footprint cells. :func:`warm_up` compiles it (or loads numba's
-cache) at start-up.
+candidate; the rest is numpy over the footprint cells. :func:`warm_up` compiles it (about 2 s) or loads
+numba's cache (about 0.5 s) at start-up. 114 candidates x 775 rays on mapped 61 x 61 x 5 grids (lockstep
+runs in generated rooms and the paper's room): 26 ms median, 38 ms p99 per decision on one core.
+
+Known limits (measured in walking lockstep runs, generated rooms): the score counts every layer of the
+swept cells alike and a never-observed cell occludes with the prior 0.5, so a view through known-free air
+to many far cells can outscore a steep view of the low cells 1 m ahead, where stools and boxes below the
+first view stand; and wide views make off-path space known free, which the planner's cost (``exp(gain
+p)``: known free is cheaper than unknown) then prefers, so routes get longer than ``active``'s.
 """
 
 from __future__ import annotations
