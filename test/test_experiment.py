@@ -88,6 +88,47 @@ def test_summary_has_the_issue_schema_and_exact_statistics() -> None:
     json.dumps(summary, allow_nan=False)  # strict JSON
 
 
+def test_summary_reports_both_entropy_metrics_at_3_7_11_20_and_the_decision_times() -> None:
+    nan = math.nan
+    centre = [1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3, 0.3, 0.3, 0.2] + [0.1] * 9
+    runs = [
+        RunResult(strategy="info_gain", seed=0, path_entropy=centre, final_path=None, final_plan_status="reached",
+                  final_path_collides=False, walk_collided=False, reached_goal=True, no_path_iterations=0,
+                  wall_time_s=1.0, swept_entropy=[v + 0.1 for v in centre], decision_times_s=[0.01, 0.03]),
+        RunResult(strategy="info_gain", seed=1, path_entropy=centre[:7], final_path=None,
+                  final_plan_status="reached", final_path_collides=False, walk_collided=False, reached_goal=True,
+                  no_path_iterations=0, wall_time_s=1.0, swept_entropy=[nan] * 6 + [0.9],
+                  decision_times_s=[0.05]),
+    ]
+    summary = summarize(runs, "paper", iterations=20, seeds=2)
+    data = summary["strategies"]["info_gain"]
+    assert data["swept_entropy_median"][:2] == [1.1, 1.0]  # the second run has no swept value there
+    assert data["swept_entropy_runs"][1][6] == 0.9 and data["swept_entropy_runs"][1][7] is None
+    assert data["entropy_at"] == {
+        "3": {"centre_median": 0.8, "centre_mean": 0.8, "swept_median": 0.9, "swept_mean": 0.9},
+        "7": {"centre_median": 0.4, "centre_mean": 0.4, "swept_median": 0.7, "swept_mean": 0.7},
+        "11": {"centre_median": 0.2, "centre_mean": 0.2, "swept_median": 0.3, "swept_mean": 0.3},
+        "20": {"centre_median": 0.1, "centre_mean": 0.1, "swept_median": 0.2, "swept_mean": 0.2},
+    }
+    times = data["gaze_decision_time_s"]
+    assert (times["p50"], times["max"], times["n"]) == (0.03, 0.05, 3)
+    assert times["p99"] == pytest.approx(float(np.percentile([0.01, 0.03, 0.05], 99)), abs=1e-6)
+    assert summarize(runs[:0] + [_result("active", 0, [1.0])], "paper", 1, 1)["strategies"]["active"][
+        "gaze_decision_time_s"] == {"p50": None, "p99": None, "max": None, "n": 0}
+    json.dumps(summary, allow_nan=False)
+
+
+def test_cli_runs_info_gain(tmp_path) -> None:
+    out = tmp_path / "info_gain"
+    assert main(["--strategies", "info_gain", "--seeds", "1", "--iterations", "3", "--out", str(out),
+                 "--no-progress"]) == 0
+    data = json.loads((out / "summary.json").read_text())["strategies"]["info_gain"]
+    assert data["gaze_decision_time_s"]["n"] == 1  # one decision: iteration 3
+    assert data["entropy_at"]["3"]["swept_mean"] is not None and len(data["swept_entropy_runs"][0]) == 3
+    (run,) = json.loads((out / "runs" / "info_gain_0.json").read_text())[2:]
+    assert run["gaze_source"] == "info_gain"
+
+
 def test_figure_is_written(tmp_path) -> None:
     summary = summarize([_result("active", 0, [1.0, 0.6, 0.4]), _result("random", 0, [1.0, 0.9, math.nan])],
                         "paper", iterations=3, seeds=1, extra={"first_gaze_update": 2, "gaze_period": 4})
