@@ -102,7 +102,7 @@ gaze_node:
     info_gain_min_gain: 0.1   # below this best expected gain [bit] the gaze goes to the goal
     info_gain_pan_steps: 13   # 10 deg apart over the 120 deg pan range
     info_gain_tilt_steps: 8   # 10 deg apart over the 70 deg tilt range
-    info_gain_unknown_occupancy: 0.5  # never-observed cells block rays with the map's prior (-1: estimated)
+    info_gain_unknown_occupancy: -1.0  # never-observed cells block rays as often as observed ones are occupied
 
 kobian_bridge:
   ros__parameters:

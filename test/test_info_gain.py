@@ -117,7 +117,8 @@ def test_never_observed_cells_block_as_often_as_the_observed_ones_are_occupied()
     assert unknown_occupancy_of(np.full(4, 0.5)) == 0.5  # nothing observed: the prior
     estimated = InfoGainConfig(unknown_occupancy=None)
     np.testing.assert_allclose(free_factor(p, estimated), np.r_[1.0 - p[:8], 0.75, 0.75], rtol=0, atol=1e-15)
-    assert free_factor(p, InfoGainConfig())[8:].tolist() == [0.5, 0.5]  # the default: the map's prior
+    assert free_factor(p, InfoGainConfig(unknown_occupancy=0.5))[8:].tolist() == [0.5, 0.5]  # the prior
+    assert InfoGainConfig().unknown_occupancy is None  # the default: estimated
     assert free_factor(p, InfoGainConfig(unknown_occupancy=0.0))[8:].tolist() == [1.0, 1.0]
     # the ray test's row: cells 1, 2 never observed, the obstacle the only observed cell: they block fully
     grid = row_grid([0.5, 0.5, 0.5, 0.9, 0.5])

@@ -22,9 +22,12 @@ that only clear up to it) or until it leaves the grid (the bottom of the grid is
 which ends every downward ray). A cell's expected visibility on a ray is the probability that every cell
 before it is free, ``prod (1 - p)`` (the cell holding the camera does not occlude); over the rays of a
 view the largest. A ray stops once its visibility falls below ``1e-12``. A never-observed cell (``p``
-exactly the prior 0.5) blocks with ``unknown_occupancy`` (default: the prior, 0.5; None: the occupied
-fraction of the observed cells, :func:`unknown_occupancy_of`, which on generated rooms, walking, left
-more path entropy at iteration 7 than the prior: views through unknown space were overrated).
+exactly the prior 0.5) blocks with ``unknown_occupancy``: by default (None) the occupied fraction of the
+map's observed cells (:func:`unknown_occupancy_of`, a few percent in a room), not the prior's 0.5. With
+the prior every unknown cell halves a ray, so the low cells 1 m ahead, seen only through the unknown air
+in front of the robot, were worth little against far cells behind known-free air: walking in 24
+generated rooms the prior gave 11 collisions and 10 goals reached, the estimate 7 and 13 (``active``: 6
+and 15).
 
 **Expected entropy reduction of a cell** (:func:`cell_gain_bits`), under the map's own inverse sensor
 model: a visible cell that is occupied (probability ``p``) is measured occupied, ``L + n logit(P_occ)``;
@@ -63,10 +66,10 @@ numba's cache (about 0.5 s) at start-up. 114 candidates x 775 rays on mapped 61 
 runs in generated rooms and the paper's room): 26 ms median, 38 ms p99 per decision on one core.
 
 Known limits (measured in walking lockstep runs, generated rooms): the score counts every layer of the
-swept cells alike and a never-observed cell occludes with the prior 0.5, so a view through known-free air
-to many far cells can outscore a steep view of the low cells 1 m ahead, where stools and boxes below the
-first view stand; and wide views make off-path space known free, which the planner's cost (``exp(gain
-p)``: known free is cheaper than unknown) then prefers, so routes get longer than ``active``'s.
+swept cells alike, so a view of many far cells can outscore a steep view of the low cells 1 m ahead,
+where stools and boxes below the first view stand (``active`` looks there first: the first window); and
+wide views make off-path space known free, which the planner's cost (``exp(gain p)``: known free is
+cheaper than unknown) then prefers, so routes get longer than ``active``'s.
 """
 
 from __future__ import annotations
@@ -133,7 +136,7 @@ class InfoGainConfig:
     min_gain_bits: float = 0.1
     pan_steps: int = 13
     tilt_steps: int = 8
-    unknown_occupancy: float | None = 0.5
+    unknown_occupancy: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("hfov_rad", "vfov_rad"):

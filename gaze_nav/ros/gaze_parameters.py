@@ -80,8 +80,8 @@ PARAMETERS = (
               "(13: 10 deg apart over 120 deg).", minimum=1, maximum=181),
     ParamSpec("info_gain_tilt_steps", 8, "info_gain: tilt angles of the candidate lattice, limits included "
               "(8: 10 deg apart over 70 deg).", minimum=1, maximum=181),
-    ParamSpec("info_gain_unknown_occupancy", 0.5, "info_gain: probability that a never-observed cell blocks a "
-              "predicted ray; 0.5: the map's prior; -1: the occupied fraction of the map's observed cells.",
+    ParamSpec("info_gain_unknown_occupancy", -1.0, "info_gain: probability that a never-observed cell blocks a "
+              "predicted ray; -1: the occupied fraction of the map's observed cells; 0.5: the map's prior.",
               minimum=-1.0, maximum=1.0, validate=_check_unknown_occupancy),
     ParamSpec("footprint_m", 0.60, "info_gain: width of the swept footprint [m] (shared with the planner's "
               "footprint).", minimum=0.01, maximum=5.0),
