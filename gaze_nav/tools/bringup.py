@@ -486,7 +486,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--texture", choices=("ideal", "realistic"), default=None,
                         help="render the room with this texture (default: the scenario's own; 'realistic': "
                              "plain walls, grainy floor, the cameras' imperfections)")
-    parser.add_argument("--strategy", choices=("active", "target", "random"), default=None,
+    parser.add_argument("--strategy", choices=("active", "target", "random", "info_gain"), default=None,
                         help="gaze strategy (gaze_node 'strategy'; default: the parameters file's)")
     parser.add_argument("--walk", action="store_true", help="the simulated robot walks along the planned path")
     parser.add_argument("--duration", type=float, default=None, metavar="S",
