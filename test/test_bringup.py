@@ -394,7 +394,7 @@ def test_launch_description_with_stand_in_launch_modules(monkeypatch, tmp_path):
     (actions,) = launch_module.generate_launch_description().args
     declared = {a.args[0]: a.kwargs for a in actions if type(a).__name__ == "DeclareLaunchArgument"}
     assert set(declared) == {"strategy", "scenario", "walk", "params_file", "tf", "rviz"}
-    assert declared["strategy"]["choices"] == ["", "active", "target", "random"]
+    assert declared["strategy"]["choices"] == ["", "active", "target", "random", "info_gain"]
     assert declared["walk"]["default_value"] == ""  # empty: the params file's value
     (opaque,) = [a for a in actions if type(a).__name__ == "OpaqueFunction"]
     # what launch does once the arguments are resolved: ros2 launch ... walk:=true strategy:=random
