@@ -127,6 +127,10 @@ CLAMP_LOG_PERIOD_S = 10.0
 #: The bridge's own output topics; the topics driver's robot topics must differ from them.
 OUTPUT_TOPICS = ("/joint_states", "/odom", "/kobian_bridge/neck_command", "/kobian_bridge/transforms")
 
+#: A walking path's poses lie within this distance [m] of the odom origin (a room, a building); farther is
+#: a corrupt message, refused before any geometry runs on it.
+MAX_PATH_COORDINATE_M = 1.0e4
+
 
 def _joint_names_validator(value: Any) -> str | None:
     """Two distinct, non-empty joint names (yaw, pitch)."""
@@ -783,6 +787,8 @@ class KobianBridge(Node):
             return
         try:
             poses = np.array([_planar_pose(pose.pose) for pose in msg.poses], dtype=float).reshape(-1, 3)
+            if poses.size and float(np.abs(poses[:, :2]).max()) > MAX_PATH_COORDINATE_M:
+                raise ValueError(f"path poses must lie within {MAX_PATH_COORDINATE_M:g} m of the odom origin")
             with self._lock:
                 self._walk_along((stamps - start_ns) * 1e-9, poses, start_ns)
         except ValueError as error:
