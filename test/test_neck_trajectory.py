@@ -102,6 +102,40 @@ def test_a_moving_target_near_a_limit_stops_at_the_limit():
     assert clamped.target == (high, 0.0) and clamped.target_rate == (0.0, 0.0)
 
 
+def test_a_start_that_cannot_brake_before_the_limit_stops_at_the_limit_and_the_bridge_survives_a_refusal():
+    high = GEOMETRY.yaw_limits_rad[1]
+    vmax = GEOMETRY.max_speed_rad_s
+    # at the limit, at full speed towards it: no braking distance is left
+    trajectory = plan_neck_trajectory(GEOMETRY, 0, [high - 1e-4, 0.0], [vmax, 0.0], [0.0, 0.0])
+    assert trajectory.positions[:, 0].max() <= high
+    assert trajectory.positions[-1, 0] == 0.0 and trajectory.velocities[-1, 0] == 0.0
+
+    class RefusingDriver:
+        """Stands in for a neck controller that refuses a trajectory."""
+
+        def __init__(self) -> None:
+            self.targets: list[tuple[float, float]] = []
+
+        def send_neck_trajectory(self, _trajectory: NeckTrajectory) -> None:
+            raise ValueError("neck trajectory leaves the joint limits")
+
+        def set_neck_target(self, yaw: float, pitch: float) -> None:
+            self.targets.append((yaw, pitch))
+
+    driver = RefusingDriver()
+    sent = []
+
+    class Health:
+        def reject(self, key: str, text: str) -> None:
+            sent.append((key, text))
+
+    # the bridge's fallback, as its gaze callback runs it: the target still reaches the neck
+    bridge = KobianBridge.__new__(KobianBridge)
+    bridge.driver, bridge.health = driver, Health()
+    KobianBridge._send_neck(bridge, trajectory, 0.1, 0.2)
+    assert driver.targets == [(0.1, 0.2)] and sent[0][0] == "neck_trajectory"
+
+
 def test_consecutive_trajectories_join_without_a_jump():
     first = plan_neck_trajectory(GEOMETRY, 0, [0.0, 0.0], [0.0, 0.0], [0.8, -0.2])
     at = 300_000_000

@@ -281,6 +281,12 @@ def plan_neck_trajectory(geometry: HeadGeometry, start_ns: int, position: np.nda
     positions, velocities = states[:, :, 0], states[:, :, 1]
     velocities[-1] = 0.0
     positions[-1, rate == 0.0] = goal[rate == 0.0]
+    # A start too close to a limit at too high a speed towards it cannot brake in time (the previous plan
+    # braked there, so only rounding or a foreign start state gets here): the neck stops at the limit.
+    for j, (low, high) in enumerate(limits):
+        outside = (positions[:, j] < low) | (positions[:, j] > high)
+        positions[:, j] = np.clip(positions[:, j], low, high)
+        velocities[outside, j] = 0.0
     braking = [joints[j][-2][0] for j in range(2) if rate[j] != 0.0 and len(joints[j]) >= 2]
     tracks_until_ns = int(start_ns) + int(round(min(braking) * 1e9)) if braking else 0
     return NeckTrajectory(int(start_ns), times, positions, velocities, (float(goal[0]), float(goal[1])),

@@ -749,11 +749,7 @@ class KobianBridge(Node):
         self.health.count("neck_resync", self.tracker.resyncs - resyncs)
         if trajectory is None:
             return
-        send = getattr(self.driver, "send_neck_trajectory", None)
-        if send is not None:
-            send(trajectory)
-        else:
-            self.driver.set_neck_target(yaw, pitch)
+        self._send_neck(trajectory, yaw, pitch)
         self._command = (yaw, pitch)
         self._command_pub.publish(neck_trajectory_msg(self.config.joint_names, trajectory))
         self.health.count("neck_commands")
@@ -764,6 +760,18 @@ class KobianBridge(Node):
     def neck_command(self) -> tuple[float, float] | None:
         """The last neck command sent (yaw, pitch) [rad], or None."""
         return self._command
+
+    def _send_neck(self, trajectory: Any, yaw: float, pitch: float) -> None:
+        """The trajectory to the neck; one the driver refuses (or a driver without trajectories) gets
+        the (clamped) target instead, so the neck still moves and the node goes on (counted, logged)."""
+        send = getattr(self.driver, "send_neck_trajectory", None)
+        if send is not None:
+            try:
+                send(trajectory)
+                return
+            except ValueError as error:
+                self.health.reject("neck_trajectory", f"neck trajectory refused ({error}): sending the target")
+        self.driver.set_neck_target(yaw, pitch)
 
     # ------------------------------------------------------------------------------------ walking
     def _on_path(self, msg: Path) -> None:
