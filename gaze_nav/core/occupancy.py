@@ -508,9 +508,13 @@ class EgocentricOccupancyGrid:
             z_lattice = cells[2].astype(np.float64)  # the exact height, for the ray ends
             np.floor(cells, out=cells)
             if sigma_coeff > 0.0:  # points too low for their range's height uncertainty only end rays
+                # above < k sigma_z  <=>  above^2 < (coeff dh)^2 r^2 for above >= 0 (no square root)
                 above = z_lattice * res_z  # [m] above the grid bottom
-                sigma_z = sigma_coeff * np.sqrt(range_sq, dtype=np.float64) * np.maximum(sensor_z - z_lattice, 0.0)
-                cut |= (above >= 0.0) & (above < sigma_z)
+                margin = np.maximum(sensor_z - z_lattice, 0.0)
+                margin *= sigma_coeff
+                margin *= margin
+                margin *= range_sq
+                cut |= (above >= 0.0) & (above * above < margin)
                 cut_index = np.flatnonzero(cut)
             rows, weights = (lattice, key_weights) if len(cut_index) else (cells, key_weights[:3])
             if key_dtype != dtype:
