@@ -624,6 +624,9 @@ def test_walkable_remainder_starts_at_the_pose_nearest_the_robot():
     outside = np.vstack([path[:4], [[-1.0, 0.5], [20.0, 0.5]]])  # outside the grid: unknown, walkable
     assert walkable_remainder(outside, cell_centre(1, 5), cm, 0.65) == 0
     assert walkable_remainder(np.zeros((0, 2)), (0.0, 0.0), cm, 0.65) is None
+    # the robot at (or past) the last pose: nothing left to walk, not kept
+    assert walkable_remainder(path, cell_centre(9.4, 5.0), cm, 0.65) is None
+    assert walkable_remainder(path, cell_centre(8.4, 5.0), cm, 0.65) == 7
 
 
 def test_latest_only_worker_cancels_the_running_task_and_keeps_the_newest_result():

@@ -517,8 +517,8 @@ class Planner:
             turned = self._search(costmap, tables, heuristics, request, cancel, t0, cpu_deadline,
                                   turn_in_place=True)
             if turned.status is PlanStatus.REACHED or (turned.status.ok and not result.status.ok):
-                return replace(turned, reason=f"turns in place at the start; {turned.reason}")
-        return result
+                return _standing_still(replace(turned, reason=f"turns in place at the start; {turned.reason}"))
+        return _standing_still(result)
 
     def _escape(self, costmap: Costmap, start: tuple[float, float, float]) -> tuple[float, float] | None:
         """The centre [m] of the nearest walkable cell when the robot stands in a blocked cell, else None.
@@ -933,7 +933,8 @@ def turn_in_place(yaw_from_rad: float, yaw_to_rad: float, step_rad: float,
 
 def walkable_remainder(path_xy_m: np.ndarray, robot_xy_m: tuple[float, float], costmap: Costmap,
                        p_walkable: float) -> int | None:
-    """Index of the path pose nearest the robot if every pose from it on is walkable, else None.
+    """Index of the path pose nearest the robot if every pose from it on is walkable and at least one
+    more pose follows it (the remainder still moves the robot), else None.
 
     ``path_xy_m`` (N, 2) and ``robot_xy_m`` are in the costmap's corner frame [m]. A pose is walkable
     when its cell has ``p < p_walkable``; poses outside the grid count as walkable (unknown, the prior).
@@ -943,6 +944,8 @@ def walkable_remainder(path_xy_m: np.ndarray, robot_xy_m: tuple[float, float], c
     if not len(xy):
         return None
     first = int(np.argmin(np.hypot(xy[:, 0] - robot_xy_m[0], xy[:, 1] - robot_xy_m[1])))
+    if first == len(xy) - 1:
+        return None
     cells = np.floor(xy[first:] / costmap.resolution_m).astype(np.int64)
     inside = (cells[:, 0] >= 0) & (cells[:, 0] < costmap.width) & (cells[:, 1] >= 0) & (cells[:, 1] < costmap.height)
     if np.any(costmap.probability[cells[inside, 1], cells[inside, 0]] >= p_walkable):
@@ -964,6 +967,16 @@ def _outside_note(distance_m: float) -> str:
     """The diagnostics text of a goal outside the grid."""
     return (f"the goal is outside the grid: approaching through the reachable cell closest to it, "
             f"{distance_m:.2f} m from it")
+
+
+def _standing_still(result: PlanResult) -> PlanResult:
+    """An APPROACHED result whose path does not move the robot (a single pose: no reachable pose nearer
+    the goal than one cell or step) is a NO_PATH (closed cells and expansions kept): an empty path stops
+    the robot and starts the recovery, where a one-pose path would look like having arrived."""
+    if result.status is not PlanStatus.APPROACHED or len(result.poses) > 1:
+        return result
+    return replace(result, status=PlanStatus.NO_PATH, poses=np.zeros((0, 3)), times_s=np.zeros(0), cost=math.inf,
+                   reason=f"{result.reason}; no reachable pose brings the robot closer", moved_goal_m=None)
 
 
 def _no_path(
