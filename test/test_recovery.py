@@ -20,6 +20,7 @@ from gaze_nav.core.recovery import (
     blocking_cells,
     is_turn_in_place,
     recovery_action,
+    within_clamped_view,
     within_reach,
 )
 from gaze_nav.geometry import planar_transform, transform_points
@@ -117,7 +118,11 @@ def test_a_goal_behind_the_robot_asks_for_a_turn_towards_it() -> None:
     action = recovery_action(g, np.eye(4), (-2.4, 0.0), np.zeros((0, 2)), CONFIG)
     assert action.kind == "turn" and action.point_m is None and action.chosen == 0
     assert not any(c.reachable for c in action.cells) and len(action.cells) > 0
-    assert action.cells[0].column == (index(-0.15), index(0.0))  # on the line, the nearest
+    # first the unseen cells near the robot (0.43 .. 1.0 m: what the planner will not walk on), on the line
+    assert action.cells[0].column == (index(-0.45), index(0.0)) and action.cells[0].unseen_near
+    assert [c.unseen_near for c in action.cells].index(False) == sum(c.unseen_near for c in action.cells)
+    # then the others, on the line the nearest first
+    assert action.cells[sum(c.unseen_near for c in action.cells)].column == (index(-0.15), index(0.0))
     assert abs(math.remainder(action.yaw_rad - math.pi, 2 * math.pi)) < 1e-9  # the goal's bearing
     # a robot turned and moved: the bearing is from its position, in the grid frame
     robot = planar_transform(0.45, -0.3, 0.2)
@@ -131,11 +136,12 @@ def test_a_goal_behind_the_robot_asks_for_a_turn_towards_it() -> None:
     assert any(c.reachable for c in action.cells)
     assert action.kind == "turn" and action.chosen == 0
     assert abs(math.remainder(action.yaw_rad - math.pi, 2 * math.pi)) < 1e-9
-    # after the turn the same cells are within the neck's reach: look (the nearest ones only by pitch
-    # out of it are passed over)
+    # after the turn the same cells are within the neck's reach: look at the best-ranked, the nearest unseen
+    # one on the line (the nearer ones, within the robot's own reach and only by pitch out of the neck's,
+    # rank after the unseen near cells)
     action = recovery_action(g, planar_transform(0.0, 0.0, math.pi), (-2.4, 0.0), np.zeros((0, 2)), CONFIG)
     assert action.kind == "look" and action.cells[action.chosen].reachable
-    assert action.cells[action.chosen].column == (index(-0.45), index(0.0)) and action.chosen == 2
+    assert action.cells[action.chosen].column == (index(-0.45), index(0.0)) and action.chosen == 0
 
 
 def test_nothing_left_to_look_at_gazes_at_the_goal_or_turns_to_it() -> None:
@@ -151,6 +157,34 @@ def test_nothing_left_to_look_at_gazes_at_the_goal_or_turns_to_it() -> None:
     g = grid(unknown=[(1.5, 0.0)])
     action = recovery_action(g, np.eye(4), (3.0, 0.0), np.array([[1.5, 0.1]]), CONFIG)
     assert action.kind == "goal" and action.cells[0].looked
+
+
+def test_an_unseen_cell_near_the_robot_below_the_neck_pitch_is_looked_at_with_the_pitch_clamped() -> None:
+    def low_unseen(x_m: float) -> EntropyGrid:
+        """Known free space but the column at (x_m, 0) never seen in its two lowest layers."""
+        free = grid()
+        h, p = free.h_bits.copy(), free.probability.copy()
+        h[index(0.0), index(x_m), :2] = 1.0
+        p[index(0.0), index(x_m), :2] = 0.5
+        return EntropyGrid(h_bits=h, x0_m=-3.0, y0_m=-3.0, resolution_m=RES, z_centres_m=Z_CENTRES, probability=p)
+
+    # the column 0.6 m ahead: Fig. 5 height 0.35 m (the two layers' middle), 58.9 deg of pitch to look at
+    g = low_unseen(0.6)
+    head = HeadGeometry()
+    assert not within_reach(head, (0.6, 0.0, 0.35))
+    assert within_clamped_view(head, (0.6, 0.0, 0.35), math.radians(20.0))
+    assert not within_clamped_view(head, (0.6, 0.0, 0.35), math.radians(5.0))  # 8.9 deg beyond the limit
+    assert not within_clamped_view(head, (2.0, 0.0, 0.5), math.radians(20.0))  # within reach: not "clamped"
+    action = recovery_action(g, np.eye(4), (3.0, 0.0), np.zeros((0, 2)), CONFIG)
+    assert action.kind == "look" and action.chosen == 0 and action.point_m == pytest.approx((0.6, 0.0, 0.35))
+    assert action.cells[0].unseen_near and not action.cells[0].reachable
+    assert "pitch at its limit" in action.reason
+    # without the margin it is passed over like a cell at the feet: nothing else blocks, the goal
+    action = recovery_action(g, np.eye(4), (3.0, 0.0), np.zeros((0, 2)), RecoveryConfig(pitch_margin_rad=0.0))
+    assert action.kind == "goal"
+    # beyond known_radius_m the same column is only uncertain (2.3 bits): within reach there, looked at
+    cells = blocking_cells(low_unseen(1.2), (0.0, 0.0), (3.0, 0.0), CONFIG)
+    assert len(cells) == 1 and not cells[0].unseen_near and cells[0].column_bits == pytest.approx(2.3)
 
 
 def test_reach_follows_the_neck_limits_from_the_base_pose() -> None:

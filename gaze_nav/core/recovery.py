@@ -16,12 +16,18 @@ iterations). Entropies in bits, lengths in metres, angles in radians.
 * within ``radius_m`` of the robot (how far ahead to look; stereo depth beyond ~3.5 m is not mapped);
 * *uncertain* (column entropy ``H = sum_z h > uncertainty_threshold_bits``, the active gaze's
   TH_uncertain) or *occupied* (top view ``max_z P >= occupied_p``, by default the planner's
-  ``p_walkable``: what the planner treats as not walkable).
+  ``p_walkable``: what the planner treats as not walkable),
+* or *unseen near the robot*: within ``known_radius_m`` of it and beyond ``known_reach_m``, top view
+  ``max_z P >= known_free_p`` — the space the planner does not walk on before it has been seen free
+  (planner_node ``known_radius_m``, :class:`gaze_nav.core.costmap.KnownSpace`; the defaults are the
+  planner's).
 
-They are ranked nearest to the straight robot → goal corridor first (the lateral distance from the line
-in whole cells), then most uncertain first (larger H), then nearest to the robot (H and distance compared to
-1e-6), then by index (row ``iy``, then ``ix``): a total order, so a decision is reproducible. The gaze
-point of a column is its centre at the Fig. 5 height (:func:`gaze_nav.core.gaze.gaze_height`).
+Unseen near cells come first (what stops the robot right now; without probabilities there are none), then
+the others; within each group they are ranked nearest to the straight robot → goal corridor first (the
+lateral distance from the line in whole cells), then most uncertain first (larger H), then nearest to
+the robot (H and distance compared to 1e-6), then by index (row ``iy``, then ``ix``): a total order, so a
+decision is reproducible. The gaze point of a column is its centre at the Fig. 5 height
+(:func:`gaze_nav.core.gaze.gaze_height`).
 
 **Reach**: a point is within the neck's reach when :func:`gaze_nav.core.kobian.gaze_angles` from the
 robot's current base pose gives angles within the joint limits (no clamping), i.e. the head can put it on
@@ -36,7 +42,10 @@ something about decides:
 2. ``turn`` the base in place to face it (``yaw_rad`` = its bearing from the robot) when its bearing lies
    outside the neck's yaw range: the best-ranked cells are the ones that matter, so a cell behind the
    robot on the line to the goal is turned to rather than trading it for a far-off cell within reach;
-3. a cell out of reach only by pitch (at the robot's feet; turning cannot help) is passed over.
+3. a cell out of reach only by pitch (at the robot's feet; turning cannot help) is passed over, except
+   an unseen near cell that needs at most ``pitch_margin_rad`` more pitch than the neck has: it is in the
+   lower part of the view with the pitch at its limit (the simulated cameras' vertical half field of view
+   is 23.5 deg), so it is looked at and the bridge clamps the pitch.
 
 Without such a cell: ``goal`` (look at the goal at ``target_height_m``; the bridge clamps the pitch if
 needed) when the goal's bearing is within the neck's yaw range, else ``turn`` towards the goal's bearing.
@@ -81,6 +90,10 @@ class RecoveryConfig:
     region_level: float = 0.5
     target_height_m: float = 0.5
     head: HeadGeometry = field(default_factory=HeadGeometry)
+    known_radius_m: float = 1.0
+    known_reach_m: float = 0.43
+    known_free_p: float = 0.5
+    pitch_margin_rad: float = math.radians(20.0)
 
     def __post_init__(self) -> None:
         if self.max_tries < 0:
@@ -89,13 +102,18 @@ class RecoveryConfig:
             raise ValueError("radius_m must be positive and spacing_m non-negative")
         if not 0.0 < self.occupied_p <= 1.0:
             raise ValueError("occupied_p must be in (0, 1]")
+        if not (self.known_radius_m >= 0.0 and self.known_reach_m >= 0.0 and 0.0 < self.known_free_p <= 1.0
+                and 0.0 <= self.pitch_margin_rad < math.pi / 2.0):
+            raise ValueError("known_radius_m, known_reach_m must be >= 0, known_free_p in (0, 1], "
+                             "pitch_margin_rad in [0, pi/2)")
 
 
 @dataclass(frozen=True)
 class BlockingCell:
     """A blocking column: ``column`` ``(ix, iy)``, gaze ``point_m`` (x, y, Fig. 5 height) [m] in the grid
     frame, ``column_bits`` H [bit], ``occupied`` (top view at or above ``occupied_p``), ``lateral_m`` its
-    distance from the robot → goal line [m], ``reachable`` by the neck, ``looked`` at in a previous try."""
+    distance from the robot → goal line [m], ``reachable`` by the neck, ``looked`` at in a previous try,
+    ``unseen_near`` (not seen free near the robot: what the planner does not walk on)."""
 
     column: tuple[int, int]
     point_m: tuple[float, float, float]
@@ -104,6 +122,7 @@ class BlockingCell:
     lateral_m: float
     reachable: bool = False
     looked: bool = False
+    unseen_near: bool = False
 
 
 @dataclass(frozen=True)
@@ -131,6 +150,18 @@ def within_reach(head: HeadGeometry, point_base_m: Sequence[float]) -> bool:
     return ylo - tol <= yaw <= yhi + tol and plo - tol <= pitch <= phi + tol
 
 
+def within_clamped_view(head: HeadGeometry, point_base_m: Sequence[float], pitch_margin_rad: float) -> bool:
+    """True when ``point_base_m`` (3,) [m, base frame] needs a yaw within the limits and a pitch above the
+    upper limit by at most ``pitch_margin_rad``: with the pitch clamped it is still in the view."""
+    try:
+        yaw, pitch = gaze_angles(head, np.asarray(point_base_m, dtype=float))
+    except ValueError:
+        return False
+    (ylo, yhi), (_, phi) = head.yaw_limits_rad, head.pitch_limits_rad
+    tol = _REACH_TOLERANCE_RAD
+    return ylo - tol <= yaw <= yhi + tol and phi < pitch <= phi + pitch_margin_rad + tol
+
+
 def blocking_cells(
     grid: EntropyGrid, robot_xy_m: Sequence[float], goal_xy_m: Sequence[float], config: RecoveryConfig
 ) -> list[BlockingCell]:
@@ -151,16 +182,19 @@ def blocking_cells(
     along = dx * u[0] + dy * u[1]
     lateral = np.abs(dx * u[1] - dy * u[0])
     distance = np.hypot(dx, dy)
-    occupied = (np.zeros((ny, nx), dtype=bool) if grid.probability is None
-                else grid.probability.max(axis=2) >= config.occupied_p)
+    top = None if grid.probability is None else grid.probability.max(axis=2)
+    occupied = np.zeros((ny, nx), dtype=bool) if top is None else top >= config.occupied_p
+    unseen_near = (np.zeros((ny, nx), dtype=bool) if top is None else
+                   (top >= config.known_free_p) & (distance <= config.known_radius_m + 1e-9)
+                   & (distance > config.known_reach_m + 1e-9))
     uncertain = grid.column_bits > config.uncertainty_threshold_bits
     mask = ((along > 0.0) & (along <= length + grid.resolution_m / 2.0) & (distance <= config.radius_m)
-            & (uncertain | occupied))
+            & (uncertain | occupied | unseen_near))
     rows, cols = np.nonzero(mask)
     bins = np.floor(lateral[rows, cols] / grid.resolution_m + 0.5)
     # keys rounded so that float noise in the cell centres cannot decide between mirror-image cells
     order = np.lexsort((cols, rows, np.round(distance[rows, cols], 6),
-                        -np.round(grid.column_bits[rows, cols], 6), bins))
+                        -np.round(grid.column_bits[rows, cols], 6), bins, ~unseen_near[rows, cols]))
     rows, cols = rows[order], cols[order]
     if rows.size == 0:
         return []
@@ -171,7 +205,7 @@ def blocking_cells(
     for r, c, k in zip(rows.tolist(), cols.tolist(), np.asarray(inverse).ravel().tolist()):
         cx, cy = grid.column_centre_m(c, r)
         cells.append(BlockingCell((c, r), (cx, cy, heights[k]), float(grid.column_bits[r, c]),
-                                  bool(occupied[r, c]), float(lateral[r, c])))
+                                  bool(occupied[r, c]), float(lateral[r, c]), unseen_near=bool(unseen_near[r, c])))
     return cells
 
 
@@ -209,7 +243,7 @@ def recovery_action(
         looked = bool(looked_xy.size) and bool(
             np.min(np.hypot(*(looked_xy - cell.point_m[:2]).T)) <= config.spacing_m)
         cells.append(BlockingCell(cell.column, cell.point_m, cell.column_bits, cell.occupied, cell.lateral_m,
-                                  reach(cell.point_m), looked))
+                                  reach(cell.point_m), looked, cell.unseen_near))
     cells_t = tuple(cells)
     for i, cell in enumerate(cells):
         if cell.looked:
@@ -217,6 +251,10 @@ def recovery_action(
         if cell.reachable:
             return RecoveryAction("look", cell.point_m, None, cells_t, i,
                                   f"blocking cell {cell.column} within the neck's reach")
+        if cell.unseen_near and within_clamped_view(
+                config.head, (base_from_grid @ np.array([*cell.point_m[:3], 1.0]))[:3], config.pitch_margin_rad):
+            return RecoveryAction("look", cell.point_m, None, cells_t, i,
+                                  f"unseen cell {cell.column} near the robot, in view with the pitch at its limit")
         if not _within_yaw(config.head, grid_from_base, cell.point_m):
             return RecoveryAction("turn", None, _bearing(grid_from_base, cell.point_m), cells_t, i,
                                   f"blocking cell {cell.column} out of the neck's yaw range")
@@ -310,5 +348,6 @@ __all__ = [
     "blocking_cells",
     "is_turn_in_place",
     "recovery_action",
+    "within_clamped_view",
     "within_reach",
 ]
