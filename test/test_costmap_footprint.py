@@ -12,6 +12,7 @@ import pytest
 from gaze_nav.core.costmap import (
     Costmap,
     InflationConfig,
+    KnownSpace,
     align_to_odom,
     build_costmap,
     disc_offsets,
@@ -235,3 +236,58 @@ def test_the_pre_check_and_the_search_agree_on_a_one_cell_gap():
     assert tables.forward[15 * 31 + 12, 16 * 31 + 13] == 0
     blocked = planner.plan(corner, start, goal)
     assert blocked.status is PlanStatus.APPROACHED and np.all(blocked.poses[:, 1] < 15 * RES)
+
+
+# ------------------------------------------------------------------------------------------ known space
+def test_unseen_space_near_the_robot_is_not_walkable_but_its_own_reach_and_the_start_are():
+    from gaze_nav.core.costmap import require_known
+
+    # 21 x 21 cells, the robot at the centre of cell (10, 10); seen free (0.2) except never-seen (0.5) cells
+    p = np.full((21, 21), 0.2)
+    p[10, 14] = 0.5  # 0.60 m ahead: raised
+    p[9, 13] = 0.5  # 0.47 m: raised (beyond the reach), but within the start's 0.58 m
+    p[10, 12] = 0.5  # 0.30 m: within the robot's own reach (0.43 m), exempt
+    p[10, 18] = 0.5  # 1.20 m: beyond known_radius_m, not raised
+    p[13, 10] = 0.45  # 0.45 m, seen free more often than not: known free
+    p[7, 10] = 0.9  # occupied: stays what it is
+    robot = (10.5 * RES, 10.5 * RES)
+    known = KnownSpace(robot, 1.0, free_p=0.5, lethal_p=0.65)
+    out = require_known(p, RES, known, 0.43)
+    assert out[10, 14] == 0.65 and out[10, 12] == 0.5 and out[10, 18] == 0.5 and out[13, 10] == 0.45
+    assert out[7, 10] == 0.9 and p[10, 14] == 0.5  # never lowered; the input unchanged
+    assert out[9, 13] == 0.65 and np.count_nonzero(out != p) == 2
+    # the exempt reach is around the robot's cell centre, wherever in the cell the robot stands
+    shifted = require_known(p, RES, KnownSpace((10.9 * RES, 10.1 * RES), 1.0), 0.43)
+    assert shifted[10, 12] == 0.5 and shifted[10, 14] == 0.65
+    # around where the walk started (0.58 m: one step + the reach), never-seen space is taken as free
+    start = require_known(p, RES, KnownSpace(robot, 1.0, start_xy_m=robot, start_radius_m=0.58), 0.43)
+    assert start[9, 13] == 0.5 and start[10, 14] == 0.65
+    assert np.array_equal(require_known(p, RES, KnownSpace(robot, 0.0), 0.43), p)  # radius 0: off
+    for bad in ({"radius_m": -1.0}, {"free_p": 0.0}, {"lethal_p": 1.5}, {"start_radius_m": math.nan}):
+        with pytest.raises(ValueError):
+            KnownSpace(robot, **{"radius_m": 1.0, **bad})
+
+
+def test_a_never_seen_chair_in_front_of_the_robot_is_not_walked_into():
+    # a corridor seen free (0) along x, |y| <= 0.6 m, never-seen (-1) space around it and a never-seen patch in
+    # it 0.75-1.05 m ahead of the robot at cell (20, 20), where a chair could stand; the goal 2.7 m ahead:
+    # without the rule the path goes straight through the patch, with it the robot does not go near it
+    values = np.full((41, 41), -1, dtype=np.int16)
+    values[16:25, :] = 0
+    values[17:24, 25:28] = -1
+    robot, goal = (20.5 * RES, 20.5 * RES, 0.0), (38.5 * RES, 20.5 * RES)
+    planner = make_planner(p_walkable=0.65, max_planning_time_s=10.0)
+    blind = planner.plan(build_costmap(values, RES, 0.60, disc_margin_m=0.13), robot, goal)
+    assert blind.status is PlanStatus.REACHED
+    ahead = np.floor(blind.poses[:, :2] / RES).astype(int)
+    assert any(25 <= ix <= 27 and 17 <= iy <= 23 for ix, iy in ahead)  # through the never-seen patch
+    known = KnownSpace((robot[0], robot[1]), 1.0, free_p=0.5, lethal_p=0.65)
+    costmap = build_costmap(values, RES, 0.60, disc_margin_m=0.13, known=known)
+    seeing = planner.plan(costmap, robot, goal)
+    assert seeing.status is PlanStatus.REACHED
+    near = np.hypot(seeing.poses[:, 0] - robot[0], seeing.poses[:, 1] - robot[1]) <= 1.0
+    cells = np.floor(seeing.poses[near, :2] / RES).astype(int)
+    # every pose within 1 m keeps its 0.43 m disc off the never-seen cells
+    patch = np.array([(ix, iy) for ix in range(25, 28) for iy in range(17, 24)])
+    for ix, iy in cells:
+        assert np.min(np.hypot(patch[:, 0] - ix, patch[:, 1] - iy)) * RES > 0.43

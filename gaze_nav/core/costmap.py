@@ -64,6 +64,7 @@ __all__ = [
     "FOOTPRINT_MODELS",
     "Costmap",
     "InflationConfig",
+    "KnownSpace",
     "align_to_odom",
     "build_costmap",
     "dilate",
@@ -71,6 +72,7 @@ __all__ = [
     "disc_offsets",
     "footprint_radius_cells",
     "inflation_cost",
+    "require_known",
     "values_to_probability",
 ]
 
@@ -170,6 +172,76 @@ class InflationConfig:
                 raise ValueError(f"InflationConfig.{name} out of range: {getattr(self, name)!r}")
 
 
+@dataclass(frozen=True)
+class KnownSpace:
+    """Near the robot, walk only on space seen free (module docstring, "Seen before walked on").
+
+    Attributes:
+        robot_xy_m: the robot's position (x, y) [m] in the grid's corner frame.
+        radius_m: cells whose centre lies within this distance of the robot must be known free [m]; 0: off.
+        free_p: a cell is known free when its raw probability is below this (0.5: every layer of its
+            column observed, more often free than occupied; never observed = the prior 0.5 is not).
+        lethal_p: the raw probability a not-known-free cell near the robot is raised to (at least; the
+            planner's ``p_walkable``, so that the dilation blocks the cells around it).
+        start_xy_m: where the robot started walking to its goal (x, y) [m], corner frame; None: nowhere.
+        start_radius_m: cells within this distance of ``start_xy_m`` are exempt (the start's surroundings,
+            which the head cannot see from there, are taken as free) [m].
+    """
+
+    robot_xy_m: tuple[float, float]
+    radius_m: float
+    free_p: float = 0.5
+    lethal_p: float = 0.65
+    start_xy_m: tuple[float, float] | None = None
+    start_radius_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        checks = (
+            ("robot_xy_m", len(self.robot_xy_m) == 2 and all(math.isfinite(float(v)) for v in self.robot_xy_m)),
+            ("radius_m", math.isfinite(self.radius_m) and self.radius_m >= 0.0),
+            ("free_p", 0.0 < self.free_p <= 1.0),
+            ("lethal_p", 0.0 < self.lethal_p <= 1.0),
+            ("start_xy_m", self.start_xy_m is None or (
+                len(self.start_xy_m) == 2 and all(math.isfinite(float(v)) for v in self.start_xy_m))),
+            ("start_radius_m", math.isfinite(self.start_radius_m) and self.start_radius_m >= 0.0),
+        )
+        for name, ok in checks:
+            if not ok:
+                raise ValueError(f"KnownSpace.{name} out of range: {getattr(self, name)!r}")
+
+
+def require_known(probability: np.ndarray, resolution_m: float, known: KnownSpace, clear_radius_m: float
+                  ) -> np.ndarray:
+    """Raw probabilities with the cells near the robot that are not known free raised to ``known.lethal_p``.
+
+    A cell is raised when its centre lies within ``known.radius_m`` of ``known.robot_xy_m``, its
+    probability is ``>= known.free_p``, and it is not exempt. Exempt are the cells within
+    ``clear_radius_m`` of the centre of the robot's cell (the robot's own reach: it stands there, and
+    the start cell's dilated value stays what the map says) and those within ``known.start_radius_m``
+    of ``known.start_xy_m``. Distances between cell centres (and the two points) [m]. Raising never
+    lowers a probability. Returns a new array (float64); the input is not changed.
+    """
+    p = np.array(probability, dtype=np.float64, copy=True)
+    if known.radius_m <= 0.0:
+        return p
+    height, width = p.shape
+    centres_x = (np.arange(width) + 0.5) * resolution_m
+    centres_y = (np.arange(height) + 0.5) * resolution_m
+
+    def distance_to(x: float, y: float) -> np.ndarray:
+        return np.hypot(centres_x[None, :] - x, centres_y[:, None] - y)
+
+    rx, ry = float(known.robot_xy_m[0]), float(known.robot_xy_m[1])
+    cell_x = (math.floor(rx / resolution_m) + 0.5) * resolution_m
+    cell_y = (math.floor(ry / resolution_m) + 0.5) * resolution_m
+    near = (distance_to(rx, ry) <= known.radius_m + 1e-9) & (distance_to(cell_x, cell_y) > clear_radius_m + 1e-9)
+    if known.start_xy_m is not None and known.start_radius_m > 0.0:
+        near &= distance_to(float(known.start_xy_m[0]), float(known.start_xy_m[1])) > known.start_radius_m + 1e-9
+    raise_ = near & (p >= known.free_p)
+    p[raise_] = np.maximum(p[raise_], known.lethal_p)
+    return p
+
+
 def inflation_cost(probability: np.ndarray, resolution_m: float, inscribed_m: float,
                    config: InflationConfig) -> np.ndarray:
     """(height, width) extra cost per metre [cost units / m] of each cell (0 where none; formula above).
@@ -242,7 +314,7 @@ class Costmap:
 def build_costmap(
     values: np.ndarray, resolution_m: float, footprint_m: float, unknown_p: float = UNKNOWN_P,
     footprint_model: str = "disc", inflation: InflationConfig | None = None, disc_margin_m: float = 0.0,
-    inside: np.ndarray | None = None,
+    inside: np.ndarray | None = None, known: KnownSpace | None = None,
 ) -> Costmap:
     """OccupancyGrid values (height, width) → :class:`Costmap` (unknown → prior, dilation, inflation).
 
@@ -250,7 +322,9 @@ def build_costmap(
     the default, as planner_node's) or ``"square"`` (the paper's window). ``inflation``: the decaying
     extra cost (None: none). ``disc_margin_m``: the disc's radius is ``footprint_m / 2 + disc_margin_m``
     [m] (a margin for where in its cell an obstacle lies; 0: the inscribed radius). ``inside``: the
-    cells that belong to the map (:attr:`Costmap.inside`).
+    cells that belong to the map (:attr:`Costmap.inside`). ``known``: near the robot, cells not known
+    free count as lethal (:func:`require_known`, before the dilation; the robot's own reach, the
+    dilation's radius, is exempt); None: off (the paper's).
 
     Raises:
         ValueError: for a non-2-D or empty array, values outside -1..100, a bad size/resolution or an
@@ -266,6 +340,9 @@ def build_costmap(
     if not (math.isfinite(disc_margin_m) and disc_margin_m >= 0.0):
         raise ValueError(f"disc_margin_m must be finite and >= 0, got {disc_margin_m}")
     inscribed = footprint_m / 2.0
+    if known is not None:  # the robot's own reach: the dilation's (disc radius, or the square's half diagonal)
+        reach_m = footprint_m / math.sqrt(2.0) if footprint_model == "square" else inscribed + disc_margin_m
+        p = require_known(p, resolution_m, known, reach_m)
     if footprint_model == "square":
         radius = footprint_radius_cells(footprint_m, resolution_m)
         dilated = dilate(p, radius, outside_p=unknown_p)

@@ -74,6 +74,7 @@ class PlannerNode(Node):
         self.last_result: PlanResult | None = None
         self._previous: tuple[Path, np.ndarray, int] | None = None  # last planned path, its (N, 2) xy, goal seq
         self._stop_stamp_ns: int | None = None  # the map whose path was empty (a turn request may answer it)
+        self._start: tuple[int, np.ndarray | None] = (0, None)  # goal seq, where the walk to it started (odom)
 
         group = MutuallyExclusiveCallbackGroup()  # transforms, grids, goals, results: short callbacks in turn
         self.listener = TransformListener(self, self.history, TRANSFORM_TOPICS, self.health, callback_group=group)
@@ -201,7 +202,10 @@ class PlannerNode(Node):
         odom_from_grid = self._grid_transform(info, stamp_ns)
         if odom_from_grid is None:
             return False
-        costmap, info, odom_from_corner = support.plan_costmap(values, info, odom_from_grid @ info.origin, self.params)
+        odom_from_base, pose_error = support.pose_or_error(self._robot_pose, stamp_ns)  # first: known_radius_m
+        self._start = support.walk_start(self._start, self._goal_seq, odom_from_base)
+        costmap, info, odom_from_corner = support.plan_costmap(values, info, odom_from_grid @ info.origin,
+                                                               self.params, odom_from_base, self._start[1])
         header = Header(stamp=grid.header.stamp, frame_id=info.frame_id)
         self.costmap_pub.publish(array_to_grid(percent(costmap.probability), info, header))
         if self._goal_msg is None:
@@ -215,10 +219,8 @@ class PlannerNode(Node):
                 self._goal_msg = None  # cannot be resolved now that the transforms are there: dropped
                 self.health.reject("goal_frame", f"goal in {frame!r} cannot be resolved: {error}")
                 return False
-        try:
-            odom_from_base = self._robot_pose(stamp_ns)
-        except TransformLookupError as error:
-            self.health.reject("robot_pose", f"no robot pose at the grid stamp: {error}")
+        if odom_from_base is None:
+            self.health.reject("robot_pose", f"no robot pose at the grid stamp: {pose_error}")
             return False
         base, goal = invert(odom_from_corner) @ odom_from_base, invert(odom_from_corner) @ [*self._goal_odom, 1.0]
         start = (float(base[0, 3]), float(base[1, 3]), yaw_of(base[:3, :3]))
@@ -268,11 +270,7 @@ class PlannerNode(Node):
         self._stop_stamp_ns = job.stamp_ns if source == "stop" else None
         self.path_pub.publish(path)
         self.explored_pub.publish(support.explored_msg(result, job.info, job.stamp_ns))
-        goal = support.goal_text(self._goal_msg)
-        reason = f"{result.reason} [{goal}]" if result.reason else goal
-        moved = support.moved_goal_text(result, job, self._goal_msg, self.params["odom_frame"], self.history)
-        if moved:
-            reason = f"{reason}; goal moved to {moved}"
+        reason, moved = support.result_text(result, job, self._goal_msg, self.params["odom_frame"], self.history)
         self.health.set("goal_moved_to", moved or "")
         for key, value in (("last_status", result.status.value), ("last_reason", reason), ("path_source", source),
                            ("goal_adjusted", result.goal_adjusted and result.status.ok),

@@ -18,7 +18,7 @@ from std_msgs.msg import Header
 from gaze_nav.conversions.occupancy_grid import MAX_COORDINATE_M, GridInfo
 from gaze_nav.conversions.time import ns_to_stamp, stamp_to_ns
 from gaze_nav.conversions.transforms import matrix_to_pose
-from gaze_nav.core.costmap import Costmap, InflationConfig, align_to_odom, build_costmap
+from gaze_nav.core.costmap import Costmap, InflationConfig, KnownSpace, align_to_odom, build_costmap
 from gaze_nav.core.motions import generate_motions
 from gaze_nav.core.planner import Planner, PlannerConfig, PlanResult, turn_in_place
 from gaze_nav.geometry import invert, quat_to_matrix, rot_z, yaw_of
@@ -61,6 +61,12 @@ PARAMETERS = (
               minimum=0.0, maximum=5.0),
     ParamSpec("inflation_decay_m", 0.1, "E-folding distance of the inflation cost [m].", minimum=0.001,
               maximum=5.0),
+    ParamSpec("known_radius_m", 1.0, "Near the robot, walk only on space seen free: cells within this distance "
+              "[m] of it (beyond its own footprint reach) whose top-view probability is >= known_free_p count as "
+              "obstacles; 0: off (never-observed space is walkable everywhere, the paper's).", minimum=0.0,
+              maximum=5.0),
+    ParamSpec("known_free_p", 0.5, "Top-view probability below which a cell counts as seen free (known_radius_m; "
+              "0.5 = the prior of never-observed space is not).", minimum=0.01, maximum=1.0),
     ParamSpec("goal_search_radius_m", 1.0, "A goal in or near an obstacle, or not reachable, is moved to the "
               "nearest reachable walkable cell within this distance [m]; farther, the path only approaches it.",
               minimum=0.0, maximum=10.0),
@@ -163,6 +169,25 @@ def moved_goal_text(result: PlanResult, job: PlanJob, goal_msg: PoseStamped | No
     return f"({point[0]:.2f}, {point[1]:.2f}) m in {frame}"
 
 
+def result_text(result: PlanResult, job: PlanJob, goal_msg: PoseStamped | None, odom: str,
+                history: Any) -> tuple[str, str | None]:
+    """``(reason, moved)``: the result's reason with the goal (and where it moved to, if it did) for
+    ``/diagnostics``, and :func:`moved_goal_text`."""
+    goal = goal_text(goal_msg)
+    reason = f"{result.reason} [{goal}]" if result.reason else goal
+    moved = moved_goal_text(result, job, goal_msg, odom, history)
+    return (f"{reason}; goal moved to {moved}" if moved else reason), moved
+
+
+def walk_start(start: tuple[int, np.ndarray | None], goal_seq: int, odom_from_base: np.ndarray | None
+               ) -> tuple[int, np.ndarray | None]:
+    """``(goal_seq, xy)``: where the robot stood [m, odom] at the first plan for goal ``goal_seq`` (the
+    start the known-space rule exempts, :func:`plan_costmap`); ``start`` kept while it is that goal's."""
+    if goal_seq == 0 or start[0] == goal_seq or odom_from_base is None:
+        return start
+    return goal_seq, np.array(odom_from_base, dtype=np.float64)[:2, 3].copy()
+
+
 def goal_text(msg: PoseStamped | None) -> str:
     """The goal as the user gave it (their frame and coordinates), for messages."""
     if msg is None:
@@ -176,19 +201,41 @@ def path_msg(result: PlanResult, odom_from_corner: np.ndarray, stamp_ns: int, od
     return timed_path_msg(result.poses, result.times_s, odom_from_corner, stamp_ns, odom)
 
 
-def plan_costmap(values: np.ndarray, info: GridInfo, odom_from_corner: np.ndarray,
-                 params: Any) -> tuple[Costmap, GridInfo, np.ndarray]:
+def plan_costmap(values: np.ndarray, info: GridInfo, odom_from_corner: np.ndarray, params: Any,
+                 odom_from_base: np.ndarray | None = None, start_xy_odom: np.ndarray | None = None
+                 ) -> tuple[Costmap, GridInfo, np.ndarray]:
     """The costmap planner_node plans on: with ``costmap_in_odom`` the grid's cells on the odom-aligned lattice
-    (:func:`~gaze_nav.core.costmap.align_to_odom`), dilated and inflated as the parameters say; returns it,
+    (:func:`~gaze_nav.core.costmap.align_to_odom`), dilated and inflated as the parameters say, and, with the
+    robot's pose ``odom_from_base`` (4 x 4, in odom), the unseen space within ``known_radius_m`` of it blocked
+    (:class:`~gaze_nav.core.costmap.KnownSpace`; exempt around ``start_xy_odom`` [m], where the walk to the
+    goal started: one ``step_m`` plus the footprint's reach ``footprint_m / 2 + disc_margin_m``); returns it,
     its geometry (frame ``odom_frame`` when aligned) and its corner frame in odom."""
     inside = None
     if params["costmap_in_odom"]:  # world-fixed blocking: the costmap on the odom-aligned lattice
         values, odom_from_corner, inside = align_to_odom(values, info.resolution_m, odom_from_corner)
         info = GridInfo(info.resolution_m, values.shape[1], values.shape[0], odom_from_corner, params["odom_frame"])
+    known = None
+    if odom_from_base is not None and float(params["known_radius_m"]) > 0.0:
+        local = invert(odom_from_corner) @ np.asarray(odom_from_base)[:, 3]
+        start = None
+        if start_xy_odom is not None:
+            start_local = invert(odom_from_corner) @ [float(start_xy_odom[0]), float(start_xy_odom[1]), 0.0, 1.0]
+            start = (float(start_local[0]), float(start_local[1]))
+        start_radius = float(params["step_m"]) + float(params["footprint_m"]) / 2.0 + float(params["disc_margin_m"])
+        known = KnownSpace((float(local[0]), float(local[1])), float(params["known_radius_m"]),
+                           float(params["known_free_p"]), float(params["p_walkable"]), start, start_radius)
     costmap = build_costmap(values, info.resolution_m, float(params["footprint_m"]),
                             footprint_model=str(params["footprint_model"]), inflation=inflation_from(params),
-                            disc_margin_m=float(params["disc_margin_m"]), inside=inside)
+                            disc_margin_m=float(params["disc_margin_m"]), inside=inside, known=known)
     return costmap, info, odom_from_corner
+
+
+def pose_or_error(lookup: Any, stamp_ns: int) -> tuple[np.ndarray | None, str]:
+    """``(lookup(stamp_ns), "")``, or ``(None, the error's text)`` when it raises a TransformLookupError."""
+    try:
+        return lookup(stamp_ns), ""
+    except TransformLookupError as error:
+        return None, str(error)
 
 
 def turn_path_msg(odom_from_base: np.ndarray, orientation: Any, config: PlannerConfig, stamp_ns: int,
