@@ -136,12 +136,12 @@ def test_a_goal_behind_the_robot_asks_for_a_turn_towards_it() -> None:
     assert any(c.reachable for c in action.cells)
     assert action.kind == "turn" and action.chosen == 0
     assert abs(math.remainder(action.yaw_rad - math.pi, 2 * math.pi)) < 1e-9
-    # after the turn the same cells are in front: look at the best-ranked unseen near one on the line that
-    # the view reaches, at its lowest layer (0.2 m): at 0.45 m it needs more pitch than the neck has even
-    # with the margin, at 0.6 m it is in view with the pitch at its limit
+    # after the turn the same cells are within the neck's reach: look at the best-ranked, the nearest unseen
+    # one on the line (the nearer ones, within the robot's own reach and only by pitch out of the neck's,
+    # rank after the unseen near cells)
     action = recovery_action(g, planar_transform(0.0, 0.0, math.pi), (-2.4, 0.0), np.zeros((0, 2)), CONFIG)
-    assert action.kind == "look" and action.chosen == 1 and "pitch at its limit" in action.reason
-    assert action.cells[1].column == (index(-0.6), index(0.0)) and action.point_m == pytest.approx((-0.6, 0.0, 0.2))
+    assert action.kind == "look" and action.cells[action.chosen].reachable
+    assert action.cells[action.chosen].column == (index(-0.45), index(0.0)) and action.chosen == 0
 
 
 def test_nothing_left_to_look_at_gazes_at_the_goal_or_turns_to_it() -> None:
@@ -168,8 +168,7 @@ def test_an_unseen_cell_near_the_robot_below_the_neck_pitch_is_looked_at_with_th
         p[index(0.0), index(x_m), :2] = 0.5
         return EntropyGrid(h_bits=h, x0_m=-3.0, y0_m=-3.0, resolution_m=RES, z_centres_m=Z_CENTRES, probability=p)
 
-    # the column 0.6 m ahead: looked at in its lowest unseen layer (0.2 m), 62.8 deg of pitch (at the Fig. 5
-    # height, the two layers' middle 0.35 m, it would be 58.9 deg)
+    # the column 0.6 m ahead: Fig. 5 height 0.35 m (the two layers' middle), 58.9 deg of pitch to look at
     g = low_unseen(0.6)
     head = HeadGeometry()
     assert not within_reach(head, (0.6, 0.0, 0.35))
@@ -177,7 +176,7 @@ def test_an_unseen_cell_near_the_robot_below_the_neck_pitch_is_looked_at_with_th
     assert not within_clamped_view(head, (0.6, 0.0, 0.35), math.radians(5.0))  # 8.9 deg beyond the limit
     assert not within_clamped_view(head, (2.0, 0.0, 0.5), math.radians(20.0))  # within reach: not "clamped"
     action = recovery_action(g, np.eye(4), (3.0, 0.0), np.zeros((0, 2)), CONFIG)
-    assert action.kind == "look" and action.chosen == 0 and action.point_m == pytest.approx((0.6, 0.0, 0.2))
+    assert action.kind == "look" and action.chosen == 0 and action.point_m == pytest.approx((0.6, 0.0, 0.35))
     assert action.cells[0].unseen_near and not action.cells[0].reachable
     assert "pitch at its limit" in action.reason
     # without the margin it is passed over like a cell at the feet: nothing else blocks, the goal

@@ -27,8 +27,7 @@ the others; within each group they are ranked nearest to the straight robot → 
 lateral distance from the line in whole cells), then most uncertain first (larger H), then nearest to
 the robot (H and distance compared to 1e-6), then by index (row ``iy``, then ``ix``): a total order, so a
 decision is reproducible. The gaze point of a column is its centre at the Fig. 5 height
-(:func:`gaze_nav.core.gaze.gaze_height`); for an unseen near cell, at the centre of its lowest layer with
-``P >= known_free_p`` (what hides a low obstacle, e.g. a stool below the level view).
+(:func:`gaze_nav.core.gaze.gaze_height`).
 
 **Reach**: a point is within the neck's reach when :func:`gaze_nav.core.kobian.gaze_angles` from the
 robot's current base pose gives angles within the joint limits (no clamping), i.e. the head can put it on
@@ -205,10 +204,7 @@ def blocking_cells(
     cells = []
     for r, c, k in zip(rows.tolist(), cols.tolist(), np.asarray(inverse).ravel().tolist()):
         cx, cy = grid.column_centre_m(c, r)
-        z = heights[k]
-        if unseen_near[r, c]:  # the lowest layer not seen free: what hides a low obstacle from the planner
-            z = float(grid.z_centres_m[int(np.argmax(grid.probability[r, c] >= config.known_free_p))])
-        cells.append(BlockingCell((c, r), (cx, cy, z), float(grid.column_bits[r, c]),
+        cells.append(BlockingCell((c, r), (cx, cy, heights[k]), float(grid.column_bits[r, c]),
                                   bool(occupied[r, c]), float(lateral[r, c]), unseen_near=bool(unseen_near[r, c])))
     return cells
 
