@@ -270,24 +270,31 @@ def test_unseen_space_near_the_robot_is_not_walkable_but_its_own_reach_and_the_s
 
 def test_a_never_seen_chair_in_front_of_the_robot_is_not_walked_into():
     # a corridor seen free (0) along x, |y| <= 0.6 m, never-seen (-1) space around it and a never-seen patch in
-    # it 0.75-1.05 m ahead of the robot at cell (20, 20), where a chair could stand; the goal 2.7 m ahead:
-    # without the rule the path goes straight through the patch, with it the robot does not go near it
+    # it 0.45-0.75 m ahead of the robot at cell (20, 20), where a chair could stand; the goal 2.7 m ahead
     values = np.full((41, 41), -1, dtype=np.int16)
     values[16:25, :] = 0
-    values[17:24, 25:28] = -1
+    values[17:24, 23:25] = -1
     robot, goal = (20.5 * RES, 20.5 * RES, 0.0), (38.5 * RES, 20.5 * RES)
-    planner = make_planner(p_walkable=0.65, max_planning_time_s=10.0)
-    blind = planner.plan(build_costmap(values, RES, 0.60, disc_margin_m=0.13), robot, goal)
-    assert blind.status is PlanStatus.REACHED
-    ahead = np.floor(blind.poses[:, :2] / RES).astype(int)
-    assert any(25 <= ix <= 27 and 17 <= iy <= 23 for ix, iy in ahead)  # through the never-seen patch
     known = KnownSpace((robot[0], robot[1]), 1.0, free_p=0.5, lethal_p=0.65)
     costmap = build_costmap(values, RES, 0.60, disc_margin_m=0.13, known=known)
-    seeing = planner.plan(costmap, robot, goal)
-    assert seeing.status is PlanStatus.REACHED
-    near = np.hypot(seeing.poses[:, 0] - robot[0], seeing.poses[:, 1] - robot[1]) <= 1.0
-    cells = np.floor(seeing.poses[near, :2] / RES).astype(int)
-    # every pose within 1 m keeps its 0.43 m disc off the never-seen cells
-    patch = np.array([(ix, iy) for ix in range(25, 28) for iy in range(17, 24)])
-    for ix, iy in cells:
-        assert np.min(np.hypot(patch[:, 0] - ix, patch[:, 1] - iy)) * RES > 0.43
+    # unseen: the cells whose 0.43 m disc holds a never-seen cell beyond the robot's own reach
+    assert not costmap.unseen[20, 20] and costmap.unseen[20, 21] and costmap.unseen[20, 23]
+    assert np.array_equal(costmap.probability, build_costmap(values, RES, 0.60, disc_margin_m=0.13).probability)
+    # the paper's planner walks straight into the patch
+    blind = make_planner(max_planning_time_s=10.0).plan(costmap, robot, goal)
+    assert blind.status is PlanStatus.REACHED
+    assert any(23 <= ix <= 24 and 17 <= iy <= 23 for ix, iy in np.floor(blind.poses[:, :2] / RES).astype(int))
+    # with known_path_m its first steps would touch unseen space: it stops to look
+    planner = make_planner(max_planning_time_s=10.0, known_path_m=0.3)
+    stop = planner.plan(costmap, robot, goal)
+    assert stop.status is PlanStatus.NO_PATH and len(stop.poses) == 0
+    assert "pose 1 " in stop.reason and "stopping to look" in stop.reason
+    # once seen (here: free), the same path
+    values[17:24, 23:25] = 0
+    seen = planner.plan(build_costmap(values, RES, 0.60, disc_margin_m=0.13, known=known), robot, goal)
+    assert seen.status is PlanStatus.REACHED and np.allclose(seen.poses[:, 1], robot[1])
+    # a kept previous path is held to the same rule
+    from gaze_nav.core.planner import walkable_remainder
+
+    assert walkable_remainder(blind.poses[:, :2], robot[:2], costmap, 0.65, 0.3) is None
+    assert walkable_remainder(blind.poses[:, :2], robot[:2], costmap, 0.65) == 0

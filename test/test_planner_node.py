@@ -442,3 +442,37 @@ def test_a_turn_request_for_an_empty_path_is_answered_once_with_a_timed_turn_in_
     assert harness.ros.spin_until(lambda: node.health.snapshot().get("rejected.turn_stale", 0) == rejected + 2)
     harness.ros.spin_for(0.2)
     assert len(harness.paths) == paths_before + 1 and node.health.snapshot()["turns_in_place"] == 1
+
+
+def test_a_turn_in_place_goes_on_while_the_plans_stay_empty() -> None:
+    """:class:`TurnInPlace`: the rest of the turn from the robot's heading at each map, until it faces the yaw."""
+    from geometry_msgs.msg import Quaternion
+
+    from gaze_nav.core.motions import generate_motions
+    from gaze_nav.core.planner import Planner
+    from gaze_nav.geometry import yaw_of
+    from gaze_nav.nodes.planner_support import PlanJob, TurnInPlace
+
+    planner = Planner(PlannerConfig(motions=generate_motions(30.0, 15.0, RES)))
+    corner = planar_transform(-1.0, -2.0, 0.0)  # the map's corner in odom
+
+    def job(yaw: float, goal_seq: int = 1) -> PlanJob:
+        return PlanJob(planner, None, None, 5_000_000_000, corner, (1.0, 2.0, yaw), (0.0, 0.0), goal_seq, 0.0)
+
+    turning = TurnInPlace()
+    assert turning.path(job(0.0), "odom") is None  # nothing asked
+    turning.start(Quaternion(x=0.0, y=0.0, z=1.0, w=0.0), goal_seq=1)  # face 180 deg
+    path = turning.path(job(math.radians(90.0)), "odom")
+    yaws = [math.degrees(yaw_of(planar_matrix(q))) for q in path.poses]
+    assert yaws == pytest.approx([90.0 + 15.0 * k for k in range(7)])  # 15 deg steps from the robot's heading
+    assert {(round(q.pose.position.x, 9), round(q.pose.position.y, 9)) for q in path.poses} == {(0.0, 0.0)}
+    stamps = [stamp_to_ns(q.header.stamp) - 5_000_000_000 for q in path.poses]
+    assert stamps == [round(k * 0.5e9) for k in range(7)]  # 30 deg/s
+    assert turning.path(job(math.radians(90.0), goal_seq=2), "odom") is None  # another goal: not this turn
+    assert turning.path(job(math.pi), "odom") is None and turning.target is None  # facing it: the turn ends
+
+
+def planar_matrix(pose_stamped: PoseStamped) -> np.ndarray:
+    from gaze_nav.conversions.transforms import pose_to_matrix
+
+    return pose_to_matrix(pose_stamped.pose)[:3, :3]

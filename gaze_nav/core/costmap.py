@@ -73,6 +73,7 @@ __all__ = [
     "footprint_radius_cells",
     "inflation_cost",
     "require_known",
+    "unseen_cells",
     "values_to_probability",
 ]
 
@@ -174,15 +175,14 @@ class InflationConfig:
 
 @dataclass(frozen=True)
 class KnownSpace:
-    """Near the robot, walk only on space seen free (module docstring, "Seen before walked on").
+    """Near the robot, walk only on space seen free (:attr:`Costmap.unseen`).
 
     Attributes:
         robot_xy_m: the robot's position (x, y) [m] in the grid's corner frame.
         radius_m: cells whose centre lies within this distance of the robot must be known free [m]; 0: off.
         free_p: a cell is known free when its raw probability is below this (0.5: every layer of its
             column observed, more often free than occupied; never observed = the prior 0.5 is not).
-        lethal_p: the raw probability a not-known-free cell near the robot is raised to (at least; the
-            planner's ``p_walkable``, so that the dilation blocks the cells around it).
+        lethal_p: the raw probability :func:`require_known` raises an unseen cell to (at least).
         start_xy_m: where the robot started walking to its goal (x, y) [m], corner frame; None: nowhere.
         start_radius_m: cells within this distance of ``start_xy_m`` are exempt (the start's surroundings,
             which the head cannot see from there, are taken as free) [m].
@@ -210,20 +210,18 @@ class KnownSpace:
                 raise ValueError(f"KnownSpace.{name} out of range: {getattr(self, name)!r}")
 
 
-def require_known(probability: np.ndarray, resolution_m: float, known: KnownSpace, clear_radius_m: float
-                  ) -> np.ndarray:
-    """Raw probabilities with the cells near the robot that are not known free raised to ``known.lethal_p``.
+def unseen_cells(probability: np.ndarray, resolution_m: float, known: KnownSpace, clear_radius_m: float
+                 ) -> np.ndarray:
+    """(height, width) bool: the raw cells near the robot that are not known free and not exempt.
 
-    A cell is raised when its centre lies within ``known.radius_m`` of ``known.robot_xy_m``, its
-    probability is ``>= known.free_p``, and it is not exempt. Exempt are the cells within
-    ``clear_radius_m`` of the centre of the robot's cell (the robot's own reach: it stands there, and
-    the start cell's dilated value stays what the map says) and those within ``known.start_radius_m``
-    of ``known.start_xy_m``. Distances between cell centres (and the two points) [m]. Raising never
-    lowers a probability. Returns a new array (float64); the input is not changed.
+    A cell is unseen when its centre lies within ``known.radius_m`` of ``known.robot_xy_m`` and its
+    probability is ``>= known.free_p``, unless it is exempt: within ``clear_radius_m`` of the centre of
+    the robot's cell (the robot's own reach: it stands there) or within ``known.start_radius_m`` of
+    ``known.start_xy_m``. Distances between cell centres (and the two points) [m].
     """
-    p = np.array(probability, dtype=np.float64, copy=True)
+    p = np.asarray(probability, dtype=np.float64)
     if known.radius_m <= 0.0:
-        return p
+        return np.zeros(p.shape, dtype=bool)
     height, width = p.shape
     centres_x = (np.arange(width) + 0.5) * resolution_m
     centres_y = (np.arange(height) + 0.5) * resolution_m
@@ -237,7 +235,15 @@ def require_known(probability: np.ndarray, resolution_m: float, known: KnownSpac
     near = (distance_to(rx, ry) <= known.radius_m + 1e-9) & (distance_to(cell_x, cell_y) > clear_radius_m + 1e-9)
     if known.start_xy_m is not None and known.start_radius_m > 0.0:
         near &= distance_to(float(known.start_xy_m[0]), float(known.start_xy_m[1])) > known.start_radius_m + 1e-9
-    raise_ = near & (p >= known.free_p)
+    return near & (p >= known.free_p)
+
+
+def require_known(probability: np.ndarray, resolution_m: float, known: KnownSpace, clear_radius_m: float
+                  ) -> np.ndarray:
+    """Raw probabilities with the :func:`unseen_cells` raised to ``known.lethal_p`` (never lowered); a new
+    float64 array, the input unchanged."""
+    p = np.array(probability, dtype=np.float64, copy=True)
+    raise_ = unseen_cells(p, resolution_m, known, clear_radius_m)
     p[raise_] = np.maximum(p[raise_], known.lethal_p)
     return p
 
@@ -275,6 +281,9 @@ class Costmap:
         inside: (height, width) bool, the cells that belong to the map (:func:`align_to_odom`: the
             turned grid's cells inside its bounding box), or None (all); the others count as outside the
             grid: never walkable.
+        unseen: (height, width) bool, the cells whose footprint reach holds an :func:`unseen_cells` cell
+            (a robot there could touch space not seen free), or None (no known-space rule); the planner
+            does not start walking through them (:attr:`gaze_nav.core.planner.PlannerConfig.known_path_m`).
     """
 
     probability: np.ndarray
@@ -283,6 +292,7 @@ class Costmap:
     extra_cost_per_m: np.ndarray | None = None
     footprint_model: str = "square"
     inside: np.ndarray | None = None
+    unseen: np.ndarray | None = None
 
     def walkable(self, p_walkable: float) -> np.ndarray:
         """(height, width) bool: ``probability < p_walkable`` and inside the map."""
@@ -322,9 +332,9 @@ def build_costmap(
     the default, as planner_node's) or ``"square"`` (the paper's window). ``inflation``: the decaying
     extra cost (None: none). ``disc_margin_m``: the disc's radius is ``footprint_m / 2 + disc_margin_m``
     [m] (a margin for where in its cell an obstacle lies; 0: the inscribed radius). ``inside``: the
-    cells that belong to the map (:attr:`Costmap.inside`). ``known``: near the robot, cells not known
-    free count as lethal (:func:`require_known`, before the dilation; the robot's own reach, the
-    dilation's radius, is exempt); None: off (the paper's).
+    cells that belong to the map (:attr:`Costmap.inside`). ``known``: near the robot, the cells whose
+    footprint reach (the dilation's) holds a cell not seen free (:func:`unseen_cells`; the robot's own
+    reach, the dilation's radius, exempt) are marked :attr:`Costmap.unseen`; None: none (the paper's).
 
     Raises:
         ValueError: for a non-2-D or empty array, values outside -1..100, a bad size/resolution or an
@@ -340,9 +350,6 @@ def build_costmap(
     if not (math.isfinite(disc_margin_m) and disc_margin_m >= 0.0):
         raise ValueError(f"disc_margin_m must be finite and >= 0, got {disc_margin_m}")
     inscribed = footprint_m / 2.0
-    if known is not None:  # the robot's own reach: the dilation's (disc radius, or the square's half diagonal)
-        reach_m = footprint_m / math.sqrt(2.0) if footprint_model == "square" else inscribed + disc_margin_m
-        p = require_known(p, resolution_m, known, reach_m)
     if footprint_model == "square":
         radius = footprint_radius_cells(footprint_m, resolution_m)
         dilated = dilate(p, radius, outside_p=unknown_p)
@@ -360,8 +367,15 @@ def build_costmap(
         if inside.shape != values.shape:
             raise ValueError(f"inside must have the values' shape {values.shape}, got {inside.shape}")
         inside = None if inside.all() else inside
+    unseen = None
+    if known is not None:  # the robot's own reach: the dilation's (disc radius, or the square's half diagonal)
+        reach_m = footprint_m / math.sqrt(2.0) if footprint_model == "square" else inscribed + disc_margin_m
+        raw = unseen_cells(p, resolution_m, known, reach_m).astype(np.float64)
+        unseen = (dilate(raw, radius, outside_p=0.0) if footprint_model == "square"
+                  else dilate_disc(raw, inscribed + disc_margin_m, resolution_m, outside_p=0.0)) > 0.5
+        unseen.setflags(write=False)
     return Costmap(probability=dilated, resolution_m=float(resolution_m), footprint_radius_cells=radius,
-                   extra_cost_per_m=extra, footprint_model=footprint_model, inside=inside)
+                   extra_cost_per_m=extra, footprint_model=footprint_model, inside=inside, unseen=unseen)
 
 
 def align_to_odom(values: np.ndarray, resolution_m: float, odom_from_corner: np.ndarray

@@ -67,6 +67,17 @@ Timing
     start's escape step each take ``|turn| / turn_rate_dps``, and every later pose is reached that
     much later, so pose stamps stay true.
 
+Seen before walked on (``known_path_m``)
+    With a costmap that marks :attr:`~gaze_nav.core.costmap.Costmap.unseen` cells (the cells whose
+    footprint reach holds a cell near the robot that has not been seen free: never observed, or observed
+    in only some layers, e.g. the floor below the head's level view, where a stool or a chair's seat
+    hides), a path found as usual whose poses within ``known_path_m`` of the robot cross such a cell is
+    not walked: NO_PATH ("stopping to look"), so the robot stands and the gaze recovery looks there. The
+    search itself still treats unseen space as the paper does (the prior 0.5, walkable), so the path is
+    the one it would be; only its first steps wait for the map. (Blocking unseen cells in the search
+    instead made the search detour round the ring of unseen space around the robot: in lockstep walks the
+    robot circled near the start.)
+
 Goals that cannot be reached as given ("reachable" = the cell graph's cells from the start cell)
     - Outside the grid: the target becomes the reachable walkable cell closest to the goal; status
       ``APPROACHED``.
@@ -103,7 +114,7 @@ from __future__ import annotations
 import enum
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -173,6 +184,8 @@ class PlannerConfig:
         goal_search_radius_m: a goal in or near an obstacle (or not reachable) is moved to the nearest
             reachable walkable cell within this distance of it [m] (status REACHED, ``goal_adjusted``);
             farther, the path approaches the reachable cell closest to it (APPROACHED).
+        known_path_m: the path's poses within this distance of the start [m] must lie on cells that are not
+            :attr:`~gaze_nav.core.costmap.Costmap.unseen` (module docstring, "Seen before walked on"); 0: off.
     """
 
     motions: MotionSet
@@ -185,6 +198,7 @@ class PlannerConfig:
     turn_cost_per_rad: float = 0.05
     turn_rate_dps: float = 30.0
     goal_search_radius_m: float = 1.0
+    known_path_m: float = 0.0
 
     def __post_init__(self) -> None:
         checks = (
@@ -197,6 +211,7 @@ class PlannerConfig:
             ("turn_cost_per_rad", math.isfinite(self.turn_cost_per_rad) and self.turn_cost_per_rad >= 0.0),
             ("turn_rate_dps", math.isfinite(self.turn_rate_dps) and self.turn_rate_dps > 0.0),
             ("goal_search_radius_m", math.isfinite(self.goal_search_radius_m) and self.goal_search_radius_m >= 0.0),
+            ("known_path_m", math.isfinite(self.known_path_m) and self.known_path_m >= 0.0),
         )
         for name, ok in checks:
             if not ok:
@@ -489,8 +504,17 @@ class Planner:
             A :class:`PlanResult`; never raises for a bad request (status INVALID / NO_PATH instead).
             The CPU budget ``max_planning_time_s`` counts this thread's CPU time from the call on.
         """
-        return self._plan(costmap, start, goal, cancel, time.perf_counter(),
-                          time.thread_time() + self.config.max_planning_time_s)
+        result = self._plan(costmap, start, goal, cancel, time.perf_counter(),
+                            time.thread_time() + self.config.max_planning_time_s)
+        first = unseen_ahead(result.poses[:, :2], start[:2], costmap, self.config.known_path_m)
+        if not result.status.ok or first is None:
+            return result
+        x, y = result.poses[first, :2]
+        return replace(result, status=PlanStatus.NO_PATH, poses=np.zeros((0, 3)), times_s=np.zeros(0), cost=math.inf,
+                       moved_goal_m=None,
+                       reason=f"the path's pose {first} ({x:.2f}, {y:.2f}) m, within known_path_m = "
+                       f"{self.config.known_path_m} m, could touch space not seen free yet: stopping to look "
+                       f"(found: {result.status.value}{'; ' + result.reason if result.reason else ''})")
 
     def _plan(self, costmap: Costmap, start: tuple[float, float, float], goal: tuple[float, float],
               cancel: Callable[[], bool] | None, t0: float, cpu_deadline: float) -> PlanResult:
@@ -931,13 +955,31 @@ def turn_in_place(yaw_from_rad: float, yaw_to_rad: float, step_rad: float,
     return yaws, np.abs(yaws - yaw_from_rad) / turn_rate_rad_s
 
 
+def unseen_ahead(path_xy_m: np.ndarray, robot_xy_m: Sequence[float], costmap: Costmap, known_path_m: float
+                 ) -> int | None:
+    """Index of the first pose within ``known_path_m`` [m] of the robot whose cell is
+    :attr:`~gaze_nav.core.costmap.Costmap.unseen`, or None (none; no unseen map; ``known_path_m`` 0).
+    Poses in the corner frame [m]; poses outside the grid are not checked (they are never that near)."""
+    xy = np.asarray(path_xy_m, dtype=np.float64).reshape(-1, 2)
+    if costmap.unseen is None or known_path_m <= 0.0 or not len(xy):
+        return None
+    near = np.hypot(xy[:, 0] - robot_xy_m[0], xy[:, 1] - robot_xy_m[1]) <= known_path_m + _EPS
+    cells = np.floor(xy / costmap.resolution_m).astype(np.int64)
+    inside = (cells[:, 0] >= 0) & (cells[:, 0] < costmap.width) & (cells[:, 1] >= 0) & (cells[:, 1] < costmap.height)
+    hit = np.zeros(len(xy), dtype=bool)
+    hit[inside] = costmap.unseen[cells[inside, 1], cells[inside, 0]]
+    found = np.nonzero(near & hit)[0]
+    return int(found[0]) if len(found) else None
+
+
 def walkable_remainder(path_xy_m: np.ndarray, robot_xy_m: tuple[float, float], costmap: Costmap,
-                       p_walkable: float) -> int | None:
+                       p_walkable: float, known_path_m: float = 0.0) -> int | None:
     """Index of the path pose nearest the robot if every pose from it on is walkable and at least one
     more pose follows it (the remainder still moves the robot), else None.
 
     ``path_xy_m`` (N, 2) and ``robot_xy_m`` are in the costmap's corner frame [m]. A pose is walkable
-    when its cell has ``p < p_walkable``; poses outside the grid count as walkable (unknown, the prior).
+    when its cell has ``p < p_walkable``; poses outside the grid count as walkable (unknown, the prior);
+    the remainder's poses within ``known_path_m`` of the robot must not be unseen (:func:`unseen_ahead`).
     The test a previous path must pass to be kept while a new search fails (``planner_node``).
     """
     xy = np.asarray(path_xy_m, dtype=np.float64).reshape(-1, 2)
@@ -949,6 +991,8 @@ def walkable_remainder(path_xy_m: np.ndarray, robot_xy_m: tuple[float, float], c
     cells = np.floor(xy[first:] / costmap.resolution_m).astype(np.int64)
     inside = (cells[:, 0] >= 0) & (cells[:, 0] < costmap.width) & (cells[:, 1] >= 0) & (cells[:, 1] < costmap.height)
     if np.any(costmap.probability[cells[inside, 1], cells[inside, 0]] >= p_walkable):
+        return None
+    if unseen_ahead(xy[first:], robot_xy_m, costmap, known_path_m) is not None:
         return None
     return first
 

@@ -1,24 +1,23 @@
 """planner_node: A* over the robot's motions on the probabilistic map → a timed path (paper Fig. 2).
 
-In: ``/occupancy/grid``, ``/goal_pose`` (any durability: :class:`~gaze_nav.ros.goal_subscription.GoalSubscription`),
-``/gaze/turn_request``, the transform topics. Out: ``/planner/path`` (odom, latched), ``/planner/explored``
-(closed list, Fig. 2 cyan), ``/planner/costmap``. Per grid planned on (each new grid, or at ``replan_rate_hz``;
-and on a new goal), from the robot's pose at its stamp: one Path, ``header.stamp`` = the grid's, pose ``i`` at
-``header.stamp + t_i``. The search runs in a latest-only worker thread (the compiled kernel releases the GIL): a
-newer grid or goal cancels it (that grid gets no path); results come back through a guard condition. Budget:
-``max_expansions`` and ``max_planning_time_s`` of the worker's CPU time. A failed search keeps the previous path
-to the same goal while its remainder is walkable on the new map (restamped to the new grid, pose stamps kept),
-else publishes an empty Path; ``/diagnostics`` ``path_source`` says which (planned / kept_previous / stop /
-turn_in_place). A ``/gaze/turn_request`` (the gaze recovery: no path, what blocks the way is beyond the neck)
-for the map whose path was empty is answered once, with a turn-in-place path stamped like that map's (at
-``turn_rate_dps``, in ``turn_step_deg`` steps). Malformed grids, goals and requests are rejected (counted,
-throttled warning). A grid waits up to ``transform_wait_s`` for its transform (a
-:class:`~gaze_nav.ros.message_filter.MessageFilter`); the robot pose falls back to the newest sample.
+In: ``/occupancy/grid``, ``/goal_pose`` (any durability), ``/gaze/turn_request``, the transform topics. Out:
+``/planner/path`` (odom, latched), ``/planner/explored`` (closed list, Fig. 2 cyan), ``/planner/costmap``. Per
+grid planned on (each new grid, or at ``replan_rate_hz``; and on a new goal), from the robot's pose at its stamp:
+one Path, ``header.stamp`` = the grid's, pose ``i`` at ``header.stamp + t_i``. The search runs in a latest-only
+worker thread (the compiled kernel releases the GIL): a newer grid or goal cancels it; results come back through
+a guard condition. Budget: ``max_expansions`` and ``max_planning_time_s`` of the worker's CPU time. A failed
+search keeps the previous path to the same goal while its remainder is walkable (pose stamps kept), else
+publishes an empty Path; ``/diagnostics`` ``path_source`` says which (planned / kept_previous / stop /
+turn_in_place). A ``/gaze/turn_request`` (the gaze recovery: what blocks the way is beyond the neck) for the map
+whose path was empty is answered once with a turn-in-place path (``turn_rate_dps``, ``turn_step_deg`` steps),
+continued on the next maps while they get no path (:class:`~gaze_nav.nodes.planner_support.TurnInPlace`).
+Malformed input is rejected (counted, throttled warning). A grid waits up to ``transform_wait_s`` for its
+transform; the robot pose falls back to the newest sample.
 
-Costmap (:func:`~gaze_nav.nodes.planner_support.plan_costmap`): with ``costmap_in_odom`` on the occupancy
-store's odom-aligned lattice (the plan, ``/planner/costmap`` and ``/planner/explored`` in ``odom_frame``), so
-blocked world cells do not turn with the head; a goal in or near an obstacle moves to the nearest reachable
-walkable cell within ``goal_search_radius_m`` (``goal_moved_to``, in the goal's frame), else it is approached.
+Costmap (:func:`~gaze_nav.nodes.planner_support.plan_costmap`): with ``costmap_in_odom`` on the odom-aligned
+lattice (the plan, costmap and explored cells in ``odom_frame``), so blocked world cells do not turn with the
+head; a goal in or near an obstacle moves to the nearest reachable walkable cell within ``goal_search_radius_m``
+(``goal_moved_to``), else it is approached; the path's first ``known_radius_m`` must be on space seen free.
 """
 
 from __future__ import annotations
@@ -33,7 +32,7 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from std_msgs.msg import Header
 
-from gaze_nav.conversions.occupancy_grid import GridInfo, array_to_grid, grid_to_array
+from gaze_nav.conversions.occupancy_grid import GridInfo, array_to_grid
 from gaze_nav.conversions.occupancy_grid import probability_to_percent as percent
 from gaze_nav.conversions.time import stamp_to_ns
 from gaze_nav.core.planner import Planner, PlanResult, walkable_remainder
@@ -75,6 +74,7 @@ class PlannerNode(Node):
         self._previous: tuple[Path, np.ndarray, int] | None = None  # last planned path, its (N, 2) xy, goal seq
         self._stop_stamp_ns: int | None = None  # the map whose path was empty (a turn request may answer it)
         self._start: tuple[int, np.ndarray | None] = (0, None)  # goal seq, where the walk to it started (odom)
+        self.turning = support.TurnInPlace()  # a recovery's turn in place in progress
 
         group = MutuallyExclusiveCallbackGroup()  # transforms, grids, goals, results: short callbacks in turn
         self.listener = TransformListener(self, self.history, TRANSFORM_TOPICS, self.health, callback_group=group)
@@ -113,16 +113,9 @@ class PlannerNode(Node):
 
     def on_grid(self, msg: OccupancyGrid) -> None:
         """A new map: check it, then plan on it (unless replanning runs on a timer)."""
-        try:
-            arrays = grid_to_array(msg)
-            if not msg.header.frame_id:
-                raise ValueError("grid has an empty header.frame_id")
-            bad = (arrays[0] < -1) | (arrays[0] > 100)
-            if np.any(bad):
-                raise ValueError(f"{int(np.count_nonzero(bad))} grid values outside -1..100 (e.g. {arrays[0][bad][0]})")
-        except ValueError as error:
-            self.health.reject("malformed_grid", str(error))
-            return
+        arrays, problem = support.grid_arrays(msg)
+        if arrays is None:
+            return self.health.reject("malformed_grid", problem)
         if msg.header.frame_id != self.params["grid_frame"]:
             self.health.count("grid_frame_unexpected")
         self.health.count("grids")
@@ -164,8 +157,9 @@ class PlannerNode(Node):
         except TransformLookupError as error:
             return self.health.reject("robot_pose", f"no robot pose for the turn in place: {error}")
         self._stop_stamp_ns = None  # answered once
-        odom = self.params["odom_frame"]
-        self.path_pub.publish(support.turn_path_msg(base, msg.pose.orientation, self.planner.config, stamp_ns, odom))
+        self.turning.start(msg.pose.orientation, self._goal_seq)
+        self.path_pub.publish(support.turn_path_msg(base, msg.pose.orientation, self.planner.config, stamp_ns,
+                                                    self.params["odom_frame"]))
         self.health.count("turns_in_place")
         self.health.set("path_source", "turn_in_place")
 
@@ -263,10 +257,15 @@ class PlannerNode(Node):
         elif self._previous is not None and self._previous[2] == job.goal_seq:
             previous, xy, _ = self._previous  # its poses, in the new grid's corner frame:
             local = (xy.reshape(-1, 2) - job.odom_from_corner[:2, 3]) @ job.odom_from_corner[:2, :2]
-            first = walkable_remainder(local, job.start[:2], job.costmap, job.planner.config.p_walkable)
+            first = walkable_remainder(local, job.start[:2], job.costmap, job.planner.config.p_walkable,
+                                       job.planner.config.known_path_m)
             if first is not None:
                 path.poses, source = list(previous.poses[first:]), "kept_previous"
                 self.health.count("kept_previous_path")
+        if source == "stop" and (turn := self.turning.path(job, self.params["odom_frame"])) is not None:
+            path, source = turn, "turn_in_place"  # the turn goes on; the gaze keeps looking meanwhile
+        elif source != "stop":
+            self.turning.clear()
         self._stop_stamp_ns = job.stamp_ns if source == "stop" else None
         self.path_pub.publish(path)
         self.explored_pub.publish(support.explored_msg(result, job.info, job.stamp_ns))

@@ -15,7 +15,7 @@ from geometry_msgs.msg import Point, PoseStamped
 from nav_msgs.msg import GridCells, Path
 from std_msgs.msg import Header
 
-from gaze_nav.conversions.occupancy_grid import MAX_COORDINATE_M, GridInfo
+from gaze_nav.conversions.occupancy_grid import MAX_COORDINATE_M, GridInfo, grid_to_array
 from gaze_nav.conversions.time import ns_to_stamp, stamp_to_ns
 from gaze_nav.conversions.transforms import matrix_to_pose
 from gaze_nav.core.costmap import Costmap, InflationConfig, KnownSpace, align_to_odom, build_costmap
@@ -61,10 +61,14 @@ PARAMETERS = (
               minimum=0.0, maximum=5.0),
     ParamSpec("inflation_decay_m", 0.1, "E-folding distance of the inflation cost [m].", minimum=0.001,
               maximum=5.0),
-    ParamSpec("known_radius_m", 1.0, "Near the robot, walk only on space seen free: cells within this distance "
-              "[m] of it (beyond its own footprint reach) whose top-view probability is >= known_free_p count as "
-              "obstacles; 0: off (never-observed space is walkable everywhere, the paper's).", minimum=0.0,
+    ParamSpec("known_radius_m", 0.3, "Walk only on space seen free: the path's poses within this distance [m] of "
+              "the robot must keep their footprint (the disc) off cells whose top-view probability is >= "
+              "known_free_p (beyond the robot's own reach and the start's surroundings), else the robot stops "
+              "and the gaze recovery looks; 0: off (never-observed space is walkable, the paper's).", minimum=0.0,
               maximum=5.0),
+    ParamSpec("known_start_radius_m", 0.58, "Around where the walk to the goal started, space not seen free within "
+              "this distance [m] is taken as free (the head cannot see the floor near its feet; 0.58 = one step_m "
+              "plus the disc reach footprint_m / 2 + disc_margin_m).", minimum=0.0, maximum=5.0),
     ParamSpec("known_free_p", 0.5, "Top-view probability below which a cell counts as seen free (known_radius_m; "
               "0.5 = the prior of never-observed space is not).", minimum=0.01, maximum=1.0),
     ParamSpec("goal_search_radius_m", 1.0, "A goal in or near an obstacle, or not reachable, is moved to the "
@@ -103,7 +107,7 @@ def planner_config_from(values: Any) -> PlannerConfig:
     names = ("p_walkable", "cost_gain", "goal_tolerance_m", "velocity_mps", "max_planning_time_s",
              "turn_cost_per_rad", "turn_rate_dps", "goal_search_radius_m")
     return PlannerConfig(motions=motions, max_expansions=int(values["max_expansions"]),
-                         **{name: float(values[name]) for name in names})
+                         known_path_m=float(values["known_radius_m"]), **{name: float(values[name]) for name in names})
 
 
 def inflation_from(values: Any) -> InflationConfig:
@@ -139,6 +143,21 @@ class PlanJob:
     def __call__(self, cancelled: Any) -> tuple[PlanJob, PlanResult]:
         """Run in the worker thread: the search (budget: expansions and this thread's CPU time)."""
         return self, self.planner.plan(self.costmap, self.start, self.goal, cancel=cancelled)
+
+
+def grid_arrays(msg: Any) -> tuple[tuple[np.ndarray, GridInfo] | None, str]:
+    """``(grid_to_array(msg), "")`` for a usable ``OccupancyGrid``, else ``(None, why not)`` (a malformed grid,
+    an empty frame id, values outside -1..100)."""
+    try:
+        arrays = grid_to_array(msg)
+    except ValueError as error:
+        return None, str(error)
+    if not msg.header.frame_id:
+        return None, "grid has an empty header.frame_id"
+    bad = (arrays[0] < -1) | (arrays[0] > 100)
+    if np.any(bad):
+        return None, f"{int(np.count_nonzero(bad))} grid values outside -1..100 (e.g. {arrays[0][bad][0]})"
+    return arrays, ""
 
 
 def goal_problem(msg: PoseStamped) -> tuple[str, str] | None:
@@ -207,8 +226,8 @@ def plan_costmap(values: np.ndarray, info: GridInfo, odom_from_corner: np.ndarra
     """The costmap planner_node plans on: with ``costmap_in_odom`` the grid's cells on the odom-aligned lattice
     (:func:`~gaze_nav.core.costmap.align_to_odom`), dilated and inflated as the parameters say, and, with the
     robot's pose ``odom_from_base`` (4 x 4, in odom), the unseen space within ``known_radius_m`` of it blocked
-    (:class:`~gaze_nav.core.costmap.KnownSpace`; exempt around ``start_xy_odom`` [m], where the walk to the
-    goal started: one ``step_m`` plus the footprint's reach ``footprint_m / 2 + disc_margin_m``); returns it,
+    (:class:`~gaze_nav.core.costmap.KnownSpace`; exempt within ``known_start_radius_m`` of ``start_xy_odom``
+    [m], where the walk to the goal started); returns it,
     its geometry (frame ``odom_frame`` when aligned) and its corner frame in odom."""
     inside = None
     if params["costmap_in_odom"]:  # world-fixed blocking: the costmap on the odom-aligned lattice
@@ -221,8 +240,10 @@ def plan_costmap(values: np.ndarray, info: GridInfo, odom_from_corner: np.ndarra
         if start_xy_odom is not None:
             start_local = invert(odom_from_corner) @ [float(start_xy_odom[0]), float(start_xy_odom[1]), 0.0, 1.0]
             start = (float(start_local[0]), float(start_local[1]))
-        start_radius = float(params["step_m"]) + float(params["footprint_m"]) / 2.0 + float(params["disc_margin_m"])
-        known = KnownSpace((float(local[0]), float(local[1])), float(params["known_radius_m"]),
+        start_radius = float(params["known_start_radius_m"])
+        # the unseen cells that the discs of the poses within known_radius_m can touch
+        near_m = float(params["known_radius_m"]) + float(params["footprint_m"]) / 2.0 + float(params["disc_margin_m"])
+        known = KnownSpace((float(local[0]), float(local[1])), near_m + float(info.resolution_m),
                            float(params["known_free_p"]), float(params["p_walkable"]), start, start_radius)
     costmap = build_costmap(values, info.resolution_m, float(params["footprint_m"]),
                             footprint_model=str(params["footprint_model"]), inflation=inflation_from(params),
@@ -248,6 +269,41 @@ def turn_path_msg(odom_from_base: np.ndarray, orientation: Any, config: PlannerC
     x, y = odom_from_base[0, 3], odom_from_base[1, 3]
     poses = np.column_stack([np.full_like(yaws, x), np.full_like(yaws, y), yaws])
     return timed_path_msg(poses, times, np.eye(4), stamp_ns, odom)
+
+
+class TurnInPlace:
+    """The turn in place answered to a ``/gaze/turn_request``, continued while the plans stay empty.
+
+    An empty path stops the robot, and so would cut a turn that takes several iterations (180 deg at 30 deg/s
+    is 6 s): while the search still finds no path for the same goal, each new map gets the rest of the turn,
+    from the robot's heading at the map's stamp, until it faces the requested yaw; a path (planned or kept)
+    or another goal ends it."""
+
+    def __init__(self) -> None:
+        self.target: tuple[Any, int] | None = None  # (orientation quaternion, goal seq)
+
+    def start(self, orientation: Any, goal_seq: int) -> None:
+        """A turn to ``orientation`` (a quaternion in odom) for goal ``goal_seq`` was answered."""
+        self.target = (orientation, goal_seq)
+
+    def clear(self) -> None:
+        """No turn in progress."""
+        self.target = None
+
+    def path(self, job: PlanJob, odom: str) -> Path | None:
+        """The rest of the turn for ``job``'s map (a turn-in-place Path in ``odom``), or None (no turn for
+        its goal, or the robot faces the yaw already: then the turn ends)."""
+        if self.target is None or self.target[1] != job.goal_seq:
+            return None
+        x, y, yaw = job.start
+        local = np.eye(4)
+        local[:3, :3] = rot_z(float(yaw))
+        local[:2, 3] = (x, y)
+        msg = turn_path_msg(job.odom_from_corner @ local, self.target[0], job.planner.config, job.stamp_ns, odom)
+        if len(msg.poses) < 2:
+            self.clear()
+            return None
+        return msg
 
 
 def turn_request_problem(msg: PoseStamped, odom: str, stop_stamp_ns: int | None) -> tuple[str, str] | None:
