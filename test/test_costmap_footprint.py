@@ -280,12 +280,12 @@ def test_a_never_seen_chair_in_front_of_the_robot_is_not_walked_into():
     # unseen: the cells whose 0.43 m disc holds a never-seen cell beyond the robot's own reach
     assert not costmap.unseen[20, 20] and costmap.unseen[20, 21] and costmap.unseen[20, 23]
     assert np.array_equal(costmap.probability, build_costmap(values, RES, 0.60, disc_margin_m=0.13).probability)
-    # the paper's planner walks straight into the patch
-    blind = make_planner(max_planning_time_s=10.0).plan(costmap, robot, goal)
+    # the paper's planner (known_radius_m = 0) walks straight into the patch
+    blind = make_planner(max_planning_time_s=10.0, known_radius_m=0.0).plan(costmap, robot, goal)
     assert blind.status is PlanStatus.REACHED
     assert any(23 <= ix <= 24 and 17 <= iy <= 23 for ix, iy in np.floor(blind.poses[:, :2] / RES).astype(int))
-    # with known_path_m its first steps would touch unseen space: it stops to look
-    planner = make_planner(max_planning_time_s=10.0, known_path_m=0.3)
+    # with known_radius_m its first steps would touch unseen space: it stops to look
+    planner = make_planner(max_planning_time_s=10.0, known_radius_m=0.3)
     stop = planner.plan(costmap, robot, goal)
     assert stop.status is PlanStatus.NO_PATH and len(stop.poses) == 0
     assert "pose 1 " in stop.reason and "stopping to look" in stop.reason

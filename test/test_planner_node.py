@@ -355,7 +355,9 @@ def test_a_failed_search_keeps_the_previous_path_while_it_is_walkable(harness: H
     node = harness.node
     goal = (ODOM_FROM_BASE @ np.array([3.0, 2.0, 0.0, 1.0]))[:3]
     harness.send_goal(goal_msg(goal), expect_path=False)
-    unknown = -np.ones((N, N), dtype=np.int8)
+    # seen free everywhere: on never-observed space the remainder near the robot would not be walked
+    # (known_radius_m), which the last part checks
+    unknown = np.zeros((N, N), dtype=np.int8)
     first = harness.send_grid(unknown, STAMP_NS)
     assert len(first.poses) > 15
     # The robot walked to pose 5; the search now fails (a budget of one expansion).
@@ -396,6 +398,21 @@ def test_a_failed_search_keeps_the_previous_path_while_it_is_walkable(harness: H
     assert stamp_to_ns(harness.paths[-1].header.stamp) == latest and len(harness.paths[-1].poses) == 0
     snapshot = node.health.snapshot()
     assert snapshot["kept_previous_path"] == 1 and snapshot["path_source"] == "stop"
+
+    # A map that never observed anything beyond the start's surroundings: the path's first known_radius_m
+    # from the robot (0.75 m from the start) could touch unseen space.
+    # A new search (the budget back) finds its path but does not walk it either: the robot stops to look.
+    assert node.set_parameters([Parameter("max_expansions", value=200000)])[0].successful
+    last = latest + 1_000_000_000
+    received = node.listener.received
+    harness.grid_tf.publish(matrix_to_transform(ODOM_FROM_GRID, "odom", "gaze_grid", ns_to_stamp(last)))
+    harness.robot_tf.publish(matrix_to_transform(odom_from_robot, "odom", "base_footprint", ns_to_stamp(last)))
+    assert harness.ros.spin_until(lambda: node.listener.received >= received + 2)
+    paths_before = len(harness.paths)
+    harness.grids.publish(make_grid(-np.ones((N, N), dtype=np.int8), last))
+    assert harness.ros.spin_until(lambda: len(harness.paths) > paths_before)
+    assert len(harness.paths[-1].poses) == 0 and node.health.snapshot()["path_source"] == "stop"
+    assert "stopping to look" in node.health.snapshot()["last_reason"]
 
 
 def test_a_turn_request_for_an_empty_path_is_answered_once_with_a_timed_turn_in_place(harness: Harness) -> None:

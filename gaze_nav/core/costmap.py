@@ -283,7 +283,7 @@ class Costmap:
             grid: never walkable.
         unseen: (height, width) bool, the cells whose footprint reach holds an :func:`unseen_cells` cell
             (a robot there could touch space not seen free), or None (no known-space rule); the planner
-            does not start walking through them (:attr:`gaze_nav.core.planner.PlannerConfig.known_path_m`).
+            does not start walking through them (:attr:`gaze_nav.core.planner.PlannerConfig.known_radius_m`).
     """
 
     probability: np.ndarray

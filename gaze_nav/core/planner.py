@@ -67,11 +67,11 @@ Timing
     start's escape step each take ``|turn| / turn_rate_dps``, and every later pose is reached that
     much later, so pose stamps stay true.
 
-Seen before walked on (``known_path_m``)
+Seen before walked on (``known_radius_m``)
     With a costmap that marks :attr:`~gaze_nav.core.costmap.Costmap.unseen` cells (the cells whose
     footprint reach holds a cell near the robot that has not been seen free: never observed, or observed
     in only some layers, e.g. the floor below the head's level view, where a stool or a chair's seat
-    hides), a path found as usual whose poses within ``known_path_m`` of the robot cross such a cell is
+    hides), a path found as usual whose poses within ``known_radius_m`` of the robot cross such a cell is
     not walked: NO_PATH ("stopping to look"), so the robot stands and the gaze recovery looks there. The
     search itself still treats unseen space as the paper does (the prior 0.5, walkable), so the path is
     the one it would be; only its first steps wait for the map. (Blocking unseen cells in the search
@@ -184,8 +184,9 @@ class PlannerConfig:
         goal_search_radius_m: a goal in or near an obstacle (or not reachable) is moved to the nearest
             reachable walkable cell within this distance of it [m] (status REACHED, ``goal_adjusted``);
             farther, the path approaches the reachable cell closest to it (APPROACHED).
-        known_path_m: the path's poses within this distance of the start [m] must lie on cells that are not
-            :attr:`~gaze_nav.core.costmap.Costmap.unseen` (module docstring, "Seen before walked on"); 0: off.
+        known_radius_m: the path's poses within this distance of the start [m] must lie on cells that are not
+            :attr:`~gaze_nav.core.costmap.Costmap.unseen` (module docstring, "Seen before walked on"); 0: off
+            (and off for a costmap without an unseen map).
     """
 
     motions: MotionSet
@@ -198,7 +199,7 @@ class PlannerConfig:
     turn_cost_per_rad: float = 0.05
     turn_rate_dps: float = 30.0
     goal_search_radius_m: float = 1.0
-    known_path_m: float = 0.0
+    known_radius_m: float = 0.3
 
     def __post_init__(self) -> None:
         checks = (
@@ -211,7 +212,7 @@ class PlannerConfig:
             ("turn_cost_per_rad", math.isfinite(self.turn_cost_per_rad) and self.turn_cost_per_rad >= 0.0),
             ("turn_rate_dps", math.isfinite(self.turn_rate_dps) and self.turn_rate_dps > 0.0),
             ("goal_search_radius_m", math.isfinite(self.goal_search_radius_m) and self.goal_search_radius_m >= 0.0),
-            ("known_path_m", math.isfinite(self.known_path_m) and self.known_path_m >= 0.0),
+            ("known_radius_m", math.isfinite(self.known_radius_m) and self.known_radius_m >= 0.0),
         )
         for name, ok in checks:
             if not ok:
@@ -506,14 +507,14 @@ class Planner:
         """
         result = self._plan(costmap, start, goal, cancel, time.perf_counter(),
                             time.thread_time() + self.config.max_planning_time_s)
-        first = unseen_ahead(result.poses[:, :2], start[:2], costmap, self.config.known_path_m)
+        first = unseen_ahead(result.poses[:, :2], start[:2], costmap, self.config.known_radius_m)
         if not result.status.ok or first is None:
             return result
         x, y = result.poses[first, :2]
         return replace(result, status=PlanStatus.NO_PATH, poses=np.zeros((0, 3)), times_s=np.zeros(0), cost=math.inf,
                        moved_goal_m=None,
-                       reason=f"the path's pose {first} ({x:.2f}, {y:.2f}) m, within known_path_m = "
-                       f"{self.config.known_path_m} m, could touch space not seen free yet: stopping to look "
+                       reason=f"the path's pose {first} ({x:.2f}, {y:.2f}) m, within known_radius_m = "
+                       f"{self.config.known_radius_m} m, could touch space not seen free yet: stopping to look "
                        f"(found: {result.status.value}{'; ' + result.reason if result.reason else ''})")
 
     def _plan(self, costmap: Costmap, start: tuple[float, float, float], goal: tuple[float, float],
@@ -955,15 +956,15 @@ def turn_in_place(yaw_from_rad: float, yaw_to_rad: float, step_rad: float,
     return yaws, np.abs(yaws - yaw_from_rad) / turn_rate_rad_s
 
 
-def unseen_ahead(path_xy_m: np.ndarray, robot_xy_m: Sequence[float], costmap: Costmap, known_path_m: float
+def unseen_ahead(path_xy_m: np.ndarray, robot_xy_m: Sequence[float], costmap: Costmap, known_radius_m: float
                  ) -> int | None:
-    """Index of the first pose within ``known_path_m`` [m] of the robot whose cell is
-    :attr:`~gaze_nav.core.costmap.Costmap.unseen`, or None (none; no unseen map; ``known_path_m`` 0).
+    """Index of the first pose within ``known_radius_m`` [m] of the robot whose cell is
+    :attr:`~gaze_nav.core.costmap.Costmap.unseen`, or None (none; no unseen map; ``known_radius_m`` 0).
     Poses in the corner frame [m]; poses outside the grid are not checked (they are never that near)."""
     xy = np.asarray(path_xy_m, dtype=np.float64).reshape(-1, 2)
-    if costmap.unseen is None or known_path_m <= 0.0 or not len(xy):
+    if costmap.unseen is None or known_radius_m <= 0.0 or not len(xy):
         return None
-    near = np.hypot(xy[:, 0] - robot_xy_m[0], xy[:, 1] - robot_xy_m[1]) <= known_path_m + _EPS
+    near = np.hypot(xy[:, 0] - robot_xy_m[0], xy[:, 1] - robot_xy_m[1]) <= known_radius_m + _EPS
     cells = np.floor(xy / costmap.resolution_m).astype(np.int64)
     inside = (cells[:, 0] >= 0) & (cells[:, 0] < costmap.width) & (cells[:, 1] >= 0) & (cells[:, 1] < costmap.height)
     hit = np.zeros(len(xy), dtype=bool)
@@ -973,13 +974,13 @@ def unseen_ahead(path_xy_m: np.ndarray, robot_xy_m: Sequence[float], costmap: Co
 
 
 def walkable_remainder(path_xy_m: np.ndarray, robot_xy_m: tuple[float, float], costmap: Costmap,
-                       p_walkable: float, known_path_m: float = 0.0) -> int | None:
+                       p_walkable: float, known_radius_m: float = 0.0) -> int | None:
     """Index of the path pose nearest the robot if every pose from it on is walkable and at least one
     more pose follows it (the remainder still moves the robot), else None.
 
     ``path_xy_m`` (N, 2) and ``robot_xy_m`` are in the costmap's corner frame [m]. A pose is walkable
     when its cell has ``p < p_walkable``; poses outside the grid count as walkable (unknown, the prior);
-    the remainder's poses within ``known_path_m`` of the robot must not be unseen (:func:`unseen_ahead`).
+    the remainder's poses within ``known_radius_m`` of the robot must not be unseen (:func:`unseen_ahead`).
     The test a previous path must pass to be kept while a new search fails (``planner_node``).
     """
     xy = np.asarray(path_xy_m, dtype=np.float64).reshape(-1, 2)
@@ -992,7 +993,7 @@ def walkable_remainder(path_xy_m: np.ndarray, robot_xy_m: tuple[float, float], c
     inside = (cells[:, 0] >= 0) & (cells[:, 0] < costmap.width) & (cells[:, 1] >= 0) & (cells[:, 1] < costmap.height)
     if np.any(costmap.probability[cells[inside, 1], cells[inside, 0]] >= p_walkable):
         return None
-    if unseen_ahead(xy[first:], robot_xy_m, costmap, known_path_m) is not None:
+    if unseen_ahead(xy[first:], robot_xy_m, costmap, known_radius_m) is not None:
         return None
     return first
 

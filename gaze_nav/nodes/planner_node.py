@@ -258,7 +258,7 @@ class PlannerNode(Node):
             previous, xy, _ = self._previous  # its poses, in the new grid's corner frame:
             local = (xy.reshape(-1, 2) - job.odom_from_corner[:2, 3]) @ job.odom_from_corner[:2, :2]
             first = walkable_remainder(local, job.start[:2], job.costmap, job.planner.config.p_walkable,
-                                       job.planner.config.known_path_m)
+                                       job.planner.config.known_radius_m)
             if first is not None:
                 path.poses, source = list(previous.poses[first:]), "kept_previous"
                 self.health.count("kept_previous_path")

@@ -66,9 +66,9 @@ PARAMETERS = (
               "known_free_p (beyond the robot's own reach and the start's surroundings), else the robot stops "
               "and the gaze recovery looks; 0: off (never-observed space is walkable, the paper's).", minimum=0.0,
               maximum=5.0),
-    ParamSpec("known_start_radius_m", 0.58, "Around where the walk to the goal started, space not seen free within "
-              "this distance [m] is taken as free (the head cannot see the floor near its feet; 0.58 = one step_m "
-              "plus the disc reach footprint_m / 2 + disc_margin_m).", minimum=0.0, maximum=5.0),
+    ParamSpec("known_start_radius_m", 1.0, "Around where the walk to the goal started, space not seen free within "
+              "this distance [m] is taken as free (the head cannot see the floor near its feet, nor low obstacles "
+              "below its level view this near; the start is taken as clear this far).", minimum=0.0, maximum=5.0),
     ParamSpec("known_free_p", 0.5, "Top-view probability below which a cell counts as seen free (known_radius_m; "
               "0.5 = the prior of never-observed space is not).", minimum=0.01, maximum=1.0),
     ParamSpec("goal_search_radius_m", 1.0, "A goal in or near an obstacle, or not reachable, is moved to the "
@@ -105,9 +105,9 @@ def planner_config_from(values: Any) -> PlannerConfig:
     """The :class:`PlannerConfig` of a parameter mapping (raises ValueError for an invalid one)."""
     motions = generate_motions(float(values["max_turn_deg"]), float(values["turn_step_deg"]), float(values["step_m"]))
     names = ("p_walkable", "cost_gain", "goal_tolerance_m", "velocity_mps", "max_planning_time_s",
-             "turn_cost_per_rad", "turn_rate_dps", "goal_search_radius_m")
+             "turn_cost_per_rad", "turn_rate_dps", "goal_search_radius_m", "known_radius_m")
     return PlannerConfig(motions=motions, max_expansions=int(values["max_expansions"]),
-                         known_path_m=float(values["known_radius_m"]), **{name: float(values[name]) for name in names})
+                         **{name: float(values[name]) for name in names})
 
 
 def inflation_from(values: Any) -> InflationConfig:
