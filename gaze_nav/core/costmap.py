@@ -35,6 +35,19 @@ Inflation cost (Nav2 ``inflation_layer`` style, both models)
     room and still pass gaps where there is not; it never blocks (``P_walkable`` keeps its meaning).
     ``inflation_cost_scale = 0`` gives the paper's cost.
 
+Seen before walked on (``known``: :class:`KnownSpace`)
+    The paper's planner walks through never-observed space (the prior 0.5 is walkable), and near the robot
+    that is where low obstacles hide: a level head 1.25 m up sees the floor only from about 2.9 m, so the
+    lower layers of the columns in front (a stool, a chair's seat and legs) stay at the prior until the
+    gaze goes down. In lockstep walks of generated rooms (active gaze) the walk collisions examined (a
+    chair, a stool) happened on paths planned through the obstacle's cells while their top view was still
+    0.4-0.5: the active gaze had looked at the other side, the replanned path flipped into them. With
+    ``known``, :attr:`Costmap.unseen` marks the cells whose footprint reach (the dilation's disc or
+    window) holds a cell near the robot whose raw probability is ``>= known.free_p`` (not seen free), the
+    robot's own reach and the start's surroundings (``start_radius_m``) exempt (:func:`unseen_cells`); the
+    planner does not start walking a path through them (:mod:`gaze_nav.core.planner`, "Seen before walked
+    on"). The probabilities themselves are not changed.
+
 World alignment
     The egocentric grid turns with the head. :func:`align_to_odom` puts its cells back on a lattice
     aligned with odom whose cell centres are the integer multiples of the resolution (the occupancy
