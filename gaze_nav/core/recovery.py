@@ -19,8 +19,9 @@ iterations). Entropies in bits, lengths in metres, angles in radians.
   ``p_walkable``: what the planner treats as not walkable),
 * or *unseen near the robot*: within ``known_radius_m`` of it and beyond ``known_reach_m``, top view
   ``max_z P >= known_free_p`` — the space the planner does not walk on before it has been seen free
-  (planner_node ``known_radius_m``, :class:`gaze_nav.core.costmap.KnownSpace`; the defaults are the
-  planner's).
+  (planner_node ``known_radius_m``, :attr:`gaze_nav.core.costmap.Costmap.unseen`: the path's first 0.3 m
+  with the footprint's 0.43 m reach touch cells up to 0.73 m away; ``known_radius_m`` = 1 m covers them,
+  ``known_reach_m`` = 0.43 m and ``known_free_p`` = 0.5 are the planner's).
 
 Unseen near cells come first (what stops the robot right now; without probabilities there are none), then
 the others; within each group they are ranked nearest to the straight robot → goal corridor first (the
