@@ -56,7 +56,7 @@ planner_node:
     inflation_radius_m: 0.6   # no inflation cost farther than this from a lethal cell
     inflation_decay_m: 0.1    # e-folding distance of the inflation cost
     known_radius_m: 0.3       # the path's first 0.3 m must keep its footprint on cells seen free, else stop and look
-    known_start_radius_m: 1.0 # unseen space this near the walk's start counts as free (low space near the feet is not in view)
+    known_start_radius_m: 0.58 # unseen space this near the walk's start counts as free (one step + the disc reach)
     known_free_p: 0.5         # top view below this = seen free (never observed, the prior 0.5, is not)
     goal_search_radius_m: 1.0 # a blocked / unreachable goal moves to the nearest reachable walkable cell this near
     p_walkable: 0.65          # > 0.5: unknown (prior 0.5) stays walkable; < 0.7: seen once occupied blocks

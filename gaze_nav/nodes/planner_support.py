@@ -66,9 +66,10 @@ PARAMETERS = (
               "known_free_p (beyond the robot's own reach and the start's surroundings), else the robot stops "
               "and the gaze recovery looks; 0: off (never-observed space is walkable, the paper's).", minimum=0.0,
               maximum=5.0),
-    ParamSpec("known_start_radius_m", 1.0, "Around where the walk to the goal started, space not seen free within "
+    ParamSpec("known_start_radius_m", 0.58, "Around where the walk to the goal started, space not seen free within "
               "this distance [m] is taken as free (the head cannot see the floor near its feet, nor low obstacles "
-              "below its level view this near; the start is taken as clear this far).", minimum=0.0, maximum=5.0),
+              "below its level view; 0.58 = one step_m plus the disc reach, the start taken as clear that far).",
+              minimum=0.0, maximum=5.0),
     ParamSpec("known_free_p", 0.5, "Top-view probability below which a cell counts as seen free (known_radius_m; "
               "0.5 = the prior of never-observed space is not).", minimum=0.01, maximum=1.0),
     ParamSpec("goal_search_radius_m", 1.0, "A goal in or near an obstacle, or not reachable, is moved to the "
