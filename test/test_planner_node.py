@@ -355,8 +355,8 @@ def test_a_failed_search_keeps_the_previous_path_while_it_is_walkable(harness: H
     node = harness.node
     goal = (ODOM_FROM_BASE @ np.array([3.0, 2.0, 0.0, 1.0]))[:3]
     harness.send_goal(goal_msg(goal), expect_path=False)
-    # seen free everywhere: on never-observed space the remainder near the robot would not be walked
-    # (known_radius_m), which the last part checks
+    # seen free everywhere: on never-observed space, with known_radius_m, the path near the robot would not be
+    # walked, which the last part checks
     unknown = np.zeros((N, N), dtype=np.int8)
     first = harness.send_grid(unknown, STAMP_NS)
     assert len(first.poses) > 15
@@ -401,8 +401,10 @@ def test_a_failed_search_keeps_the_previous_path_while_it_is_walkable(harness: H
 
     # A map that never observed anything beyond the start's surroundings: the path's first known_radius_m
     # from the robot (0.75 m from the start) could touch unseen space.
-    # A new search (the budget back) finds its path but does not walk it either: the robot stops to look.
-    assert node.set_parameters([Parameter("max_expansions", value=200000)])[0].successful
+    # A new search (the budget back) finds its path but, with known_radius_m (walking: 0.3 m), does not walk it
+    # either: the robot stops to look.
+    assert node.set_parameters([Parameter("max_expansions", value=200000), Parameter("known_radius_m", value=0.3)])[
+        0].successful
     last = latest + 1_000_000_000
     received = node.listener.received
     harness.grid_tf.publish(matrix_to_transform(ODOM_FROM_GRID, "odom", "gaze_grid", ns_to_stamp(last)))
