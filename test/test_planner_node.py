@@ -355,7 +355,9 @@ def test_a_failed_search_keeps_the_previous_path_while_it_is_walkable(harness: H
     node = harness.node
     goal = (ODOM_FROM_BASE @ np.array([3.0, 2.0, 0.0, 1.0]))[:3]
     harness.send_goal(goal_msg(goal), expect_path=False)
-    unknown = -np.ones((N, N), dtype=np.int8)
+    # seen free everywhere: on never-observed space, with known_radius_m, the path near the robot would not be
+    # walked, which the last part checks
+    unknown = np.zeros((N, N), dtype=np.int8)
     first = harness.send_grid(unknown, STAMP_NS)
     assert len(first.poses) > 15
     # The robot walked to pose 5; the search now fails (a budget of one expansion).
@@ -396,6 +398,23 @@ def test_a_failed_search_keeps_the_previous_path_while_it_is_walkable(harness: H
     assert stamp_to_ns(harness.paths[-1].header.stamp) == latest and len(harness.paths[-1].poses) == 0
     snapshot = node.health.snapshot()
     assert snapshot["kept_previous_path"] == 1 and snapshot["path_source"] == "stop"
+
+    # A map that never observed anything beyond the start's surroundings: the path's first known_radius_m
+    # from the robot (0.75 m from the start) could touch unseen space.
+    # A new search (the budget back) finds its path but, with known_radius_m (walking: 0.3 m), does not walk it
+    # either: the robot stops to look.
+    assert node.set_parameters([Parameter("max_expansions", value=200000), Parameter("known_radius_m", value=0.3)])[
+        0].successful
+    last = latest + 1_000_000_000
+    received = node.listener.received
+    harness.grid_tf.publish(matrix_to_transform(ODOM_FROM_GRID, "odom", "gaze_grid", ns_to_stamp(last)))
+    harness.robot_tf.publish(matrix_to_transform(odom_from_robot, "odom", "base_footprint", ns_to_stamp(last)))
+    assert harness.ros.spin_until(lambda: node.listener.received >= received + 2)
+    paths_before = len(harness.paths)
+    harness.grids.publish(make_grid(-np.ones((N, N), dtype=np.int8), last))
+    assert harness.ros.spin_until(lambda: len(harness.paths) > paths_before)
+    assert len(harness.paths[-1].poses) == 0 and node.health.snapshot()["path_source"] == "stop"
+    assert "stopping to look" in node.health.snapshot()["last_reason"]
 
 
 def test_a_turn_request_for_an_empty_path_is_answered_once_with_a_timed_turn_in_place(harness: Harness) -> None:
@@ -442,3 +461,37 @@ def test_a_turn_request_for_an_empty_path_is_answered_once_with_a_timed_turn_in_
     assert harness.ros.spin_until(lambda: node.health.snapshot().get("rejected.turn_stale", 0) == rejected + 2)
     harness.ros.spin_for(0.2)
     assert len(harness.paths) == paths_before + 1 and node.health.snapshot()["turns_in_place"] == 1
+
+
+def test_a_turn_in_place_goes_on_while_the_plans_stay_empty() -> None:
+    """:class:`TurnInPlace`: the rest of the turn from the robot's heading at each map, until it faces the yaw."""
+    from geometry_msgs.msg import Quaternion
+
+    from gaze_nav.core.motions import generate_motions
+    from gaze_nav.core.planner import Planner
+    from gaze_nav.geometry import yaw_of
+    from gaze_nav.nodes.planner_support import PlanJob, TurnInPlace
+
+    planner = Planner(PlannerConfig(motions=generate_motions(30.0, 15.0, RES)))
+    corner = planar_transform(-1.0, -2.0, 0.0)  # the map's corner in odom
+
+    def job(yaw: float, goal_seq: int = 1) -> PlanJob:
+        return PlanJob(planner, None, None, 5_000_000_000, corner, (1.0, 2.0, yaw), (0.0, 0.0), goal_seq, 0.0)
+
+    turning = TurnInPlace()
+    assert turning.path(job(0.0), "odom") is None  # nothing asked
+    turning.start(Quaternion(x=0.0, y=0.0, z=1.0, w=0.0), goal_seq=1)  # face 180 deg
+    path = turning.path(job(math.radians(90.0)), "odom")
+    yaws = [math.degrees(yaw_of(planar_matrix(q))) for q in path.poses]
+    assert yaws == pytest.approx([90.0 + 15.0 * k for k in range(7)])  # 15 deg steps from the robot's heading
+    assert {(round(q.pose.position.x, 9), round(q.pose.position.y, 9)) for q in path.poses} == {(0.0, 0.0)}
+    stamps = [stamp_to_ns(q.header.stamp) - 5_000_000_000 for q in path.poses]
+    assert stamps == [round(k * 0.5e9) for k in range(7)]  # 30 deg/s
+    assert turning.path(job(math.radians(90.0), goal_seq=2), "odom") is None  # another goal: not this turn
+    assert turning.path(job(math.pi), "odom") is None and turning.target is None  # facing it: the turn ends
+
+
+def planar_matrix(pose_stamped: PoseStamped) -> np.ndarray:
+    from gaze_nav.conversions.transforms import pose_to_matrix
+
+    return pose_to_matrix(pose_stamped.pose)[:3, :3]

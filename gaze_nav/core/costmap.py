@@ -35,6 +35,19 @@ Inflation cost (Nav2 ``inflation_layer`` style, both models)
     room and still pass gaps where there is not; it never blocks (``P_walkable`` keeps its meaning).
     ``inflation_cost_scale = 0`` gives the paper's cost.
 
+Seen before walked on (``known``: :class:`KnownSpace`)
+    The paper's planner walks through never-observed space (the prior 0.5 is walkable), and near the robot
+    that is where low obstacles hide: a level head 1.25 m up sees the floor only from about 2.9 m, so the
+    lower layers of the columns in front (a stool, a chair's seat and legs) stay at the prior until the
+    gaze goes down. In lockstep walks of generated rooms (active gaze) the walk collisions examined (a
+    chair, a stool) happened on paths planned through the obstacle's cells while their top view was still
+    0.4-0.5: the active gaze had looked at the other side, the replanned path flipped into them. With
+    ``known``, :attr:`Costmap.unseen` marks the cells whose footprint reach (the dilation's disc or
+    window) holds a cell near the robot whose raw probability is ``>= known.free_p`` (not seen free), the
+    robot's own reach and the start's surroundings (``start_radius_m``) exempt (:func:`unseen_cells`); the
+    planner does not start walking a path through them (:mod:`gaze_nav.core.planner`, "Seen before walked
+    on"). The probabilities themselves are not changed.
+
 World alignment
     The egocentric grid turns with the head. :func:`align_to_odom` puts its cells back on a lattice
     aligned with odom whose cell centres are the integer multiples of the resolution (the occupancy
@@ -64,6 +77,7 @@ __all__ = [
     "FOOTPRINT_MODELS",
     "Costmap",
     "InflationConfig",
+    "KnownSpace",
     "align_to_odom",
     "build_costmap",
     "dilate",
@@ -71,6 +85,8 @@ __all__ = [
     "disc_offsets",
     "footprint_radius_cells",
     "inflation_cost",
+    "require_known",
+    "unseen_cells",
     "values_to_probability",
 ]
 
@@ -170,6 +186,81 @@ class InflationConfig:
                 raise ValueError(f"InflationConfig.{name} out of range: {getattr(self, name)!r}")
 
 
+@dataclass(frozen=True)
+class KnownSpace:
+    """Near the robot, walk only on space seen free (:attr:`Costmap.unseen`).
+
+    Attributes:
+        robot_xy_m: the robot's position (x, y) [m] in the grid's corner frame.
+        radius_m: cells whose centre lies within this distance of the robot must be known free [m]; 0: off.
+        free_p: a cell is known free when its raw probability is below this (0.5: every layer of its
+            column observed, more often free than occupied; never observed = the prior 0.5 is not).
+        lethal_p: the raw probability :func:`require_known` raises an unseen cell to (at least).
+        start_xy_m: where the robot started walking to its goal (x, y) [m], corner frame; None: nowhere.
+        start_radius_m: cells within this distance of ``start_xy_m`` are exempt (the start's surroundings,
+            which the head cannot see from there, are taken as free) [m].
+    """
+
+    robot_xy_m: tuple[float, float]
+    radius_m: float
+    free_p: float = 0.5
+    lethal_p: float = 0.65
+    start_xy_m: tuple[float, float] | None = None
+    start_radius_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        checks = (
+            ("robot_xy_m", len(self.robot_xy_m) == 2 and all(math.isfinite(float(v)) for v in self.robot_xy_m)),
+            ("radius_m", math.isfinite(self.radius_m) and self.radius_m >= 0.0),
+            ("free_p", 0.0 < self.free_p <= 1.0),
+            ("lethal_p", 0.0 < self.lethal_p <= 1.0),
+            ("start_xy_m", self.start_xy_m is None or (
+                len(self.start_xy_m) == 2 and all(math.isfinite(float(v)) for v in self.start_xy_m))),
+            ("start_radius_m", math.isfinite(self.start_radius_m) and self.start_radius_m >= 0.0),
+        )
+        for name, ok in checks:
+            if not ok:
+                raise ValueError(f"KnownSpace.{name} out of range: {getattr(self, name)!r}")
+
+
+def unseen_cells(probability: np.ndarray, resolution_m: float, known: KnownSpace, clear_radius_m: float
+                 ) -> np.ndarray:
+    """(height, width) bool: the raw cells near the robot that are not known free and not exempt.
+
+    A cell is unseen when its centre lies within ``known.radius_m`` of ``known.robot_xy_m`` and its
+    probability is ``>= known.free_p``, unless it is exempt: within ``clear_radius_m`` of the centre of
+    the robot's cell (the robot's own reach: it stands there) or within ``known.start_radius_m`` of
+    ``known.start_xy_m``. Distances between cell centres (and the two points) [m].
+    """
+    p = np.asarray(probability, dtype=np.float64)
+    if known.radius_m <= 0.0:
+        return np.zeros(p.shape, dtype=bool)
+    height, width = p.shape
+    centres_x = (np.arange(width) + 0.5) * resolution_m
+    centres_y = (np.arange(height) + 0.5) * resolution_m
+
+    def distance_to(x: float, y: float) -> np.ndarray:
+        return np.hypot(centres_x[None, :] - x, centres_y[:, None] - y)
+
+    rx, ry = float(known.robot_xy_m[0]), float(known.robot_xy_m[1])
+    cell_x = (math.floor(rx / resolution_m) + 0.5) * resolution_m
+    cell_y = (math.floor(ry / resolution_m) + 0.5) * resolution_m
+    near = (distance_to(rx, ry) <= known.radius_m + 1e-9) & (distance_to(cell_x, cell_y) > clear_radius_m + 1e-9)
+    if known.start_xy_m is not None and known.start_radius_m > 0.0:
+        near &= distance_to(float(known.start_xy_m[0]), float(known.start_xy_m[1])) > known.start_radius_m + 1e-9
+    return near & (p >= known.free_p)
+
+
+def require_known(probability: np.ndarray, resolution_m: float, known: KnownSpace, clear_radius_m: float
+                  ) -> np.ndarray:
+    """Raw probabilities with the :func:`unseen_cells` raised to ``known.lethal_p`` (never lowered); a new
+    float64 array, the input unchanged."""
+    p = np.array(probability, dtype=np.float64, copy=True)
+    raise_ = unseen_cells(p, resolution_m, known, clear_radius_m)
+    p[raise_] = np.maximum(p[raise_], known.lethal_p)
+    return p
+
+
 def inflation_cost(probability: np.ndarray, resolution_m: float, inscribed_m: float,
                    config: InflationConfig) -> np.ndarray:
     """(height, width) extra cost per metre [cost units / m] of each cell (0 where none; formula above).
@@ -203,6 +294,9 @@ class Costmap:
         inside: (height, width) bool, the cells that belong to the map (:func:`align_to_odom`: the
             turned grid's cells inside its bounding box), or None (all); the others count as outside the
             grid: never walkable.
+        unseen: (height, width) bool, the cells whose footprint reach holds an :func:`unseen_cells` cell
+            (a robot there could touch space not seen free), or None (no known-space rule); the planner
+            does not start walking through them (:attr:`gaze_nav.core.planner.PlannerConfig.known_radius_m`).
     """
 
     probability: np.ndarray
@@ -211,6 +305,7 @@ class Costmap:
     extra_cost_per_m: np.ndarray | None = None
     footprint_model: str = "square"
     inside: np.ndarray | None = None
+    unseen: np.ndarray | None = None
 
     def walkable(self, p_walkable: float) -> np.ndarray:
         """(height, width) bool: ``probability < p_walkable`` and inside the map."""
@@ -242,7 +337,7 @@ class Costmap:
 def build_costmap(
     values: np.ndarray, resolution_m: float, footprint_m: float, unknown_p: float = UNKNOWN_P,
     footprint_model: str = "disc", inflation: InflationConfig | None = None, disc_margin_m: float = 0.0,
-    inside: np.ndarray | None = None,
+    inside: np.ndarray | None = None, known: KnownSpace | None = None,
 ) -> Costmap:
     """OccupancyGrid values (height, width) → :class:`Costmap` (unknown → prior, dilation, inflation).
 
@@ -250,7 +345,9 @@ def build_costmap(
     the default, as planner_node's) or ``"square"`` (the paper's window). ``inflation``: the decaying
     extra cost (None: none). ``disc_margin_m``: the disc's radius is ``footprint_m / 2 + disc_margin_m``
     [m] (a margin for where in its cell an obstacle lies; 0: the inscribed radius). ``inside``: the
-    cells that belong to the map (:attr:`Costmap.inside`).
+    cells that belong to the map (:attr:`Costmap.inside`). ``known``: near the robot, the cells whose
+    footprint reach (the dilation's) holds a cell not seen free (:func:`unseen_cells`; the robot's own
+    reach, the dilation's radius, exempt) are marked :attr:`Costmap.unseen`; None: none (the paper's).
 
     Raises:
         ValueError: for a non-2-D or empty array, values outside -1..100, a bad size/resolution or an
@@ -283,8 +380,15 @@ def build_costmap(
         if inside.shape != values.shape:
             raise ValueError(f"inside must have the values' shape {values.shape}, got {inside.shape}")
         inside = None if inside.all() else inside
+    unseen = None
+    if known is not None:  # the robot's own reach: the dilation's (disc radius, or the square's half diagonal)
+        reach_m = footprint_m / math.sqrt(2.0) if footprint_model == "square" else inscribed + disc_margin_m
+        raw = unseen_cells(p, resolution_m, known, reach_m).astype(np.float64)
+        unseen = (dilate(raw, radius, outside_p=0.0) if footprint_model == "square"
+                  else dilate_disc(raw, inscribed + disc_margin_m, resolution_m, outside_p=0.0)) > 0.5
+        unseen.setflags(write=False)
     return Costmap(probability=dilated, resolution_m=float(resolution_m), footprint_radius_cells=radius,
-                   extra_cost_per_m=extra, footprint_model=footprint_model, inside=inside)
+                   extra_cost_per_m=extra, footprint_model=footprint_model, inside=inside, unseen=unseen)
 
 
 def align_to_odom(values: np.ndarray, resolution_m: float, odom_from_corner: np.ndarray
