@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from gaze_nav.core.stamped_samples import insert_stamped
 from gaze_nav.geometry import interpolate_transform, invert
 
 
@@ -92,17 +93,7 @@ class TransformHistory:
             edge.stamps.clear()
             edge.transforms.clear()
             self.resets += 1
-        index = bisect.bisect_left(edge.stamps, stamp_ns)
-        if index < len(edge.stamps) and edge.stamps[index] == stamp_ns:
-            edge.transforms[index] = transform
-        else:
-            edge.stamps.insert(index, stamp_ns)
-            edge.transforms.insert(index, transform)
-        cutoff = edge.stamps[-1] - self.window_ns
-        drop = bisect.bisect_left(edge.stamps, cutoff)
-        if drop:
-            del edge.stamps[:drop]
-            del edge.transforms[:drop]
+        insert_stamped(edge.stamps, edge.transforms, stamp_ns, transform, self.window_ns)
 
     def clear(self) -> None:
         """Forget everything."""

@@ -13,15 +13,15 @@ import math
 
 import numpy as np
 import pytest
-from geometry_msgs.msg import PointStamped, PoseStamped
-from nav_msgs.msg import Path
+from geometry_msgs.msg import PointStamped
 from std_msgs.msg import Header
+from test_walk_path import path_msg
 
-from gaze_nav.conversions.time import ns_to_stamp, stamp_to_ns
+from gaze_nav.conversions.time import stamp_to_ns
 from gaze_nav.core.kobian import HeadGeometry, camera_poses, clamp_angles, gaze_angles
 from gaze_nav.core.neck_trajectory import GRID_S, TRACK_S, NeckTrajectory, plan_neck_trajectory
 from gaze_nav.drivers.mock import MockDriver
-from gaze_nav.geometry import invert, matrix_to_quat, rot_z, transform_points
+from gaze_nav.geometry import invert, transform_points
 from gaze_nav.nodes.kobian_bridge import KobianBridge
 from gaze_nav.sim.render import StereoRig
 from gaze_nav.sim.scenario import parse_scenario
@@ -252,15 +252,7 @@ def test_the_fake_controller_catches_a_jump_and_a_speed_limit():
 
 
 # ------------------------------------------------------------------------------------ a walk
-def _path_msg(plan_ns: int, times_s, poses) -> Path:
-    msg = Path(header=Header(stamp=ns_to_stamp(plan_ns), frame_id="odom"))
-    for t, (x, y, yaw) in zip(times_s, poses, strict=True):
-        pose = PoseStamped(header=Header(stamp=ns_to_stamp(plan_ns + int(round(t * 1e9))), frame_id="odom"))
-        pose.pose.position.x, pose.pose.position.y = float(x), float(y)
-        o = pose.pose.orientation
-        o.x, o.y, o.z, o.w = matrix_to_quat(rot_z(yaw))
-        msg.poses.append(pose)
-    return msg
+_path_msg = path_msg  # the walking tests' timed /planner/path
 
 
 def corner_path():

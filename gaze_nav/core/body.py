@@ -59,9 +59,27 @@ class BodyModel:
             raise ValueError(f"body_boxes: {len(values)} numbers, expected 7 per box (cx cy cz sx sy sz yaw_deg)")
         return cls(np.array(values).reshape(-1, BODY_BOX_WIDTH))
 
+    def reach_m(self, margin_m: float = 0.0) -> float:
+        """The largest horizontal distance [m] from the base's origin of a point inside a grown box."""
+        half_x, half_y = self.boxes[:, 3] / 2 + margin_m, self.boxes[:, 4] / 2 + margin_m
+        return float(np.max(np.hypot(self.boxes[:, 0], self.boxes[:, 1]) + np.hypot(half_x, half_y)))
+
     def inside(self, points_base: np.ndarray, margin_m: float = 0.0) -> np.ndarray:
-        """(N,) True for points (N, 3) in ``base_footprint`` inside a box grown by ``margin_m`` [m]."""
-        points = np.asarray(points_base, dtype=float).reshape(-1, 3)
+        """(N,) True for points (N, 3) in ``base_footprint`` inside a box grown by ``margin_m`` [m].
+
+        Only the points within :meth:`reach_m` of the base (horizontally) are tested box by box: a cloud's
+        points are mostly metres away, so the per-box work is on a few of them.
+        """
+        points = np.asarray(points_base).reshape(-1, 3)
+        mask = np.zeros(len(points), dtype=bool)
+        reach = self.reach_m(margin_m)
+        near = np.flatnonzero(points[:, 0] * points[:, 0] + points[:, 1] * points[:, 1] <= reach * reach)
+        if near.size:
+            mask[near] = self._inside_boxes(points[near].astype(float), margin_m)
+        return mask
+
+    def _inside_boxes(self, points: np.ndarray, margin_m: float) -> np.ndarray:
+        """:meth:`inside` for every point, box by box."""
         mask = np.zeros(len(points), dtype=bool)
         for cx, cy, cz, sx, sy, sz, yaw_deg in self.boxes:
             c, s = math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))
@@ -87,8 +105,12 @@ class BodyModel:
         """The points (N, 3) of a cloud in its sensor frame without those inside the body (grown by
         ``margin_m`` [m]); ``t_base_sensor`` (4×4): the sensor in ``base_footprint``. Non-finite rows are
         kept (the integration ignores them). Returns ``(kept points, removed count)``."""
-        points = np.asarray(points_sensor, dtype=float).reshape(-1, 3)
-        in_base = points @ t_base_sensor[:3, :3].T + t_base_sensor[:3, 3]
+        points = np.asarray(points_sensor).reshape(-1, 3)
+        if not np.issubdtype(points.dtype, np.floating):
+            points = points.astype(float)
+        rotation = t_base_sensor[:3, :3].astype(points.dtype)
+        in_base = points @ rotation.T + t_base_sensor[:3, 3].astype(points.dtype)
         inside = self.inside(in_base, margin_m)
-        return points[~inside], int(inside.sum())
+        removed = int(inside.sum())
+        return (points[~inside] if removed else points), removed
 

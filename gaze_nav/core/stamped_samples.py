@@ -15,7 +15,22 @@ from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["StampedSamples"]
+__all__ = ["StampedSamples", "insert_stamped"]
+
+
+def insert_stamped(stamps: list[int], items: list, stamp_ns: int, item: object, window_ns: int) -> None:
+    """Insert ``item`` at ``stamp_ns`` into the stamp-sorted parallel lists ``stamps`` / ``items`` (a repeated
+    stamp replaces its item), then drop the items older than ``window_ns`` before the newest stamp."""
+    i = bisect.bisect_left(stamps, stamp_ns)
+    if i < len(stamps) and stamps[i] == stamp_ns:
+        items[i] = item
+    else:
+        stamps.insert(i, stamp_ns)
+        items.insert(i, item)
+    drop = bisect.bisect_left(stamps, stamps[-1] - window_ns)
+    if drop:
+        del stamps[:drop]
+        del items[:drop]
 
 
 class StampedSamples:
@@ -46,19 +61,8 @@ class StampedSamples:
 
     def add(self, stamp_ns: int, values: Sequence[float]) -> None:
         """Insert a sample (in stamp order; a repeated stamp replaces the sample); drops old ones."""
-        vector = np.asarray(values, dtype=float).reshape(self.width)
-        stamp_ns = int(stamp_ns)
-        i = bisect.bisect_left(self._stamps, stamp_ns)
-        if i < len(self._stamps) and self._stamps[i] == stamp_ns:
-            self._values[i] = vector
-        else:
-            self._stamps.insert(i, stamp_ns)
-            self._values.insert(i, vector)
-        oldest = self._stamps[-1] - self.window_ns
-        drop = bisect.bisect_left(self._stamps, oldest)
-        if drop:
-            del self._stamps[:drop]
-            del self._values[:drop]
+        insert_stamped(self._stamps, self._values, int(stamp_ns),
+                       np.asarray(values, dtype=float).reshape(self.width), self.window_ns)
 
     def at(self, stamp_ns: int) -> tuple[np.ndarray, int] | None:
         """``(values, gap [ns])`` interpolated at ``stamp_ns``, or None outside the kept samples."""
