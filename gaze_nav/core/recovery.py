@@ -140,27 +140,30 @@ class RecoveryAction:
     reason: str
 
 
-def within_reach(head: HeadGeometry, point_base_m: Sequence[float]) -> bool:
-    """True when the neck can look at ``point_base_m`` (3,) [m, base frame] within its joint limits."""
+def _angles_within_yaw(head: HeadGeometry, point_base_m: Sequence[float]) -> float | None:
+    """The pitch [rad] to look at ``point_base_m`` (3,) [m, base frame] when its yaw is within the limits
+    (to :data:`_REACH_TOLERANCE_RAD`), else None (also for a point the head cannot look at)."""
     try:
         yaw, pitch = gaze_angles(head, np.asarray(point_base_m, dtype=float))
     except ValueError:
-        return False
-    (ylo, yhi), (plo, phi) = head.yaw_limits_rad, head.pitch_limits_rad
-    tol = _REACH_TOLERANCE_RAD
-    return ylo - tol <= yaw <= yhi + tol and plo - tol <= pitch <= phi + tol
+        return None
+    ylo, yhi = head.yaw_limits_rad
+    return pitch if ylo - _REACH_TOLERANCE_RAD <= yaw <= yhi + _REACH_TOLERANCE_RAD else None
+
+
+def within_reach(head: HeadGeometry, point_base_m: Sequence[float]) -> bool:
+    """True when the neck can look at ``point_base_m`` (3,) [m, base frame] within its joint limits."""
+    pitch = _angles_within_yaw(head, point_base_m)
+    plo, phi = head.pitch_limits_rad
+    return pitch is not None and plo - _REACH_TOLERANCE_RAD <= pitch <= phi + _REACH_TOLERANCE_RAD
 
 
 def within_clamped_view(head: HeadGeometry, point_base_m: Sequence[float], pitch_margin_rad: float) -> bool:
     """True when ``point_base_m`` (3,) [m, base frame] needs a yaw within the limits and a pitch above the
     upper limit by at most ``pitch_margin_rad``: with the pitch clamped it is still in the view."""
-    try:
-        yaw, pitch = gaze_angles(head, np.asarray(point_base_m, dtype=float))
-    except ValueError:
-        return False
-    (ylo, yhi), (_, phi) = head.yaw_limits_rad, head.pitch_limits_rad
-    tol = _REACH_TOLERANCE_RAD
-    return ylo - tol <= yaw <= yhi + tol and phi < pitch <= phi + pitch_margin_rad + tol
+    pitch = _angles_within_yaw(head, point_base_m)
+    phi = head.pitch_limits_rad[1]
+    return pitch is not None and phi < pitch <= phi + pitch_margin_rad + _REACH_TOLERANCE_RAD
 
 
 def blocking_cells(

@@ -16,6 +16,7 @@ from gaze_nav.core.gaze import STRATEGIES, GazeConfig
 from gaze_nav.core.info_gain import DEFAULT_HFOV_RAD, DEFAULT_VFOV_RAD, InfoGainConfig
 from gaze_nav.core.kobian import HeadGeometry
 from gaze_nav.core.recovery import RecoveryConfig
+from gaze_nav.ros.occupancy_parameters import SENSOR_MODEL_PARAMETERS
 from gaze_nav.ros.params import ParamSpec, check_frame_name, check_limit_pair
 
 FRAME_PARAMETERS = ("odom_frame", "base_frame", "head_frame")
@@ -85,14 +86,7 @@ PARAMETERS = (
               minimum=-1.0, maximum=1.0, validate=_check_unknown_occupancy),
     ParamSpec("footprint_m", 0.60, "info_gain: width of the swept footprint [m] (shared with the planner's "
               "footprint).", minimum=0.01, maximum=5.0),
-    ParamSpec("max_range_m", 3.5, "info_gain: mapping range of a predicted view [m] (shared with the "
-              "occupancy node).", minimum=0.1, maximum=100.0),
-    ParamSpec("p_occupied", 0.7, "info_gain: inverse sensor model p(O|z) of a hit cell (shared with the "
-              "occupancy node).", minimum=0.501, maximum=0.999),
-    ParamSpec("p_free", 0.4, "info_gain: inverse sensor model p(O|z) of a crossed cell (shared with the "
-              "occupancy node).", minimum=0.001, maximum=0.499),
-    ParamSpec("logodds_limit", 10.0, "info_gain: the map's log-odds clamp (shared with the occupancy node).",
-              minimum=0.1, maximum=100.0),
+    *SENSOR_MODEL_PARAMETERS,  # the map's, shared with the occupancy node: views are predicted with it
     ParamSpec("odom_frame", "odom", "World frame of the gaze target and the goal.",
               validate=check_frame_name),
     ParamSpec("base_frame", "base_footprint", "Robot base frame (its yaw orients the random pan).",

@@ -22,15 +22,9 @@ def _check_size(value: Any) -> str | None:
     return None
 
 
-PARAMETERS = (
-    ParamSpec("size_cells", [61, 61, 5], "Grid size [N_x, N_y, N_z] in cells (paper: 61 x 61 x 5).",
-              minimum=1, maximum=1001, read_only=True, validate=_check_size),
-    ParamSpec("resolution_xy_m", 0.15, "Cell size in x and y [m] (paper: 0.15).", minimum=0.01, maximum=5.0,
-              read_only=True),
-    ParamSpec("resolution_z_m", 0.30, "Cell height [m] (paper: 0.30).", minimum=0.01, maximum=5.0,
-              read_only=True),
-    ParamSpec("z_min_m", 0.05, "Grid bottom above the floor [m]: floor points below it only clear.",
-              minimum=-2.0, maximum=2.0, read_only=True),
+#: The map's inverse sensor model, one value for every node that uses it (in ``/**`` of the parameters
+#: file): the occupancy node integrates with it, the info_gain gaze predicts views with it.
+SENSOR_MODEL_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("p_occupied", 0.7, "Inverse sensor model p(O|z) of the cell a point falls in (paper: 0.7).",
               minimum=0.501, maximum=0.999),
     ParamSpec("p_free", 0.4, "Inverse sensor model p(O|z) of the cells a ray crosses (paper: 0.4).",
@@ -40,6 +34,19 @@ PARAMETERS = (
     ParamSpec("max_range_m", 3.5, "Rays longer than this are cut here and only clear [m]. Block matching "
               "reads far points too close (the floor at 4.3-4.6 m comes out at 4.0-4.2 m, inside the grid's "
               "first layer): beyond 3.5 m they would be phantom obstacles.", minimum=0.1, maximum=100.0),
+)
+
+
+PARAMETERS = (
+    ParamSpec("size_cells", [61, 61, 5], "Grid size [N_x, N_y, N_z] in cells (paper: 61 x 61 x 5).",
+              minimum=1, maximum=1001, read_only=True, validate=_check_size),
+    ParamSpec("resolution_xy_m", 0.15, "Cell size in x and y [m] (paper: 0.15).", minimum=0.01, maximum=5.0,
+              read_only=True),
+    ParamSpec("resolution_z_m", 0.30, "Cell height [m] (paper: 0.30).", minimum=0.01, maximum=5.0,
+              read_only=True),
+    ParamSpec("z_min_m", 0.05, "Grid bottom above the floor [m]: floor points below it only clear.",
+              minimum=-2.0, maximum=2.0, read_only=True),
+    *SENSOR_MODEL_PARAMETERS,
     ParamSpec("min_points_occupied", 3, "A cell is measured occupied only when at least this many of a "
               "scan's points fall in it, else it only ends their rays (measured free). 1 = the paper's max "
               "rule; stereo needs a few: block matching puts some far floor points 5-15 cm up.",
@@ -89,4 +96,4 @@ def check_all(values: dict[str, Any]) -> str | None:
     return None
 
 
-__all__ = ["CONFIG_PARAMETERS", "PARAMETERS", "check_all", "config_from_params"]
+__all__ = ["CONFIG_PARAMETERS", "PARAMETERS", "SENSOR_MODEL_PARAMETERS", "check_all", "config_from_params"]
