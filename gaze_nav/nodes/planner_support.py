@@ -23,6 +23,7 @@ from gaze_nav.core.motions import generate_motions
 from gaze_nav.core.planner import Planner, PlannerConfig, PlanResult, turn_in_place
 from gaze_nav.geometry import invert, quat_to_matrix, rot_z, yaw_of
 from gaze_nav.ros.params import ParamSpec, check_frame_name
+from gaze_nav.ros.shared_parameters import FOOTPRINT_PARAMETER
 from gaze_nav.transform_history import TransformLookupError
 
 __all__ = ["PARAMETERS", "check_all", "explored_msg", "inflation_from", "path_msg", "planner_config_from"]
@@ -41,9 +42,7 @@ PARAMETERS = (
               validate=check_frame_name),
     ParamSpec("grid_frame", "gaze_grid", "Egocentric grid frame expected on /occupancy/grid.",
               validate=check_frame_name),
-    ParamSpec("footprint_m", 0.60, "Side of the robot's square footprint [m] (paper: about 60 x 60 cm); the map "
-              "is dilated by the max over its inscribed disc or over the square (footprint_model).", minimum=0.01,
-              maximum=5.0),
+    FOOTPRINT_PARAMETER,
     ParamSpec("footprint_model", "disc", "How the map is dilated: 'disc' = max over the cells within the "
               "inscribed radius footprint_m / 2 (rotation-invariant), 'square' = the paper's footprint_m square "
               "window along the grid's axes.", choices=("disc", "square")),

@@ -16,8 +16,8 @@ from gaze_nav.core.gaze import STRATEGIES, GazeConfig
 from gaze_nav.core.info_gain import DEFAULT_HFOV_RAD, DEFAULT_VFOV_RAD, InfoGainConfig
 from gaze_nav.core.kobian import HeadGeometry
 from gaze_nav.core.recovery import RecoveryConfig
-from gaze_nav.ros.occupancy_parameters import SENSOR_MODEL_PARAMETERS
 from gaze_nav.ros.params import ParamSpec, check_frame_name, check_limit_pair
+from gaze_nav.ros.shared_parameters import FOOTPRINT_PARAMETER, SENSOR_MODEL_PARAMETERS
 
 FRAME_PARAMETERS = ("odom_frame", "base_frame", "head_frame")
 
@@ -84,8 +84,7 @@ PARAMETERS = (
     ParamSpec("info_gain_unknown_occupancy", -1.0, "info_gain: probability that a never-observed cell blocks a "
               "predicted ray; -1: the occupied fraction of the map's observed cells; 0.5: the map's prior.",
               minimum=-1.0, maximum=1.0, validate=_check_unknown_occupancy),
-    ParamSpec("footprint_m", 0.60, "info_gain: width of the swept footprint [m] (shared with the planner's "
-              "footprint).", minimum=0.01, maximum=5.0),
+    FOOTPRINT_PARAMETER,  # the planner's: info_gain weighs the cells it sweeps
     *SENSOR_MODEL_PARAMETERS,  # the map's, shared with the occupancy node: views are predicted with it
     ParamSpec("odom_frame", "odom", "World frame of the gaze target and the goal.",
               validate=check_frame_name),

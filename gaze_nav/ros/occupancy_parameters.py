@@ -9,6 +9,7 @@ from typing import Any
 from gaze_nav.core.occupancy import OccupancyConfig
 from gaze_nav.ros.params import ParamSpec, check_frame_name
 from gaze_nav.ros.self_filter import SELF_FILTER_PARAMETERS
+from gaze_nav.ros.shared_parameters import SENSOR_MODEL_PARAMETERS
 
 #: Parameters that are fields of :class:`OccupancyConfig` (the others are frames and the tolerance).
 CONFIG_PARAMETERS = ("size_cells", "resolution_xy_m", "resolution_z_m", "z_min_m", "p_occupied", "p_free",
@@ -20,21 +21,6 @@ def _check_size(value: Any) -> str | None:
     if len(value) != 3:
         return f"size_cells must be [N_x, N_y, N_z], got {value}"
     return None
-
-
-#: The map's inverse sensor model, one value for every node that uses it (in ``/**`` of the parameters
-#: file): the occupancy node integrates with it, the info_gain gaze predicts views with it.
-SENSOR_MODEL_PARAMETERS: tuple[ParamSpec, ...] = (
-    ParamSpec("p_occupied", 0.7, "Inverse sensor model p(O|z) of the cell a point falls in (paper: 0.7).",
-              minimum=0.501, maximum=0.999),
-    ParamSpec("p_free", 0.4, "Inverse sensor model p(O|z) of the cells a ray crosses (paper: 0.4).",
-              minimum=0.001, maximum=0.499),
-    ParamSpec("logodds_limit", 10.0, "Log-odds clamp L_max: L stays in [-L_max, L_max] (paper: 10).",
-              minimum=0.1, maximum=100.0),
-    ParamSpec("max_range_m", 3.5, "Rays longer than this are cut here and only clear [m]. Block matching "
-              "reads far points too close (the floor at 4.3-4.6 m comes out at 4.0-4.2 m, inside the grid's "
-              "first layer): beyond 3.5 m they would be phantom obstacles.", minimum=0.1, maximum=100.0),
-)
 
 
 PARAMETERS = (
