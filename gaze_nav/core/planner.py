@@ -511,11 +511,29 @@ class Planner:
         if not result.status.ok or first is None:
             return result
         x, y = result.poses[first, :2]
+        why = (f"the path's pose {first} ({x:.2f}, {y:.2f}) m, within known_radius_m = {self.config.known_radius_m} m, "
+               f"could touch space not seen free yet")
+        found = f"found: {result.status.value}{'; ' + result.reason if result.reason else ''}"
+        turn = self._turn_first(result, start)
+        if turn is not None:  # turning on the spot moves no footprint cell and faces the cameras the path's way
+            return replace(result, status=PlanStatus.APPROACHED, poses=turn[0], times_s=turn[1], moved_goal_m=None,
+                           reason=f"{why}: turning in place to face the path first, then stopping to look ({found})")
         return replace(result, status=PlanStatus.NO_PATH, poses=np.zeros((0, 3)), times_s=np.zeros(0), cost=math.inf,
-                       moved_goal_m=None,
-                       reason=f"the path's pose {first} ({x:.2f}, {y:.2f}) m, within known_radius_m = "
-                       f"{self.config.known_radius_m} m, could touch space not seen free yet: stopping to look "
-                       f"(found: {result.status.value}{'; ' + result.reason if result.reason else ''})")
+                       moved_goal_m=None, reason=f"{why}: stopping to look ({found})")
+
+    def _turn_first(self, result: PlanResult, start: tuple[float, float, float]
+                    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """A path that starts with a turn in place (its pose 1 is reached later than one step after the start,
+        :meth:`_result`): that turn alone, as ``(poses (N, 3), times_s (N,))`` from ``start``
+        (:func:`turn_in_place`); else None."""
+        poses, times = result.poses, result.times_s
+        if len(poses) < 2 or times[1] <= self.config.step_time_s + _EPS:
+            return None
+        yaws, turn_times = turn_in_place(start[2], float(poses[1, 2]), self.config.motions.heading_step_rad,
+                                         math.radians(self.config.turn_rate_dps))
+        if len(yaws) < 2:
+            return None
+        return np.column_stack([np.full_like(yaws, start[0]), np.full_like(yaws, start[1]), yaws]), turn_times
 
     def _plan(self, costmap: Costmap, start: tuple[float, float, float], goal: tuple[float, float],
               cancel: Callable[[], bool] | None, t0: float, cpu_deadline: float) -> PlanResult:
