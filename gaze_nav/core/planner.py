@@ -72,8 +72,11 @@ Seen before walked on (``known_radius_m``)
     footprint reach holds a cell near the robot that has not been seen free: never observed, or observed
     in only some layers, e.g. the floor below the head's level view, where a stool or a chair's seat
     hides), a path found as usual whose poses within ``known_radius_m`` of the robot cross such a cell is
-    not walked: NO_PATH ("stopping to look"), so the robot stands and the gaze recovery looks there. The
-    search itself still treats unseen space as the paper does (the prior 0.5, walkable), so the path is
+    not walked: NO_PATH ("stopping to look"), so the robot stands and the gaze recovery looks there; the
+    held path is kept in :attr:`PlanResult.held_poses` (planner_node publishes it, so the recovery looks
+    where the robot is about to step). A held path that starts with a turn in place keeps that turn
+    (APPROACHED, the turn alone): turning on the spot moves no footprint cell and faces the cameras the
+    path's way. The search itself still treats unseen space as the paper does (the prior 0.5, walkable), so the path is
     the one it would be; only its first steps wait for the map. (Blocking unseen cells in the search
     instead made the search detour round the ring of unseen space around the robot: in lockstep walks the
     robot circled near the start.)
@@ -247,6 +250,9 @@ class PlanResult:
         moved_goal_m: (x, y) [m, corner frame] where the goal was moved: the path's end, within one cell (or
             step) of the distance to the goal of the reachable walkable cell nearest it (``goal_search_radius_m``),
             or None; the caller reports it in the goal's own frame.
+        held_poses: (K, 3) the path found but held by the known-space gate (``known_radius_m``; module
+            docstring), which the robot would walk once its first stretch is seen free; None otherwise.
+        held_times_s: (K,) the held path's pose times [s], or None.
     """
 
     status: PlanStatus
@@ -260,6 +266,8 @@ class PlanResult:
     goal_adjusted: bool
     planning_time_s: float
     moved_goal_m: tuple[float, float] | None = None
+    held_poses: np.ndarray | None = None
+    held_times_s: np.ndarray | None = None
 
     @property
     def length_m(self) -> float:
@@ -517,9 +525,11 @@ class Planner:
         turn = self._turn_first(result, start)
         if turn is not None:  # turning on the spot moves no footprint cell and faces the cameras the path's way
             return replace(result, status=PlanStatus.APPROACHED, poses=turn[0], times_s=turn[1], moved_goal_m=None,
+                           held_poses=result.poses, held_times_s=result.times_s,
                            reason=f"{why}: turning in place to face the path first, then stopping to look ({found})")
         return replace(result, status=PlanStatus.NO_PATH, poses=np.zeros((0, 3)), times_s=np.zeros(0), cost=math.inf,
-                       moved_goal_m=None, reason=f"{why}: stopping to look ({found})")
+                       moved_goal_m=None, held_poses=result.poses,
+                       held_times_s=result.times_s, reason=f"{why}: stopping to look ({found})")
 
     def _turn_first(self, result: PlanResult, start: tuple[float, float, float]
                     ) -> tuple[np.ndarray, np.ndarray] | None:

@@ -23,6 +23,12 @@ iterations). Entropies in bits, lengths in metres, angles in radians.
   with the footprint's 0.43 m reach touch cells up to 0.73 m away; ``known_radius_m`` = 1 m covers them,
   ``known_reach_m`` = 0.43 m and ``known_free_p`` = 0.5 are the planner's).
 
+**Held path**: when the planner found a path but its known-space gate holds it (planner_node
+``/planner/held_path``), only the unseen near cells that path's footprint can touch count (within
+``known_reach_m`` plus half a cell diagonal of it, wherever they lie), in the order the path reaches them
+(the arc length of their nearest point on it, in whole cells; then their distance from it): the recovery
+looks where the robot is about to step, not along the straight line to the goal.
+
 Unseen near cells come first (what stops the robot right now; without probabilities there are none), then
 the others; within each group they are ranked nearest to the straight robot → goal corridor first (the
 lateral distance from the line in whole cells), then most uncertain first (larger H), then nearest to
@@ -166,13 +172,32 @@ def within_clamped_view(head: HeadGeometry, point_base_m: Sequence[float], pitch
     return pitch is not None and phi < pitch <= phi + pitch_margin_rad + _REACH_TOLERANCE_RAD
 
 
+def _polyline_position(px: np.ndarray, py: np.ndarray, path_xy_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per point (``px``, ``py`` [m], any shape) its distance [m] from the polyline ``path_xy_m`` (N, 2) [m] and
+    the arc length [m] of its nearest point on it (N = 1: the distance from that point, arc length 0)."""
+    xy = np.asarray(path_xy_m, dtype=float).reshape(-1, 2)
+    if len(xy) == 1:
+        return np.hypot(px - xy[0, 0], py - xy[0, 1]), np.zeros_like(px)
+    a, d = xy[:-1], np.diff(xy, axis=0)
+    lengths = np.hypot(d[:, 0], d[:, 1])
+    starts = np.concatenate([[0.0], np.cumsum(lengths)[:-1]])
+    qx, qy = px[..., None] - a[:, 0], py[..., None] - a[:, 1]  # (..., segments)
+    t = np.clip((qx * d[:, 0] + qy * d[:, 1]) / np.maximum(lengths ** 2, 1e-18), 0.0, 1.0)
+    dist = np.hypot(qx - t * d[:, 0], qy - t * d[:, 1])
+    nearest = np.argmin(dist, axis=-1)[..., None]
+    arc = np.take_along_axis(starts + t * lengths, nearest, axis=-1)[..., 0]
+    return np.take_along_axis(dist, nearest, axis=-1)[..., 0], arc
+
+
 def blocking_cells(
-    grid: EntropyGrid, robot_xy_m: Sequence[float], goal_xy_m: Sequence[float], config: RecoveryConfig
+    grid: EntropyGrid, robot_xy_m: Sequence[float], goal_xy_m: Sequence[float], config: RecoveryConfig,
+    path_xy_m: np.ndarray | None = None,
 ) -> list[BlockingCell]:
     """The blocking columns between the robot and the goal (grid frame), ranked (module docstring).
 
-    ``reachable`` and ``looked`` are left False (:func:`recovery_action` sets them). Empty when the goal is
-    at the robot's position."""
+    ``path_xy_m`` (N, 2) [m]: the path the planner's known-space gate holds (module docstring, "Held
+    path"), or None. ``reachable`` and ``looked`` are left False (:func:`recovery_action` sets them). Empty
+    when the goal is at the robot's position."""
     robot = np.asarray(robot_xy_m, dtype=float)[:2]
     to_goal = np.asarray(goal_xy_m, dtype=float)[:2] - robot
     length = float(np.hypot(*to_goal))
@@ -192,13 +217,21 @@ def blocking_cells(
                    (top >= config.known_free_p) & (distance <= config.known_radius_m + 1e-9)
                    & (distance > config.known_reach_m + 1e-9))
     uncertain = grid.column_bits > config.uncertainty_threshold_bits
-    mask = ((along > 0.0) & (along <= length + grid.resolution_m / 2.0) & (distance <= config.radius_m)
-            & (uncertain | occupied | unseen_near))
+    between = (along > 0.0) & (along <= length + grid.resolution_m / 2.0) & (distance <= config.radius_m)
+    first = np.zeros((ny, nx))  # unseen near cells: in the order the held path reaches them
+    if path_xy_m is not None and len(path_xy_m):
+        to_path, arc = _polyline_position(dx + robot[0], dy + robot[1], path_xy_m)
+        # only what the held path's footprint can touch (a disc's reach from a pose, plus half a cell diagonal)
+        unseen_near &= to_path <= config.known_reach_m + grid.resolution_m / math.sqrt(2.0) + 1e-9
+        lateral, first = np.where(unseen_near, to_path, lateral), np.where(unseen_near, arc, 0.0)
+        mask = (between & (uncertain | occupied)) | unseen_near
+    else:
+        mask = between & (uncertain | occupied | unseen_near)
     rows, cols = np.nonzero(mask)
     bins = np.floor(lateral[rows, cols] / grid.resolution_m + 0.5)
     # keys rounded so that float noise in the cell centres cannot decide between mirror-image cells
-    order = np.lexsort((cols, rows, np.round(distance[rows, cols], 6),
-                        -np.round(grid.column_bits[rows, cols], 6), bins, ~unseen_near[rows, cols]))
+    order = np.lexsort((cols, rows, np.round(distance[rows, cols], 6), -np.round(grid.column_bits[rows, cols], 6),
+                        bins, np.floor(first[rows, cols] / grid.resolution_m + 1e-9), ~unseen_near[rows, cols]))
     rows, cols = rows[order], cols[order]
     if rows.size == 0:
         return []
@@ -230,11 +263,12 @@ def recovery_action(
     goal_xy_m: Sequence[float],
     looked_xy_m: np.ndarray,
     config: RecoveryConfig,
+    path_xy_m: np.ndarray | None = None,
 ) -> RecoveryAction:
     """The recovery decision for one try (module docstring), everything in the grid frame.
 
     ``grid_from_base`` (4, 4): the robot's base pose; ``looked_xy_m`` (K, 2): the points looked at in the
-    previous tries of the episode [m]."""
+    previous tries of the episode [m]; ``path_xy_m`` (N, 2): the held path [m] or None."""
     base_from_grid = np.linalg.inv(grid_from_base)
     robot_xy = grid_from_base[:2, 3]
     looked_xy = np.asarray(looked_xy_m, dtype=float).reshape(-1, 2)
@@ -243,7 +277,7 @@ def recovery_action(
         return within_reach(config.head, (base_from_grid @ np.array([*point[:3], 1.0]))[:3])
 
     cells = []
-    for cell in blocking_cells(grid, robot_xy, goal_xy_m, config):
+    for cell in blocking_cells(grid, robot_xy, goal_xy_m, config, path_xy_m):
         looked = bool(looked_xy.size) and bool(
             np.min(np.hypot(*(looked_xy - cell.point_m[:2]).T)) <= config.spacing_m)
         cells.append(BlockingCell(cell.column, cell.point_m, cell.column_bits, cell.occupied, cell.lateral_m,
@@ -325,13 +359,13 @@ class Recovery:
         return "ok", "ok"
 
     def decide(self, grid: EntropyGrid, grid_from_base: np.ndarray, goal_odom_xy_m: Sequence[float],
-               odom_from_grid: np.ndarray) -> RecoveryAction:
-        """:func:`recovery_action` for this try (the goal given in odom [m]); a looked-at point is remembered
-        (in odom)."""
+               odom_from_grid: np.ndarray, path_xy_m: np.ndarray | None = None) -> RecoveryAction:
+        """:func:`recovery_action` for this try (the goal given in odom [m]; the held path, if any, in the grid
+        frame [m]); a looked-at point is remembered (in odom)."""
         grid_from_odom = np.linalg.inv(odom_from_grid)
         looked = np.asarray([(grid_from_odom @ np.array([x, y, 0.0, 1.0]))[:2] for x, y in self.looked_odom_m])
         goal = (grid_from_odom @ np.array([goal_odom_xy_m[0], goal_odom_xy_m[1], 0.0, 1.0]))[:2]
-        action = recovery_action(grid, grid_from_base, goal, looked.reshape(-1, 2), self.config)
+        action = recovery_action(grid, grid_from_base, goal, looked.reshape(-1, 2), self.config, path_xy_m)
         if action.kind == "look" and action.point_m is not None:
             x, y = (odom_from_grid @ np.array([*action.point_m, 1.0]))[:2]
             self.looked_odom_m.append((float(x), float(y)))

@@ -6,19 +6,17 @@ Subscribes:
   grid frame, one per *iteration* (the occupancy node's clock): each accepted message is one iteration,
   numbered 1, 2, ... in arrival order; the grid is rebuilt from the cells' coordinates
   (:func:`gaze_nav.core.gaze.entropy_grid_from_cells`). (``/occupancy/entropy`` is not needed.)
-- ``/planner/path`` (nav_msgs/Path, latched): the timed path, ``t_i = pose stamp - header stamp``.
+- ``/planner/path`` (nav_msgs/Path, latched): the timed path, ``t_i = pose stamp - header stamp``; and
+  ``/planner/held_path``: the path the planner's known-space gate holds, along which the recovery looks.
 - ``/goal_pose`` (PoseStamped, from latched or volatile publishers:
   :class:`~gaze_nav.ros.goal_subscription.GoalSubscription`): the target; kept in ``odom_frame``.
 - ``/occupancy_node/transforms`` and ``/kobian_bridge/transforms``: the frame tree (odom → gaze_grid
   at each iteration; odom → base_footprint → camera for ``random`` and the recovery).
 
-An iteration's voxels wait (:class:`~gaze_nav.ros.message_filter.MessageFilter`, up to
-``transform_wait_s``) for odom → grid at their stamp (published once per iteration, so however far
-ahead of the previous one; without it they are dropped: ``rejected.map_transform``). The iteration is
-then *evaluated* once the path planned on it (``path.header.stamp >=`` its stamp) is there, so the
-decision uses the plan of the same iteration (paper: map → plan → gaze); if the next iteration comes
-first, the waiting one is evaluated with the latest path then. With ``wait_for_plan: false`` it is
-evaluated at once with the latest path. Evaluating:
+An iteration's voxels wait (:class:`~gaze_nav.ros.message_filter.MessageFilter`, up to ``transform_wait_s``)
+for odom → grid at their stamp (else dropped: ``rejected.map_transform``), then are *evaluated* once the path
+planned on them (``path.header.stamp >=`` their stamp) is there (paper: map → plan → gaze); if the next
+iteration comes first, with the latest path then (``wait_for_plan: false``: at once). Evaluating:
 
 - ``/gaze/path_entropy`` (std_msgs/Float32): mean cell entropy along the path [bit] (Fig. 9), every
   iteration that has a path crossing the grid; the swept-footprint mean goes to ``/diagnostics``.
@@ -30,16 +28,14 @@ evaluated at once with the latest path. Evaluating:
 
 No path (:mod:`gaze_nav.core.recovery`): each iteration with an empty path is a try (WARN): ``active`` and
 ``info_gain`` gaze at the best blocking cell within the neck's reach (source ``recovery``) or, if none, publish
-``/gaze/turn_request`` (PoseStamped in ``odom_frame``, map stamp: the robot's x, y, z = 0 and the base yaw to
-turn to in place). ``recovery_max_tries`` tries, then ``goal unreachable`` (ERROR); a path that moves the robot
-or a new goal ends it; a turn in place does not (no try; looks only). ``target``/``random``: the same tries and
-report only.
+``/gaze/turn_request`` (PoseStamped in ``odom_frame``, map stamp: the robot's x, y and the yaw to turn to).
+``recovery_max_tries`` tries, then ``goal unreachable`` (ERROR); a path that moves the robot or a new goal ends
+it; a turn in place does not (no try; looks only). ``target``/``random``: the same tries and report only.
 
-Bad input is rejected with a throttled warning and a ``rejected.<reason>`` count on ``/diagnostics``
-and changes nothing: malformed voxels, a path with non-finite points or stamps that do not strictly
-increase, a non-finite goal or one in a frame that cannot be related to odom. A decision that cannot
-be made (no goal and an empty path, no transform of the voxels' or the path's frame, no head pose for
-``random``/``info_gain``) holds the previous gaze (counted as ``held.<reason>``).
+Bad input (malformed voxels, a path with non-finite points or stamps that do not strictly increase, a
+non-finite goal or one in a frame not related to odom) is rejected (throttled warning, ``rejected.<reason>``
+on ``/diagnostics``) and changes nothing. A decision that cannot be made (no goal and an empty path, no
+transform, no head pose for ``random``/``info_gain``) holds the previous gaze (``held.<reason>``).
 """
 
 from __future__ import annotations
@@ -108,6 +104,7 @@ class GazeNode(Node):
         self.iterations = 0
         self._ready: _Iteration | None = None  # its transform is there; waits for the path planned on it
         self._path: messages.StampedPath | None = None
+        self._held = self._path  # the path the planner's known-space gate holds
         self._goal_odom_m: np.ndarray | None = None
         self.last_decision: GazeDecision | None = None
         self.last_decision_time_s: float | None = None  # wall time of the latest gaze decision [s]
@@ -116,14 +113,14 @@ class GazeNode(Node):
         self.candidates_pub = self.create_publisher(MarkerArray, "/gaze/candidates", RELIABLE_QOS)
         self.entropy_pub = self.create_publisher(Float32, "/gaze/path_entropy", RELIABLE_QOS)
         self.turn_pub = self.create_publisher(PoseStamped, "/gaze/turn_request", RELIABLE_QOS)
-        # Every iteration counts for the decision schedule: queue a few while a decision is computed.
-        self.create_subscription(PointCloud2, "/occupancy/voxels", self._on_voxels, LATCHED_QUEUE_QOS)
+        self.create_subscription(PointCloud2, "/occupancy/voxels", self._on_voxels, LATCHED_QUEUE_QOS)  # queued
+        # the held path first: published before the path of the same plan, taken first when both are ready
+        self.create_subscription(Path, "/planner/held_path", lambda msg: self._on_path(msg, held=True), LATCHED_QOS)
         self.create_subscription(Path, "/planner/path", self._on_path, LATCHED_QOS)
         self.goal = GoalSubscription(self, self._on_goal)
         self.get_logger().info(f"gaze_node: strategy {self.params['strategy']}, first gaze at iteration "
                                f"{self.params['first_gaze_update']}, then every {self.params['gaze_period']}")
 
-    # -- parameters ---------------------------------------------------------------------------
     def _on_params_changed(self, _changed: dict[str, Any]) -> None:
         self.selector.config = config_from_params(self.params)
         self.recovery.config = parameters.recovery_config_from_params(self.params)
@@ -131,8 +128,8 @@ class GazeNode(Node):
 
     def is_decision_iteration(self, index: int) -> bool:
         """True for iterations ``first_gaze_update + k * gaze_period`` (k >= 0)."""
-        first, period = int(self.params["first_gaze_update"]), int(self.params["gaze_period"])
-        return index >= first and (index - first) % period == 0
+        first = int(self.params["first_gaze_update"])
+        return index >= first and (index - first) % int(self.params["gaze_period"]) == 0
 
     # -- inputs -------------------------------------------------------------------------------
     def _on_voxels(self, msg: PointCloud2) -> None:
@@ -161,14 +158,16 @@ class GazeNode(Node):
 
     def _on_no_transform(self, iteration: _Iteration, _reason: str, text: str) -> None:
         self.health.reject("map_transform", f"voxels of iteration {iteration.index}: {text}")
-        if self.is_decision_iteration(iteration.index):
-            self.health.count("held.frames")
+        self.health.count("held.frames", int(self.is_decision_iteration(iteration.index)))
 
-    def _on_path(self, msg: Path) -> None:
+    def _on_path(self, msg: Path, held: bool = False) -> None:
         try:
             path = messages.timed_path_from_msg(msg)
         except ValueError as error:
-            self.health.reject("path", str(error))
+            self.health.reject("held_path" if held else "path", str(error))
+            return
+        if held:
+            self._held = path
             return
         self._path = path
         self.health.count("paths")
@@ -177,10 +176,9 @@ class GazeNode(Node):
 
     def _on_goal(self, msg: PoseStamped) -> None:
         try:
-            goal = pose_to_matrix(msg.pose)
-            odom = self.params["odom_frame"]
-            if msg.header.frame_id and msg.header.frame_id != odom:
-                goal = self.history.lookup(odom, msg.header.frame_id, stamp_to_ns(msg.header.stamp)) @ goal
+            goal, odom, frame = pose_to_matrix(msg.pose), self.params["odom_frame"], msg.header.frame_id
+            if frame and frame != odom:
+                goal = self.history.lookup(odom, frame, stamp_to_ns(msg.header.stamp)) @ goal
         except (ValueError, TransformLookupError) as error:
             self.health.reject("goal", str(error))
             return
@@ -243,9 +241,11 @@ class GazeNode(Node):
         except TransformLookupError as error:
             self.health.reject("transform", f"base pose for the recovery gaze: {error}")
             return False
-        action = self.recovery.decide(iteration.grid, grid_from_base, self._goal_odom_m[:2], invert(grid_from_odom))
+        held = support.held_xy(self._held, self._path, grid_from_odom, self.params["odom_frame"])
+        odom_from_grid = invert(grid_from_odom)
+        action = self.recovery.decide(iteration.grid, grid_from_base, self._goal_odom_m[:2], odom_from_grid, held)
         header = Header(stamp=ns_to_stamp(iteration.stamp_ns), frame_id=self.params["odom_frame"])
-        markers, target, turn = messages.recovery_messages(header, action, invert(grid_from_odom), grid_from_base)
+        markers, target, turn = messages.recovery_messages(header, action, odom_from_grid, grid_from_base)
         self.candidates_pub.publish(markers)
         self.health.count(f"recovery.{action.kind}")  # recovery decisions (look, goal, turn) by kind
         self.health.set("recovery_reason", action.reason)

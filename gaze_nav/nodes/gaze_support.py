@@ -14,6 +14,9 @@ The node also reports per evaluation the swept-footprint path entropy
 (:func:`gaze_nav.core.info_gain.swept_path_entropy_bits`, ``footprint_m`` wide; ``/diagnostics``
 ``swept_path_entropy_bits`` and ``GazeNode.last_swept_entropy_bits``) and per decision its wall time
 (``/diagnostics`` timing ``decide``, ``GazeNode.last_decision_time_s`` [s]).
+
+:func:`held_xy` gives the recovery the path the planner's known-space gate holds (``/planner/held_path``), so
+it looks where the robot is about to step.
 """
 
 from __future__ import annotations
@@ -26,8 +29,8 @@ from visualization_msgs.msg import MarkerArray
 
 from gaze_nav.core.gaze import EntropyGrid, GazeDecision, GazeSelector, TimedPath
 from gaze_nav.core.info_gain import InfoGainDecision, InfoGainSelector, neck_angles_of_camera
-from gaze_nav.geometry import invert, yaw_of
-from gaze_nav.ros.gaze_messages import candidate_markers, info_gain_markers
+from gaze_nav.geometry import invert, transform_points, yaw_of
+from gaze_nav.ros.gaze_messages import StampedPath, candidate_markers, info_gain_markers
 
 
 @dataclass(frozen=True, eq=False)
@@ -89,4 +92,14 @@ def decision_markers(header: Header, decision: GazeDecision, scored: InfoGainDec
     return candidate_markers(header, decision, odom_from_grid, threshold_bits)
 
 
-__all__ = ["Iteration", "decide", "decide_info_gain", "decision_markers"]
+def held_xy(held: StampedPath | None, path: StampedPath | None, grid_from_odom: np.ndarray, odom: str
+            ) -> np.ndarray | None:
+    """The held path's points (N, 2) [m] in the grid frame when it belongs to the current (empty) ``path``: the
+    same plan stamp, poses in ``odom``; else None."""
+    if held is None or path is None or not len(held.points_m) or held.frame_id != odom or (
+            held.plan_stamp_ns != path.plan_stamp_ns):
+        return None
+    return transform_points(grid_from_odom, held.points_m)[:, :2]
+
+
+__all__ = ["Iteration", "decide", "decide_info_gain", "decision_markers", "held_xy"]

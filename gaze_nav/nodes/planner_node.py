@@ -17,7 +17,8 @@ transform; the robot pose falls back to the newest sample.
 Costmap (:func:`~gaze_nav.nodes.planner_support.plan_costmap`): with ``costmap_in_odom`` on the odom-aligned
 lattice (the plan, costmap and explored cells in ``odom_frame``), so blocked world cells do not turn with the
 head; a goal in or near an obstacle moves to the nearest reachable walkable cell within ``goal_search_radius_m``
-(``goal_moved_to``), else it is approached; the path's first ``known_radius_m`` must be on space seen free.
+(``goal_moved_to``), else it is approached; the path's first ``known_radius_m`` must be on space seen free,
+else the path found is held (published on ``/planner/held_path``, empty otherwise) and the robot stops to look.
 """
 
 from __future__ import annotations
@@ -79,6 +80,7 @@ class PlannerNode(Node):
         group = MutuallyExclusiveCallbackGroup()  # transforms, grids, goals, results: short callbacks in turn
         self.listener = TransformListener(self, self.history, TRANSFORM_TOPICS, self.health, callback_group=group)
         self.path_pub = self.create_publisher(Path, "/planner/path", LATCHED_QOS)
+        self.held_pub = self.create_publisher(Path, "/planner/held_path", LATCHED_QOS)
         self.explored_pub = self.create_publisher(GridCells, "/planner/explored", RELIABLE_QOS)
         self.costmap_pub = self.create_publisher(OccupancyGrid, "/planner/costmap", LATCHED_QOS)
         odom = self.params["odom_frame"]  # odom -> gaze_grid comes once per map: any lead waits (max_lead_s)
@@ -267,6 +269,7 @@ class PlannerNode(Node):
         elif source != "stop":
             self.turning.clear()
         self._stop_stamp_ns = job.stamp_ns if source == "stop" else None
+        self.held_pub.publish(support.held_path_msg(result, job, self.params["odom_frame"]))
         self.path_pub.publish(path)
         self.explored_pub.publish(support.explored_msg(result, job.info, job.stamp_ns))
         reason, moved = support.result_text(result, job, self._goal_msg, self.params["odom_frame"], self.history)

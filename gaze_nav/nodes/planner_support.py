@@ -220,6 +220,14 @@ def path_msg(result: PlanResult, odom_from_corner: np.ndarray, stamp_ns: int, od
     return timed_path_msg(result.poses, result.times_s, odom_from_corner, stamp_ns, odom)
 
 
+def held_path_msg(result: PlanResult, job: PlanJob, odom: str) -> Path:
+    """``/planner/held_path``: the path the known-space gate holds (:attr:`PlanResult.held_poses`) of ``job``'s
+    plan, timed like :func:`path_msg`; no poses when nothing is held."""
+    held = result.held_poses is not None and result.held_times_s is not None
+    return timed_path_msg(result.held_poses if held else np.zeros((0, 3)),
+                          result.held_times_s if held else np.zeros(0), job.odom_from_corner, job.stamp_ns, odom)
+
+
 def plan_costmap(values: np.ndarray, info: GridInfo, odom_from_corner: np.ndarray, params: Any,
                  odom_from_base: np.ndarray | None = None, start_xy_odom: np.ndarray | None = None
                  ) -> tuple[Costmap, GridInfo, np.ndarray]:
