@@ -289,6 +289,23 @@ def test_a_never_seen_chair_in_front_of_the_robot_is_not_walked_into():
     stop = planner.plan(costmap, robot, goal)
     assert stop.status is PlanStatus.NO_PATH and len(stop.poses) == 0
     assert "pose 1 " in stop.reason and "stopping to look" in stop.reason
+    # the path it holds is the paper's (the gaze recovery looks along it)
+    assert np.array_equal(stop.held_poses, blind.poses) and np.array_equal(stop.held_times_s, blind.times_s)
+    assert blind.held_poses is None
+    # facing away from the goal, the path found starts with a turn in place: that turn is walked (it moves no
+    # footprint cell), 180 deg at turn_rate_dps = 30 deg/s in 15 deg steps, then the robot stops to look
+    back = (robot[0], robot[1], math.pi)
+    walled = values.copy()  # the corridor between walls, too narrow for a U-turn of the motions
+    walled[:17, :], walled[24:, :], walled[17:24, 23:25] = 100, 100, -1
+    narrow = build_costmap(walled, RES, 0.60, disc_margin_m=0.13, known=known)
+    blind_back = make_planner(max_planning_time_s=10.0, known_radius_m=0.0).plan(narrow, back, goal)
+    assert "turns in place at the start" in blind_back.reason and blind_back.times_s[1] > 5.0
+    turn = planner.plan(narrow, back, goal)
+    assert turn.status is PlanStatus.APPROACHED and "turning in place to face the path first" in turn.reason
+    assert np.allclose(turn.poses[:, :2], back[:2]) and len(turn.poses) == 13
+    assert turn.poses[0, 2] == math.pi and math.isclose(math.remainder(turn.poses[-1, 2], 2 * math.pi), 0.0,
+                                                          abs_tol=1e-9)
+    assert np.allclose(np.diff(turn.times_s), 0.5) and np.array_equal(turn.held_poses, blind_back.poses)
     # once seen (here: free), the same path
     values[17:24, 23:25] = 0
     seen = planner.plan(build_costmap(values, RES, 0.60, disc_margin_m=0.13, known=known), robot, goal)

@@ -244,3 +244,29 @@ def test_observe_names_each_iteration_and_status_follows_the_episode() -> None:
     assert recovery.observe(turn) == "turning" and recovery.exhausted
     assert recovery.observe(walk) == "recovered" and recovery.snapshot() == (0, ())
     assert recovery.status() == ("ok", "ok")
+
+
+def test_with_a_held_path_the_unseen_cells_its_footprint_touches_rank_first_in_the_order_it_reaches_them() -> None:
+    # never-seen columns 0.6 m ahead, 0.6 m to the left and 0.9 m ahead; the goal 3 m to the left (+y)
+    g = grid(unknown=[(0.6, 0.0), (0.0, 0.6), (0.9, 0.0)])
+    goal = (0.0, 3.0)
+    plain = blocking_cells(g, (0.0, 0.0), goal, CONFIG)
+    # without a path: the unseen near cell on the robot -> goal line; the others are not between the two
+    assert [cell_xy(c.point_m) for c in plain] == [(0.0, 0.6)] and plain[0].unseen_near
+    # the planner holds a path that first goes ahead (+x), then turns left
+    held = np.array([[0.0, 0.0], [0.15, 0.0], [0.3, 0.0], [0.45, 0.0], [0.6, 0.15], [0.6, 0.3], [0.6, 3.0]])
+    cells = blocking_cells(g, (0.0, 0.0), goal, CONFIG, held)
+    # the two cells within its footprint's reach (0.43 m + half a cell diagonal) are unseen near, in path order;
+    # the one to the left is 0.6 m from the path: only uncertain (5 bits), after them
+    assert [cell_xy(c.point_m) for c in cells] == [(0.6, 0.0), (0.9, 0.0), (0.0, 0.6)]
+    assert [c.unseen_near for c in cells] == [True, True, False]
+    # distances from the path: to the middle of its diagonal step, and to that step's end (0.6, 0.15)
+    assert cells[0].lateral_m == pytest.approx(0.15 / math.sqrt(2.0))
+    assert cells[1].lateral_m == pytest.approx(math.hypot(0.3, 0.15))
+    action = recovery_action(g, np.eye(4), goal, np.zeros((0, 2)), CONFIG, held)
+    assert action.kind == "look" and action.point_m[:2] == pytest.approx((0.6, 0.0))
+    # the same decision through the episode object, the path given in the grid frame
+    assert Recovery(CONFIG).decide(g, np.eye(4), goal, np.eye(4), held).point_m[:2] == pytest.approx((0.6, 0.0))
+    # without it, the unseen cell on the line to the goal, 90 deg to the left, beyond the neck: a turn
+    plain_action = Recovery(CONFIG).decide(g, np.eye(4), goal, np.eye(4))
+    assert plain_action.kind == "turn" and plain_action.yaw_rad == pytest.approx(math.pi / 2)

@@ -533,13 +533,24 @@ class Planner:
 
     def _turn_first(self, result: PlanResult, start: tuple[float, float, float]
                     ) -> tuple[np.ndarray, np.ndarray] | None:
-        """A path that starts with a turn in place (its pose 1 is reached later than one step after the start,
-        :meth:`_result`): that turn alone, as ``(poses (N, 3), times_s (N,))`` from ``start``
-        (:func:`turn_in_place`); else None."""
+        """The turn in place a held path asks for, as ``(poses (N, 3), times_s (N,))`` from ``start``
+        (:func:`turn_in_place`), or None: a path that starts with a turn in place (its pose 1 is reached later
+        than one step after the start, :meth:`_result`) gets that turn; a path that leaves in a direction more
+        than ``max_turn_deg`` from the robot's heading (the bearing of its first pose a step beyond
+        ``known_radius_m``, the stretch the gate needs seen) a turn to face that direction."""
         poses, times = result.poses, result.times_s
-        if len(poses) < 2 or times[1] <= self.config.step_time_s + _EPS:
+        if len(poses) < 2:
             return None
-        yaws, turn_times = turn_in_place(start[2], float(poses[1, 2]), self.config.motions.heading_step_rad,
+        if times[1] > self.config.step_time_s + _EPS:
+            heading = float(poses[1, 2])
+        else:
+            reach = self.config.known_radius_m + self.config.motions.step_m
+            far = np.hypot(poses[:, 0] - start[0], poses[:, 1] - start[1]) >= reach - _EPS
+            x, y = poses[int(np.argmax(far)) if far.any() else -1, :2]
+            heading = math.atan2(y - start[1], x - start[0])
+            if abs(math.remainder(heading - start[2], 2.0 * math.pi)) <= self.config.motions.max_turn_rad + _EPS:
+                return None
+        yaws, turn_times = turn_in_place(start[2], heading, self.config.motions.heading_step_rad,
                                          math.radians(self.config.turn_rate_dps))
         if len(yaws) < 2:
             return None

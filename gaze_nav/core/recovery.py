@@ -27,7 +27,10 @@ iterations). Entropies in bits, lengths in metres, angles in radians.
 ``/planner/held_path``), only the unseen near cells that path's footprint can touch count (within
 ``known_reach_m`` plus half a cell diagonal of it, wherever they lie), in the order the path reaches them
 (the arc length of their nearest point on it, in whole cells; then their distance from it): the recovery
-looks where the robot is about to step, not along the straight line to the goal.
+looks where the robot is about to step, not along the straight line to the goal. Such a cell beyond the
+neck's yaw range is passed over, not turned to: the planner turns the robot to face a held path that
+leaves sideways (:meth:`gaze_nav.core.planner.Planner.plan`), and turning to each cell in turn would spin
+the robot round the ring of never-seen floor beside it.
 
 Unseen near cells come first (what stops the robot right now; without probabilities there are none), then
 the others; within each group they are ranked nearest to the straight robot → goal corridor first (the
@@ -271,6 +274,7 @@ def recovery_action(
     previous tries of the episode [m]; ``path_xy_m`` (N, 2): the held path [m] or None."""
     base_from_grid = np.linalg.inv(grid_from_base)
     robot_xy = grid_from_base[:2, 3]
+    held = path_xy_m is not None and len(path_xy_m) > 0  # the planner turns to face a held path itself
     looked_xy = np.asarray(looked_xy_m, dtype=float).reshape(-1, 2)
 
     def reach(point: Sequence[float]) -> bool:
@@ -293,7 +297,7 @@ def recovery_action(
                 config.head, (base_from_grid @ np.array([*cell.point_m[:3], 1.0]))[:3], config.pitch_margin_rad):
             return RecoveryAction("look", cell.point_m, None, cells_t, i,
                                   f"unseen cell {cell.column} near the robot, in view with the pitch at its limit")
-        if not _within_yaw(config.head, grid_from_base, cell.point_m):
+        if not _within_yaw(config.head, grid_from_base, cell.point_m) and not (cell.unseen_near and held):
             return RecoveryAction("turn", None, _bearing(grid_from_base, cell.point_m), cells_t, i,
                                   f"blocking cell {cell.column} out of the neck's yaw range")
     goal = (float(goal_xy_m[0]), float(goal_xy_m[1]), config.target_height_m)
