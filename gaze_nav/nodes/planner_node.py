@@ -253,9 +253,9 @@ class PlannerNode(Node):
         """Path (odom: new, kept remainder or empty), explored cells (grid frame) and the diagnostics."""
         path = support.path_msg(result, job.odom_from_corner, job.stamp_ns, self.params["odom_frame"])
         source = "planned" if result.status.ok else "stop"
-        if result.status.ok:
-            self._previous = (path, np.array([[q.pose.position.x, q.pose.position.y] for q in path.poses]),
-                              job.goal_seq)
+        if result.status.ok:  # a held path's turn in place is not kept: once turned, the robot stops to look
+            self._previous = None if result.held_poses is not None else (
+                path, np.array([[q.pose.position.x, q.pose.position.y] for q in path.poses]), job.goal_seq)
         elif self._previous is not None and self._previous[2] == job.goal_seq:
             previous, xy, _ = self._previous  # its poses, in the new grid's corner frame:
             local = (xy.reshape(-1, 2) - job.odom_from_corner[:2, 3]) @ job.odom_from_corner[:2, :2]
