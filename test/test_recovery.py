@@ -98,16 +98,18 @@ def test_the_gaze_sweeps_the_wall_skipping_the_cells_already_looked_at() -> None
     g = grid(wall_x_m=1.5)
     odom_from_grid = planar_transform(1.0, 2.0, math.pi / 2)  # memory in odom: any frame mix-up shows
     recovery = Recovery(CONFIG)
-    looked = []
+    looked, points = [], []
     goal_odom = transform_points(odom_from_grid, np.array([[3.0, 0.0, 0.0]]))[0, :2]
     for _ in range(5):
         action = recovery.decide(g, np.eye(4), goal_odom, odom_from_grid)
         assert action.kind == "look"
         looked.append(cell_xy(action.point_m))
+        points.append(action.point_m)
     # spacing 0.5 m: the next fresh cells are 0.6 m apart along the wall, the nearer side (lower row) first
     assert looked == [(1.5, 0.0), (1.5, -0.6), (1.5, 0.6), (1.5, -1.2), (1.5, 1.2)]
-    expected_odom = transform_points(odom_from_grid, np.array([[x, y, 0.0] for x, y in looked]))[:, :2]
-    np.testing.assert_allclose(recovery.looked_odom_m, expected_odom, atol=1e-9)
+    # remembered in odom with their heights (the wall columns' middle, 0.8 m)
+    assert [p[2] for p in points] == pytest.approx([0.8] * 5)
+    np.testing.assert_allclose(recovery.looked_odom_m, transform_points(odom_from_grid, np.array(points)), atol=1e-9)
     action = recovery.decide(g, np.eye(4), goal_odom, odom_from_grid)
     assert sum(c.looked for c in action.cells) == 23  # |y| <= 1.65: within 0.5 m of a looked-at point
     assert cell_xy(action.point_m) == (1.5, -1.8)
@@ -203,7 +205,7 @@ def test_bounded_tries_then_unreachable_and_a_reset_starts_over() -> None:
     recovery = Recovery(RecoveryConfig(max_tries=3))
     assert [recovery.record_empty() for _ in range(5)] == [True, True, True, False, False]
     assert recovery.exhausted and recovery.tries == 5
-    recovery.looked_odom_m.append((1.0, 2.0))
+    recovery.looked_odom_m.append((1.0, 2.0, 0.5))
     recovery.reset()
     assert recovery.snapshot() == (0, ()) and not recovery.exhausted
     assert Recovery(RecoveryConfig(max_tries=0)).record_empty() is False
@@ -270,3 +272,18 @@ def test_with_a_held_path_the_unseen_cells_its_footprint_touches_rank_first_in_t
     # without it, the unseen cell on the line to the goal, 90 deg to the left, beyond the neck: a turn
     plain_action = Recovery(CONFIG).decide(g, np.eye(4), goal, np.eye(4))
     assert plain_action.kind == "turn" and plain_action.yaw_rad == pytest.approx(math.pi / 2)
+
+
+def test_a_column_looked_at_is_fresh_again_at_another_height() -> None:
+    # the column 1.2 m ahead never seen in its top layer only (the rest known free): Fig. 5 height 1.4 m
+    free = grid()
+    h, p = free.h_bits.copy(), free.probability.copy()
+    h[index(0.0), index(1.2), 4], p[index(0.0), index(1.2), 4] = 1.0, 0.5
+    g = EntropyGrid(h_bits=h, x0_m=-3.0, y0_m=-3.0, resolution_m=RES, z_centres_m=Z_CENTRES, probability=p)
+    config = RecoveryConfig(spacing_m=0.5, uncertainty_threshold_bits=1.0)
+    # looked at before at 0.8 m (it was never seen at all then): 0.6 m lower, more than spacing / 2, so fresh
+    action = recovery_action(g, np.eye(4), (3.0, 0.0), np.array([[1.2, 0.0, 0.8]]), config)
+    assert action.kind == "look" and action.point_m == pytest.approx((1.2, 0.0, 1.4))
+    # looked at before at 1.2 m (0.2 m lower): the same look, passed over; horizontal memory alone: as before
+    assert recovery_action(g, np.eye(4), (3.0, 0.0), np.array([[1.2, 0.0, 1.2]]), config).kind == "goal"
+    assert recovery_action(g, np.eye(4), (3.0, 0.0), np.array([[1.2, 0.0]]), config).kind == "goal"

@@ -44,8 +44,10 @@ robot's current base pose gives angles within the joint limits (no clamping), i.
 the left camera's optical axis without the base moving.
 
 **Decision** (:func:`recovery_action`). A blocking cell is *fresh* when its gaze point is farther than
-``spacing_m`` (horizontally) from every point looked at in the previous tries of this episode (so the gaze
-sweeps the blocking region instead of repeating). The best-ranked fresh cell that the robot can do
+``spacing_m`` (horizontally) from every point looked at in the previous tries of this episode, or differs
+in height from each nearby one by more than ``spacing_m / 2`` (so the gaze sweeps the blocking region instead
+of repeating, and a column whose lower layers the last look showed free but whose upper ones it did not
+gets a second look at its new Fig. 5 height). The best-ranked fresh cell that the robot can do
 something about decides:
 
 1. ``look`` at it when it is within the neck's reach;
@@ -270,20 +272,27 @@ def recovery_action(
 ) -> RecoveryAction:
     """The recovery decision for one try (module docstring), everything in the grid frame.
 
-    ``grid_from_base`` (4, 4): the robot's base pose; ``looked_xy_m`` (K, 2): the points looked at in the
-    previous tries of the episode [m]; ``path_xy_m`` (N, 2): the held path [m] or None."""
+    ``grid_from_base`` (4, 4): the robot's base pose; ``looked_xy_m`` (K, 2) or (K, 3): the points looked at
+    in the previous tries of the episode [m] (with their heights: see "fresh"); ``path_xy_m`` (N, 2): the held
+    path [m] or None."""
     base_from_grid = np.linalg.inv(grid_from_base)
     robot_xy = grid_from_base[:2, 3]
     held = path_xy_m is not None and len(path_xy_m) > 0  # the planner turns to face a held path itself
-    looked_xy = np.asarray(looked_xy_m, dtype=float).reshape(-1, 2)
+    looked_xy = np.asarray(looked_xy_m, dtype=float)
+    looked_xy = looked_xy.reshape(-1, looked_xy.shape[-1] if looked_xy.ndim == 2 else 2)
 
     def reach(point: Sequence[float]) -> bool:
         return within_reach(config.head, (base_from_grid @ np.array([*point[:3], 1.0]))[:3])
 
+    def was_looked_at(point: Sequence[float]) -> bool:
+        near = np.hypot(*(looked_xy[:, :2] - point[:2]).T) <= config.spacing_m
+        if looked_xy.shape[1] > 2:  # heights known: a look at another height of the column is fresh
+            near &= np.abs(looked_xy[:, 2] - point[2]) <= config.spacing_m / 2.0
+        return bool(np.any(near))
+
     cells = []
     for cell in blocking_cells(grid, robot_xy, goal_xy_m, config, path_xy_m):
-        looked = bool(looked_xy.size) and bool(
-            np.min(np.hypot(*(looked_xy - cell.point_m[:2]).T)) <= config.spacing_m)
+        looked = bool(looked_xy.size) and was_looked_at(cell.point_m)
         cells.append(BlockingCell(cell.column, cell.point_m, cell.column_bits, cell.occupied, cell.lateral_m,
                                   reach(cell.point_m), looked, cell.unseen_near))
     cells_t = tuple(cells)
@@ -314,12 +323,12 @@ def is_turn_in_place(xy_m: np.ndarray) -> bool:
 
 
 class Recovery:
-    """One recovery episode's state: the tries made and the points looked at (in ``odom``) [m]."""
+    """One recovery episode's state: the tries made and the points looked at (x, y, z in ``odom``) [m]."""
 
     def __init__(self, config: RecoveryConfig) -> None:
         self.config = config
         self.tries = 0
-        self.looked_odom_m: list[tuple[float, float]] = []
+        self.looked_odom_m: list[tuple[float, float, float]] = []
 
     @property
     def exhausted(self) -> bool:
@@ -367,15 +376,15 @@ class Recovery:
         """:func:`recovery_action` for this try (the goal given in odom [m]; the held path, if any, in the grid
         frame [m]); a looked-at point is remembered (in odom)."""
         grid_from_odom = np.linalg.inv(odom_from_grid)
-        looked = np.asarray([(grid_from_odom @ np.array([x, y, 0.0, 1.0]))[:2] for x, y in self.looked_odom_m])
+        looked = np.asarray([(grid_from_odom @ np.array([*point, 1.0]))[:3] for point in self.looked_odom_m])
         goal = (grid_from_odom @ np.array([goal_odom_xy_m[0], goal_odom_xy_m[1], 0.0, 1.0]))[:2]
-        action = recovery_action(grid, grid_from_base, goal, looked.reshape(-1, 2), self.config, path_xy_m)
+        action = recovery_action(grid, grid_from_base, goal, looked.reshape(-1, 3), self.config, path_xy_m)
         if action.kind == "look" and action.point_m is not None:
-            x, y = (odom_from_grid @ np.array([*action.point_m, 1.0]))[:2]
-            self.looked_odom_m.append((float(x), float(y)))
+            x, y, z = (odom_from_grid @ np.array([*action.point_m, 1.0]))[:3]
+            self.looked_odom_m.append((float(x), float(y), float(z)))
         return action
 
-    def snapshot(self) -> tuple[int, tuple[tuple[float, float], ...]]:
+    def snapshot(self) -> tuple[int, tuple[tuple[float, float, float], ...]]:
         """The state as a comparable value: ``(tries, looked-at points)``."""
         return self.tries, tuple(self.looked_odom_m)
 

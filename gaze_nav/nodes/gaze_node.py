@@ -26,11 +26,12 @@ iteration comes first, with the latest path then (``wait_for_plan: false``: at o
   ``odom_frame``, stamped with the iteration's map stamp) and ``/gaze/candidates`` (MarkerArray in
   ``odom_frame``: :func:`~gaze_nav.nodes.gaze_support.decision_markers`); its time on ``/diagnostics``.
 
-No path (:mod:`gaze_nav.core.recovery`): each iteration with an empty path is a try (WARN): ``active`` and
-``info_gain`` gaze at the best blocking cell within the neck's reach (source ``recovery``) or, if none, publish
-``/gaze/turn_request`` (PoseStamped in ``odom_frame``, map stamp: the robot's x, y and the yaw to turn to).
+No path (:mod:`gaze_nav.core.recovery`): each iteration with an empty path is a try (WARN), any strategy (they
+differ in where they look while walking): gaze at the best blocking cell within the neck's reach (source
+``recovery``) or, if none, publish ``/gaze/turn_request`` (PoseStamped in ``odom_frame``, map stamp: the
+robot's x, y and the yaw to turn to).
 ``recovery_max_tries`` tries, then ``goal unreachable`` (ERROR); a path that moves the robot or a new goal ends
-it; a turn in place does not (no try; looks only). ``target``/``random``: the same tries and report only.
+it; a turn in place does not (no try; looks only).
 
 Bad input (malformed voxels, a path with non-finite points or stamps that do not strictly increase, a
 non-finite goal or one in a frame not related to odom) is rejected (throttled warning, ``rejected.<reason>``
@@ -166,12 +167,9 @@ class GazeNode(Node):
         except ValueError as error:
             self.health.reject("held_path" if held else "path", str(error))
             return
-        if held:
-            self._held = path
-            return
-        self._path = path
-        self.health.count("paths")
-        if self._ready is not None and path.plan_stamp_ns >= self._ready.stamp_ns:
+        setattr(self, "_held" if held else "_path", path)
+        self.health.count("held_paths" if held else "paths")
+        if not held and self._ready is not None and path.plan_stamp_ns >= self._ready.stamp_ns:
             self._evaluate(self._ready)
 
     def _on_goal(self, msg: PoseStamped) -> None:
@@ -229,12 +227,12 @@ class GazeNode(Node):
         """The recovery on ``iteration`` (module docstring); True when it took this iteration's gaze."""
         if self._goal_odom_m is None:  # no goal: nothing to recover towards
             return False
-        state = self.recovery.observe(None if self._path is None else self._path.points_m[:, :2])
+        state = self.recovery.observe(None if self._path is None else self._path.points_m[:, :2])  # any strategy
         if state in ("recovered", "unreachable", "try"):  # /diagnostics OK, ERROR or WARN
             level, text = self.recovery.status()
             self.health.set("recovery_state", text)
             getattr(self.health, level)(text)
-        if state not in ("try", "turning") or self.selector.config.strategy not in ("active", "info_gain"):
+        if state not in ("try", "turning"):
             return False
         try:
             grid_from_base = self.history.lookup(iteration.frame_id, self.params["base_frame"], iteration.stamp_ns)

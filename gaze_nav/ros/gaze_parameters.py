@@ -55,8 +55,8 @@ PARAMETERS = (
     ParamSpec("neck_pitch_limits_deg", [-20.0, 50.0], "Neck pitch (tilt) joint limits [deg], positive = "
               "looking down (shared with the bridge).", minimum=-90.0, maximum=90.0, validate=check_limit_pair),
     ParamSpec("recovery_max_tries", 6, "No path: recovery decisions (gaze at what blocks the way, or a turn "
-              "request) on this many consecutive iterations, then 'goal unreachable' (active strategy; the "
-              "others only count and report).", minimum=0, maximum=1000),
+              "request) on this many consecutive iterations, then 'goal unreachable' (every strategy).",
+              minimum=0, maximum=1000),
     ParamSpec("recovery_radius_m", 3.0, "Recovery: blocking cells are searched this far from the robot [m] "
               "(stereo depth is mapped up to ~3.5 m).", minimum=0.3, maximum=20.0),
     ParamSpec("recovery_spacing_m", 0.6, "Recovery: a blocking cell closer than this [m] to a point looked "
