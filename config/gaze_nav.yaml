@@ -74,7 +74,7 @@ planner_node:
     inflation_cost_scale: 1.0 # extra cost per metre just beyond the inscribed radius (0: the paper's cost)
     inflation_radius_m: 0.6   # no inflation cost farther than this from a lethal cell
     inflation_decay_m: 0.1    # e-folding distance of the inflation cost
-    known_radius_m: 0.0       # walking: 0.3 = the path's first 0.3 m on cells seen free, else stop and look; 0: off
+    known_radius_m: 0.3       # the path's first 0.3 m on cells seen free, else hold it, stop and look; 0: off (paper)
     known_start_radius_m: 0.58 # unseen space this near the walk's start counts as free (one step + the disc reach)
     known_free_p: 0.5         # top view below this = seen free (never observed, the prior 0.5, is not)
     goal_search_radius_m: 1.0 # a blocked / unreachable goal moves to the nearest reachable walkable cell this near

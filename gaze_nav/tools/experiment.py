@@ -44,6 +44,9 @@ pair closes it and stamps the map, which is then planned on and, on the gaze sch
 
 The seed drives the simulator's image noise and the random baseline. The first gaze iteration and the
 gaze period are the parameters file's (paper: 3 and 4), in iterations. Same command, same numbers.
+Standing runs plan the paper's way: the planner's known-space gate (``known_radius_m``, on for a walking
+robot) is off, since a robot that does not walk has nothing to hold (``--set planner_node.known_radius_m=``
+overrides it).
 
 **Walking runs are long enough for the route**: at least ``ceil(1.5 x ground-truth walking time /
 --iteration-period)`` iterations (``--iterations`` if more; the summary's ``iterations`` is the count

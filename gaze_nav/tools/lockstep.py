@@ -87,7 +87,9 @@ class LockstepSettings:
         substep_s: longest simulation substep [s] (neck and base motion, collision checks); a camera frame
             period is never exceeded.
         config: the parameters file (None: ``config/gaze_nav.yaml``, installed or source tree).
-        overrides: extra per-node parameter overrides ``{node: {name: value}}`` (applied last).
+        overrides: extra per-node parameter overrides ``{node: {name: value}}`` (applied last). A standing run
+            (``walk`` false) plans the paper's way, with the planner's known-space gate off (``known_radius_m``
+            0) unless overridden here.
         domain_id: ROS domain of the run's context (None: ``ROS_DOMAIN_ID``, else 0).
         stage_timeout_s: wall time a stage may take before :class:`LockstepError` [s].
     """
@@ -136,6 +138,8 @@ class LockstepSettings:
         )
         out["occupancy_node"]["iteration_period_s"] = float(self.iteration_period_s)
         out["gaze_node"]["random_seed"] = int(self.seed)
+        if not self.walk:  # a robot that does not walk has nothing to gate: the paper's standing experiment
+            out["planner_node"]["known_radius_m"] = 0.0
         if self.strategy is not None:
             out["gaze_node"]["strategy"] = self.strategy
         for source in (DETERMINISM_OVERRIDES, self.overrides):
