@@ -421,14 +421,16 @@ def test_no_path_with_the_goal_behind_requests_a_turn_towards_it(ros: Any) -> No
     assert stamp_to_ns(harness.targets[0].header.stamp) == stamps[3]
     point = harness.targets[0].point
     np.testing.assert_allclose([point.x, point.y, point.z], grid_to_odom(-0.45, 0.0, 0.8), atol=1e-5)
-    # the target baseline counts the try but neither gazes nor turns
+    # the target baseline recovers the same way (a stopped robot looks at what stops it, whatever the strategy):
+    # here a turn request again (the cell looked at on iteration 4 is no longer fresh)
     assert harness.node.set_parameters([Parameter("strategy", value="target")])[0].successful
     harness.transform(harness.bridge_tf_pub, turned, "odom", "base_footprint", stamps[4])
     harness.publish_iteration(h, stamps[4])
     harness.plan(empty_path(stamps[4]))
     assert ros.spin_until(lambda: harness.counter("evaluations") == 5)
-    ros.spin_for(0.1)
-    assert len(turns) == 2 and len(harness.targets) == 1 and harness.node.recovery.tries == 3
+    assert ros.spin_until(lambda: len(turns) == 3)
+    assert stamp_to_ns(turns[-1].header.stamp) == stamps[4] and harness.node.recovery.tries == 3
+    assert harness.counter("recovery.turn") == 4 and len(harness.targets) == 1
     # a new goal ends the episode
     harness.goal(3.0, 2.0)
     assert harness.node.recovery.tries == 0

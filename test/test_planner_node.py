@@ -69,14 +69,14 @@ class Harness:
 
     def __init__(self, ros: Any, **overrides: Any) -> None:
         self.ros = ros
-        self.node: PlannerNode = ros.node(
-            PlannerNode, parameter_overrides=overrides or None, diagnostics_period_s=0.2
-        )
+        overrides = {"known_radius_m": 0.0, **overrides}  # the paper's planner; the gate is tested on its own
+        self.node: PlannerNode = ros.node(PlannerNode, parameter_overrides=overrides, diagnostics_period_s=0.2)
         self.grid_tf = ros.publisher("/occupancy_node/transforms", TransformStamped, TRANSFORM_QOS)
         self.robot_tf = ros.publisher("/kobian_bridge/transforms", TransformStamped, TRANSFORM_QOS)
         self.grids = ros.publisher("/occupancy/grid", OccupancyGrid, LATCHED_QOS)
         self.goals = ros.publisher("/goal_pose", PoseStamped, LATCHED_QOS)
         self.paths: list[Path] = ros.collect("/planner/path", Path, LATCHED_QOS)
+        self.held: list[Path] = ros.collect("/planner/held_path", Path, LATCHED_QOS)
         self.explored: list[GridCells] = ros.collect("/planner/explored", GridCells, RELIABLE_QOS)
         self.costmaps: list[OccupancyGrid] = ros.collect("/planner/costmap", OccupancyGrid, LATCHED_QOS)
         self.diagnostics: list[DiagnosticArray] = ros.collect("/diagnostics", DiagnosticArray, 10)
@@ -402,7 +402,8 @@ def test_a_failed_search_keeps_the_previous_path_while_it_is_walkable(harness: H
     # A map that never observed anything beyond the start's surroundings: the path's first known_radius_m
     # from the robot (0.75 m from the start) could touch unseen space.
     # A new search (the budget back) finds its path but, with known_radius_m (walking: 0.3 m), does not walk it
-    # either: the robot stops to look.
+    # either: it leaves more than max_turn_deg off the robot's heading, so the robot turns in place to face it
+    # (then stops to look).
     assert node.set_parameters([Parameter("max_expansions", value=200000), Parameter("known_radius_m", value=0.3)])[
         0].successful
     last = latest + 1_000_000_000
@@ -413,8 +414,19 @@ def test_a_failed_search_keeps_the_previous_path_while_it_is_walkable(harness: H
     paths_before = len(harness.paths)
     harness.grids.publish(make_grid(-np.ones((N, N), dtype=np.int8), last))
     assert harness.ros.spin_until(lambda: len(harness.paths) > paths_before)
-    assert len(harness.paths[-1].poses) == 0 and node.health.snapshot()["path_source"] == "stop"
-    assert "stopping to look" in node.health.snapshot()["last_reason"]
+    turn = harness.paths[-1]
+    assert len(turn.poses) >= 2 and node.health.snapshot()["path_source"] == "planned"
+    assert all(np.allclose(xy(p), odom_from_robot[:2, 3], atol=1e-6) for p in turn.poses)  # on the spot
+    assert "turning in place to face the path first" in node.health.snapshot()["last_reason"]
+    # the path it holds goes out on /planner/held_path, stamped like the (empty) path, from the robot to the goal
+    assert harness.ros.spin_until(lambda: harness.held and stamp_to_ns(harness.held[-1].header.stamp) == last)
+    held = harness.held[-1]
+    assert held.header.frame_id == "odom" and len(held.poses) > 10
+    assert np.allclose(xy(held.poses[0]), odom_from_robot[:2, 3], atol=1e-6)
+    stamps = [stamp_to_ns(p.header.stamp) for p in held.poses]
+    assert stamps == sorted(set(stamps)) and stamps[0] == last
+    # every other plan publishes an empty held path: nothing held
+    assert all(len(h.poses) == 0 for h in harness.held[:-1]) and len(harness.held) == len(harness.paths)
 
 
 def test_a_turn_request_for_an_empty_path_is_answered_once_with_a_timed_turn_in_place(harness: Harness) -> None:

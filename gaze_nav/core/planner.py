@@ -202,7 +202,7 @@ class PlannerConfig:
     turn_cost_per_rad: float = 0.05
     turn_rate_dps: float = 30.0
     goal_search_radius_m: float = 1.0
-    known_radius_m: float = 0.0
+    known_radius_m: float = 0.3
 
     def __post_init__(self) -> None:
         checks = (
