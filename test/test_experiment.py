@@ -255,9 +255,9 @@ def test_walking_rooms_run_long_enough_for_the_route() -> None:
     class Route:
         solvable, time_s = True, 27.5
 
-    assert room_iterations(Route(), 20, walk=True, iteration_period_s=1.0) == 42  # ceil(41.25)
-    assert room_iterations(Route(), 50, walk=True, iteration_period_s=1.0) == 50
-    assert room_iterations(Route(), 20, walk=True, iteration_period_s=2.0) == 21
+    assert room_iterations(Route(), 20, walk=True, iteration_period_s=1.0) == 83  # ceil(3 x 27.5)
+    assert room_iterations(Route(), 90, walk=True, iteration_period_s=1.0) == 90
+    assert room_iterations(Route(), 20, walk=True, iteration_period_s=2.0) == 42  # ceil(41.25)
     assert room_iterations(Route(), 20, walk=False, iteration_period_s=1.0) == 20
 
 
@@ -310,18 +310,19 @@ def test_cli_walking_run_stops_after_the_goal_and_times_it(tmp_path) -> None:
     summary = json.loads((out / "summary.json").read_text())
     route = summary["ground_truth_route"]
     assert route["solvable"] and route["length_m"] == pytest.approx(0.9, abs=0.06)
-    assert summary["iterations"] == 16  # more than 1.5 x the route's 6 s
+    assert summary["route_time_factor"] == 3.0 and summary["iterations"] == math.ceil(3.0 * route["time_s"] - 1e-9)
+    assert summary["iterations"] > 16  # 3 x the route's ~6 s
     data = summary["strategies"]["target"]
     assert data["reached_goal"] == 1 and data["walk_collisions"] == 0
     runs = json.loads((out / "runs" / "target_0.json").read_text())
     first = next(r for r in runs if r["reached_goal"])
-    assert len(runs) == first["index"] + 1 < 16  # stopped one iteration after reaching the goal
+    assert len(runs) == first["index"] + 1 < summary["iterations"]  # stopped one iteration after the goal
     ratio = data["time_to_goal_ratio"]
     assert ratio["n"] == 1 and ratio["median"] == ratio["p90"]
     # the time to the goal is the reaching iteration's map stamp less the first one's (time_s: to 0.01 s)
     assert ratio["median"] == pytest.approx((first["stamp_ns"] - runs[0]["stamp_ns"]) * 1e-9 / route["time_s"],
                                             rel=2e-3)
-    assert len(data["path_entropy_runs"][0]) == 16 and data["path_entropy_runs"][0][-1] is None  # padded
+    assert len(data["path_entropy_runs"][0]) == summary["iterations"] and data["path_entropy_runs"][0][-1] is None
 
 
 def test_cli_rooms_in_parallel_jobs_give_the_same_runs_as_one_after_the_other(tmp_path) -> None:

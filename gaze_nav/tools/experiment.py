@@ -48,7 +48,7 @@ Standing runs plan the paper's way: the planner's known-space gate (``known_radi
 robot) is off, since a robot that does not walk has nothing to hold (``--set planner_node.known_radius_m=``
 overrides it).
 
-**Walking runs are long enough for the route**: at least ``ceil(1.5 x ground-truth walking time /
+**Walking runs are long enough for the route**: at least ``ceil(3 x ground-truth walking time /
 --iteration-period)`` iterations (``--iterations`` if more; the summary's ``iterations`` is the count
 used), and they stop early ``--after-goal K`` (default 3) iterations after the iteration at which the
 base first reached the goal (``-1``: never); their entropy series are then shorter and padded with
@@ -58,7 +58,7 @@ base first reached the goal (``-1``: never); their entropy series are then short
 ``S .. S+N-1`` of :func:`gaze_nav.sim.rooms.generate_room`, each saved as ``rooms/room_<seed>.yaml`` in
 the output folder and run once per strategy with the room seed as the simulator's noise seed and the
 random baseline's seed (``--seeds`` does not apply). A walking room runs
-``max(--iterations, ceil(1.5 x ground-truth walking time / --iteration-period))`` iterations (standing:
+``max(--iterations, ceil(3 x ground-truth walking time / --iteration-period))`` iterations (standing:
 ``--iterations``). The summary (``"scenario": "rooms"``) then has, per strategy, the counts above over
 the rooms, ``solvable`` (rooms solvable on the ground truth: all generated rooms are), and ``rooms``:
 per room ``seed``, ``gt_length_m``, ``gt_time_s``, ``iterations``, ``reached``, ``collided``,
@@ -480,7 +480,7 @@ def run_experiment(scenario: Path | None, strategies: Sequence[str], seeds: int,
                    after_goal: int = 3, out: Path | None = None, jobs: int = 1,
                    ) -> tuple[list[RunResult], dict[str, Any]]:
     """Run every (strategy, seed) (in ``jobs`` worker processes, :func:`_run_tasks`) for ``iterations``
-    iterations (walking: at least 1.5 x the ground-truth route's walking time, :func:`room_iterations`);
+    iterations (walking: at least 3 x the ground-truth route's walking time, :func:`room_iterations`);
     returns the results and the run settings (for the summary; ``iterations`` holds the count used).
 
     One iteration (the paper's: map, plan, gaze decision) spans ``iteration_period_s`` of simulated
@@ -502,6 +502,7 @@ def run_experiment(scenario: Path | None, strategies: Sequence[str], seeds: int,
                             "texture": load_scenario(scenario or default_scenario_path()).texture,
                             "camera_rate_hz": camera_rate_hz, "first_gaze_update": first, "gaze_period": period,
                             "after_goal": after_goal, "ground_truth_route": route.as_dict(),
+                            "route_time_factor": ROUTE_TIME_FACTOR,
                             "iterations": iterations,
                             "overrides": {n: dict(v) for n, v in (overrides or {}).items()}}
     info["scenario_name"] = load_scenario(scenario or default_scenario_path()).name
@@ -513,12 +514,18 @@ def run_experiment(scenario: Path | None, strategies: Sequence[str], seeds: int,
     return results, info
 
 
+#: A walking run lasts at least this many times its ground-truth route's walking time: a robot that stops to
+#: look, turns in place or detours still arrives within it (then the run stops, ``--after-goal``), and the time
+#: ratio's p90 (goal: <= 2) is measured on runs that were allowed to take longer than twice the route's time.
+ROUTE_TIME_FACTOR = 3.0
+
+
 def room_iterations(route: Any, iterations: int, walk: bool, iteration_period_s: float) -> int:
-    """Iterations of a generated room's run: ``max(iterations, ceil(1.5 x route.time_s / period))`` when
-    walking a solvable room, else ``iterations``."""
+    """Iterations of a generated room's run: ``max(iterations, ceil(ROUTE_TIME_FACTOR x route.time_s /
+    period))`` when walking a solvable room, else ``iterations``."""
     if not walk or not route.solvable or not math.isfinite(route.time_s):
         return int(iterations)
-    return max(int(iterations), math.ceil(1.5 * route.time_s / iteration_period_s - 1e-9))
+    return max(int(iterations), math.ceil(ROUTE_TIME_FACTOR * route.time_s / iteration_period_s - 1e-9))
 
 
 def prepare_rooms(room_seed: int, rooms: int, out: Path, velocity_mps: float = 0.15,
@@ -557,7 +564,7 @@ def run_rooms(prepared: Sequence[tuple[int, Path, Any]], strategies: Sequence[st
     info: dict[str, Any] = {
         "walk": walk, "iteration_period_s": iteration_period_s, "camera_rate_hz": camera_rate_hz,
         "first_gaze_update": first, "gaze_period": period, "after_goal": after_goal,
-        "min_iterations": iterations,
+        "min_iterations": iterations, "route_time_factor": ROUTE_TIME_FACTOR,
         "rooms": [{"seed": seed, "file": f"rooms/{path.name}",
                    "iterations": room_iterations(route, iterations, walk, iteration_period_s), **route.as_dict()}
                   for seed, path, route in prepared],
