@@ -315,7 +315,7 @@ def gaze_case() -> NodeCase:
         ]
 
     def state(node: Any) -> Any:
-        return (node.iterations, node._ready, node.maps.pending, node._path, node._goal_odom_m,
+        return (node.iterations, node._ready, node.maps.pending, node._path, node._held, node._goal_odom_m,
                 node.last_decision, node.history, node.selector.config, node.recovery.snapshot())
 
     topics = [
@@ -323,6 +323,8 @@ def gaze_case() -> NodeCase:
                   accepted=_counter("iterations"), rejected=_counter("rejected.voxels")),
         TopicCase("/planner/path", Path, LATCHED_QOS, template=lambda: path_msg(T0_NS),
                   accepted=_counter("paths"), rejected=_counter("rejected.path")),
+        TopicCase("/planner/held_path", Path, LATCHED_QOS, template=lambda: path_msg(T0_NS),
+                  accepted=_counter("held_paths"), rejected=_counter("rejected.held_path")),
         TopicCase("/goal_pose", PoseStamped, LATCHED_QOS, template=lambda: goal(T0_NS),
                   accepted=_counter("goals"), rejected=_counter("rejected.goal")),
         *_transform_cases([
