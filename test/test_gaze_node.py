@@ -476,6 +476,40 @@ def test_lockstep_walk_recovers_from_no_path_the_gaze_moves_and_the_path_returns
     assert any(moved > 5.0 for _, moved in recovered), recovered  # the head turned towards the blocking cells
 
 
+def test_lockstep_walk_looks_at_the_floor_ahead_before_it_steps_on_it() -> None:
+    """The planner's known-space gate in the graph (``known_radius_m``, on by default), walking the paper room
+    with active gaze: the first plan is held (the head looks level, so the floor the first steps cover was
+    never seen), the recovery looks down near the robot, and only then does the robot walk; the paper's
+    planner (``known_radius_m`` 0) walks its first plan at once."""
+    import os
+
+    from gaze_nav.tools.lockstep import LockstepGraph, LockstepSettings
+
+    scenario = FilePath(__file__).resolve().parents[1] / "config" / "scenarios" / "paper.yaml"
+
+    def run(iterations: int, **planner: Any) -> list[Any]:
+        settings = LockstepSettings(scenario=scenario, strategy="active", seed=0, walk=True,
+                                    domain_id=int(os.environ["ROS_DOMAIN_ID"]), overrides={"planner_node": planner})
+        with LockstepGraph(settings) as graph:
+            return graph.run(iterations)
+
+    def moved(record: Any) -> float:
+        return float(np.hypot(*record.base_pose[:2]))  # the walk starts at the odom origin
+
+    gated = run(8)
+    assert gated[0].path_poses is not None and len(gated[0].path_poses) == 0
+    assert "not seen free yet" in gated[0].plan_reason
+    looks = [r for r in gated if r.gaze_source == "recovery"]
+    assert looks and looks[0].index == 1
+    for look in looks:  # at the floor near the robot, not at the goal 3.6 m away
+        assert np.hypot(look.gaze_target[0] - look.base_pose[0], look.gaze_target[1] - look.base_pose[1]) < 1.2
+    first_step = next(r.index for r in gated if moved(r) > 0.05)
+    assert first_step > looks[0].index and all(moved(r) < 1e-6 for r in gated[: looks[0].index])
+    assert not any(r.collided for r in gated)
+    paper = run(3, known_radius_m=0.0)
+    assert len(paper[0].path_poses) > 10 and paper[0].gaze_source is None and moved(paper[2]) > 0.05
+
+
 def info_gain_map() -> tuple[np.ndarray, np.ndarray]:
     """``(h, p)``: the path's swept band (|y| <= 0.30 m) beyond 0.3 m from the robot never observed
     (p = 0.5), everything else observed free (p = 0.02)."""
