@@ -119,7 +119,6 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy import sparse
-from scipy.sparse import csgraph
 
 from gaze_nav.core import search
 from gaze_nav.core.costmap import Costmap
@@ -356,6 +355,7 @@ class Planner:
         self._geometry_cache: dict[float, tuple[_HeadingGeometry, ...]] = {}
         self._steps_cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self._end_cache: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._lattice_cache: dict[float, _Lattice] = {}
         self._tables_cache: tuple[Costmap, _Tables] | None = None
         self._state_cache: search.SearchState | None = None
         motions = config.motions
@@ -406,20 +406,56 @@ class Planner:
         :meth:`cell_graph`); the search itself checks and costs every step exactly.
         """
         cfg = self.config
-        geometry = self.heading_geometry(costmap.resolution_m)
-        p = costmap.probability
-        height, width = p.shape
-        pad = 1 + max(max(abs(ox), abs(oy)) for g in geometry for ox, oy in g.swept)
-        walk = costmap.walkable(cfg.p_walkable)
-        cheap = np.full((height + 2 * pad, width + 2 * pad), np.inf)
-        cheap[pad : pad + height, pad : pad + width] = np.where(walk, costmap.cost_per_m(cfg.cost_gain), np.inf)
-        table = np.empty((height, width, len(geometry)), dtype=np.float64)
-        for k, geo in enumerate(geometry):
-            least = np.full((height, width), np.inf)
-            for ox, oy in geo.swept:
-                np.minimum(least, cheap[pad + oy : pad + oy + height, pad + ox : pad + ox + width], out=least)
-            table[:, :, k] = np.where(walk, least * cfg.motions.step_m, np.inf)
-        return table.reshape(height * width, len(geometry))
+        walk = costmap.walkable(cfg.p_walkable).ravel()
+        return self._motion_table(costmap, walk, costmap.cost_per_m(cfg.cost_gain).ravel())
+
+    def _motion_table(self, costmap: Costmap, walk: np.ndarray, cost: np.ndarray) -> np.ndarray:
+        """:meth:`motion_table` from the flat walkable cells and costs per metre."""
+        lattice = self._lattice(costmap.resolution_m)
+        least = self._swept_least(costmap, walk, cost)
+        table = least[lattice.heading_set].T * self.config.motions.step_m
+        table[~walk] = np.inf
+        return np.ascontiguousarray(table)
+
+    def _swept_least(self, costmap: Costmap, walk: np.ndarray, cost: np.ndarray) -> np.ndarray:
+        """(sets, cells) per distinct swept set of the steps, the least cost per metre of each cell's walkable
+        swept cells (compiled, :func:`gaze_nav.core.search.swept_least_kernel`)."""
+        lattice = self._lattice(costmap.resolution_m)
+        pad = lattice.pad
+        cheap = np.full((costmap.height + 2 * pad, costmap.width + 2 * pad), np.inf)
+        cheap[pad:pad + costmap.height, pad:pad + costmap.width] = np.where(walk, cost, np.inf).reshape(
+            costmap.height, costmap.width)
+        return search.swept_least_kernel(cheap, costmap.width, costmap.height, pad, lattice.sets_xy,
+                                         lattice.sets_start)
+
+    def _weights(self, costmap: Costmap, walk: np.ndarray, least: np.ndarray) -> np.ndarray:
+        """The dense cell graph (:meth:`cell_weights`) from :meth:`_swept_least`'s table."""
+        lattice = self._lattice(costmap.resolution_m)
+        return search.cell_weights_kernel(least, walk, costmap.width, costmap.height,
+                                          float(self.config.motions.step_m), lattice.end_xy, lattice.group_start,
+                                          lattice.group_sets)
+
+    def _lattice(self, resolution_m: float) -> _Lattice:
+        """The steps' swept sets and end offsets as the compiled kernels take them; cached per resolution."""
+        cached = self._lattice_cache.get(resolution_m)
+        if cached is None:
+            geometry = self.heading_geometry(resolution_m)
+            sets: dict[tuple[tuple[int, int], ...], int] = {}
+            heading_set = [sets.setdefault(tuple(sorted(geo.swept)), len(sets)) for geo in geometry]
+            end_xy, end_start, end_k = self._end_offsets(resolution_m)
+            groups = [sorted({heading_set[k] for k in end_k[end_start[j]:end_start[j + 1]]})
+                      for j in range(len(end_xy))]
+            cached = _Lattice(
+                sets_xy=np.array([o for offsets in sets for o in offsets], dtype=np.int64).reshape(-1, 2),
+                sets_start=np.concatenate([[0], np.cumsum([len(offsets) for offsets in sets])]).astype(np.int64),
+                heading_set=np.array(heading_set, dtype=np.int64),
+                pad=max([1] + [max(abs(ox), abs(oy)) for offsets in sets for ox, oy in offsets]),
+                end_xy=end_xy,
+                group_start=np.concatenate([[0], np.cumsum([len(g) for g in groups])]).astype(np.int64),
+                group_sets=np.array([s for g in groups for s in g], dtype=np.int64),
+            )
+            self._lattice_cache[resolution_m] = cached
+        return cached
 
     def step_cost(self, costmap: Costmap, x_m: float, y_m: float, heading: int) -> float:
         """Cost of one step from (x_m, y_m) [corner frame] along discrete ``heading`` (no turn cost).
@@ -443,46 +479,69 @@ class Planner:
         both blocked has no edge: a straight step can only reach it through the corner point. So every
         step the search can take is an edge (the graph is the search's reachability pre-check and lower
         bound), and a one-cell gap a straight step passes is passable in both. Returned **reversed**
-        (row = end cell, column = start cell), as Dijkstra towards the target needs it; ``.T`` is the forward
-        graph. Built as CSR by :func:`gaze_nav.core.search.cell_graph_kernel` (compiled, without the GIL).
+        (row = end cell, column = start cell); ``.T`` is the forward graph. The planner itself uses the same
+        edges as a dense table (:meth:`cell_weights`); this sparse form is for inspection.
         """
-        size = costmap.width * costmap.height
+        return _reversed_graph(self.cell_weights(costmap, table), self._end_offsets(costmap.resolution_m)[0],
+                               costmap.width, costmap.height)
+
+    def cell_weights(self, costmap: Costmap, table: np.ndarray) -> np.ndarray:
+        """(cells, J) the :meth:`cell_graph` as a dense table: ``[A, j]`` the weight of the edge from cell ``A``
+        to ``A + o_j`` (``o_j`` the j-th distinct end-cell offset of the motions), ``inf``: no edge (compiled,
+        :func:`gaze_nav.core.search.cell_weights_kernel`, without the GIL)."""
         walk = np.ascontiguousarray(costmap.walkable(self.config.p_walkable).ravel())
-        data, indices, indptr = search.cell_graph_kernel(np.ascontiguousarray(table), walk, costmap.width,
-                                                         costmap.height, *self._end_offsets(costmap.resolution_m))
-        return sparse.csr_matrix((data, indices, indptr), shape=(size, size))
+        lattice = self._lattice(costmap.resolution_m)
+        # One "set" per heading: the table's own columns (step_m already in), grouped by end offset.
+        end_xy, end_start, end_k = self._end_offsets(costmap.resolution_m)
+        least = np.ascontiguousarray(np.asarray(table, dtype=np.float64).T)
+        return search.cell_weights_kernel(least, walk, costmap.width, costmap.height, 1.0, lattice.end_xy,
+                                          end_start, end_k)
 
     def cell_lower_bound(
         self,
         costmap: Costmap,
         table: np.ndarray,
         target: tuple[float, float, float],
-        graph: sparse.csr_matrix | None = None,
+        radial: RadialHeuristic | None = None,
+        allowed: np.ndarray | None = None,
     ) -> np.ndarray:
         """(height*width,) least cost from any state in a cell to the target disc; ``inf``: unreachable.
 
-        ``target`` is (x, y, tolerance) [cells, corner frame]; ``graph`` the :meth:`cell_graph`.
+        ``target`` is (x, y, tolerance) [cells, corner frame].
 
         A step from cell A along heading k costs ``table[A, k]`` and ends in one of the cells
         ``A + end_k``, so the shortest path in :meth:`cell_graph` to a cell that touches the target
-        disc (Dijkstra) never exceeds the cost of any sequence of motions: an admissible and consistent
-        heuristic that knows the obstacles (steps that stay in their cell only add cost). It ignores
-        the turn limit and is loose by up to sqrt(2) along diagonals, where :func:`radial_heuristic`
-        takes over (the search uses the larger of the two).
+        disc (Dijkstra) never exceeds the cost of any sequence of motions: an admissible heuristic that
+        knows the obstacles (steps that stay in their cell only add cost). It ignores the turn limit and is
+        loose by up to sqrt(2) along diagonals.
+
+        With ``radial`` (the request's :func:`radial_heuristic`, built on the cells ``allowed``, (height,
+        width) bool), each cell's value is raised on the way to at least ``radial`` at the cell's nearest
+        point to the target (a lower bound for every state in the cell: a state farther away never costs
+        less than the radial bound there), and that raised value propagates: ``h(A) = max(radial(A),
+        min_B w(A, B) + h(B))`` (:func:`gaze_nav.core.search.cell_bound_kernel`). Where the way round an
+        obstacle leads through cells that the radial bound prices higher (a corridor of expensive cells
+        whose radius holds a cheap cell elsewhere) this is tighter than either bound alone; it is never
+        looser than the plain Dijkstra, and still never exceeds the true cost.
         """
-        if graph is None:
-            graph = self.cell_graph(costmap, table)
-        tx, ty, tol = target
-        near_x = np.maximum(
-            np.maximum(np.arange(costmap.width) - tx, tx - (np.arange(costmap.width) + 1.0)), 0.0
-        )
-        near_y = np.maximum(
-            np.maximum(np.arange(costmap.height) - ty, ty - (np.arange(costmap.height) + 1.0)), 0.0
-        )
-        sources = np.flatnonzero(np.hypot(near_x[None, :], near_y[:, None]) <= tol + _EPS)
-        if sources.size == 0:
-            return np.full(costmap.width * costmap.height, np.inf)
-        return csgraph.dijkstra(graph, directed=True, indices=sources, min_only=True)
+        weights = self.cell_weights(costmap, table)
+        return self._cell_bound(costmap, weights, target, radial, allowed)
+
+    def _cell_bound(self, costmap: Costmap, weights: np.ndarray, target: tuple[float, float, float],
+                    radial: RadialHeuristic | None, allowed: np.ndarray | None) -> np.ndarray:
+        """:meth:`cell_lower_bound` on the dense cell graph ``weights`` (:meth:`cell_weights`)."""
+        tx, ty, tol = (float(v) for v in target)
+        width = costmap.width
+        if radial is None:
+            init = np.zeros(width * costmap.height)
+        else:
+            if allowed is None:
+                raise ValueError("cell_lower_bound: a radial bound needs the cells it was built on (allowed)")
+            init = search.radial_bound_cells(np.ascontiguousarray(np.asarray(allowed, dtype=bool).ravel()), width,
+                                             tx, ty, radial.base, radial.slope, radial.bin_cells, radial.tol_cells,
+                                             radial.step_cells, radial.step_cost)
+        end_xy = self._end_offsets(costmap.resolution_m)[0]
+        return search.cell_bound_kernel(weights, end_xy, width, costmap.height, tx, ty, tol, init)
 
     # ------------------------------------------------------------------ planning
     def plan(
@@ -632,10 +691,8 @@ class Planner:
                 f"start cell ({six}, {siy}) is blocked (p = {p[siy, six]:.2f} >= {cfg.p_walkable})",
             )
         tables = self._tables(costmap)
-        order = csgraph.breadth_first_order(tables.forward, siy * width + six, directed=True,
-                                            return_predecessors=False)
-        connected = np.zeros(width * height, dtype=bool)
-        connected[order] = True
+        end_xy = self._end_offsets(res)[0]
+        connected = search.reachable_kernel(tables.weights, end_xy, width, siy * width + six)
         connected = connected.reshape(height, width) & walkable
         dist = np.hypot((np.arange(width) + 0.5)[None, :] - gx, (np.arange(height) + 0.5)[:, None] - gy)
         gix, giy = math.floor(gx), math.floor(gy)
@@ -698,15 +755,12 @@ class Planner:
         cached = self._tables_cache
         if cached is not None and cached[0] is costmap:
             return cached[1]
-        table = self.motion_table(costmap)
-        graph = self.cell_graph(costmap, table)
-        tables = _Tables(
-            table=table,
-            graph=graph,
-            forward=graph.T.tocsr(),
-            walk=np.ascontiguousarray(costmap.walkable(self.config.p_walkable).ravel()),
-            cost=np.ascontiguousarray(costmap.cost_per_m(self.config.cost_gain).ravel()),
-        )
+        walk = np.ascontiguousarray(costmap.walkable(self.config.p_walkable).ravel())
+        cost = np.ascontiguousarray(costmap.cost_per_m(self.config.cost_gain).ravel())
+        least = self._swept_least(costmap, walk, cost)
+        tables = _Tables(least=least, weights=self._weights(costmap, walk, least),
+                         end_xy=self._lattice(costmap.resolution_m).end_xy, width=costmap.width,
+                         height=costmap.height, walk=walk, cost=cost)
         self._tables_cache = (costmap, tables)
         return tables
 
@@ -719,7 +773,7 @@ class Planner:
                                   cost_per_m=tables.cost.reshape(costmap.height, costmap.width))
         params = np.array([radial.bin_cells, radial.tol_cells, radial.step_cells, radial.step_cost,
                            cfg.turn_cost_per_rad])
-        cell = self.cell_lower_bound(costmap, tables.table, req.target, tables.graph)
+        cell = self._cell_bound(costmap, tables.weights, req.target, radial, req.connected)
         return req, _Heuristics(radial=radial, params=params, cell=np.ascontiguousarray(cell))
 
     def _search(
@@ -902,11 +956,44 @@ class Planner:
 class _Tables:
     """Per-map search tables (built once per costmap)."""
 
-    table: np.ndarray  # (cells, headings) least step cost, inf where blocked (Planner.motion_table)
-    graph: sparse.csr_matrix  # Planner.cell_graph (reversed)
-    forward: sparse.csr_matrix  # the forward cell graph (reachability from the start)
+    least: np.ndarray  # (sets, cells) least cost per metre over each distinct swept set (Planner._swept_least)
+    weights: np.ndarray  # (cells, J) the cell graph, dense (Planner.cell_weights)
+    end_xy: np.ndarray  # (J, 2) the cell graph's offsets
+    width: int
+    height: int
     walk: np.ndarray  # (cells,) bool, p < p_walkable
     cost: np.ndarray  # (cells,) cost per metre, exp(cost_gain p) + inflation
+
+    @property
+    def graph(self) -> sparse.csr_matrix:
+        """The reversed cell graph as CSR (:meth:`Planner.cell_graph`; built on demand, for inspection)."""
+        return _reversed_graph(self.weights, self.end_xy, self.width, self.height)
+
+    @property
+    def forward(self) -> sparse.csr_matrix:
+        """The forward cell graph as CSR (row = start cell; built on demand, for inspection)."""
+        return self.graph.T.tocsr()
+
+
+def _reversed_graph(weights: np.ndarray, end_xy: np.ndarray, width: int, height: int) -> sparse.csr_matrix:
+    """The dense cell graph ``weights`` (cells, J) as a CSR matrix, row = end cell ``A + end_xy[j]``, column = ``A``."""
+    size = width * height
+    a, j = np.nonzero(np.isfinite(weights))
+    b = a + end_xy[j, 1] * width + end_xy[j, 0]
+    return sparse.csr_matrix((weights[a, j], (b, a)), shape=(size, size))
+
+
+@dataclass(frozen=True, eq=False)
+class _Lattice:
+    """The steps' geometry per resolution as the compiled kernels take it (flat int64 arrays)."""
+
+    sets_xy: np.ndarray  # (T, 2) the distinct swept sets' offsets, set s = sets_xy[sets_start[s]:sets_start[s+1]]
+    sets_start: np.ndarray  # (S + 1,)
+    heading_set: np.ndarray  # (headings,) each heading's swept set
+    pad: int  # the largest offset of a swept set [cells]
+    end_xy: np.ndarray  # (J, 2) the distinct end-cell offsets (Planner._end_offsets)
+    group_start: np.ndarray  # (J + 1,) per end offset, its headings' distinct swept sets:
+    group_sets: np.ndarray  # group_sets[group_start[j]:group_start[j + 1]]
 
 
 @dataclass(frozen=True, eq=False)
@@ -1113,29 +1200,20 @@ def radial_heuristic(
     Returns:
         The :class:`RadialHeuristic`, with bins up to (a little beyond) the farthest allowed cell.
     """
-    tx, ty, tol = target
-    iy, ix = np.nonzero(allowed)
-    cost = (np.exp(cost_gain * probability[iy, ix]) if cost_per_m is None else np.asarray(cost_per_m)[iy, ix])
-    # Distance range from the target to each allowed cell square.
-    ddx = np.maximum(np.maximum(ix - tx, tx - (ix + 1.0)), 0.0)
-    ddy = np.maximum(np.maximum(iy - ty, ty - (iy + 1.0)), 0.0)
-    d_lo = np.hypot(ddx, ddy)
-    far_x = np.maximum(np.abs(ix - tx), np.abs(ix + 1.0 - tx))
-    far_y = np.maximum(np.abs(iy - ty), np.abs(iy + 1.0 - ty))
-    d_hi = np.hypot(far_x, far_y)
-    b_lo = np.floor(d_lo / bin_cells).astype(np.int64)
-    b_hi = np.floor(d_hi / bin_cells).astype(np.int64)
-    num_bins = int(b_hi.max()) + 4 if b_hi.size else 4  # spare bins: lookups just past the last cell
-    c_min = np.full(num_bins, np.inf)
-    if b_hi.size:
-        bins = b_lo[:, None] + np.arange(int((b_hi - b_lo).max()) + 1)[None, :]
-        valid = bins <= b_hi[:, None]
-        np.minimum.at(c_min, bins[valid], np.broadcast_to(cost[:, None], bins.shape)[valid])
+    tx, ty, tol = (float(v) for v in target)
+    allowed = np.ascontiguousarray(np.asarray(allowed, dtype=bool).ravel())
+    cost_map = np.exp(cost_gain * np.asarray(probability)) if cost_per_m is None else np.asarray(cost_per_m)
+    width = int(np.shape(probability)[1])
+    # Per radial bin (spare bins: lookups just past the last cell) the least cost of the allowed cells
+    # whose square reaches into it (compiled).
+    c_min = search.radial_cost_bins(allowed, np.ascontiguousarray(cost_map, dtype=np.float64).ravel(), width, tx, ty,
+                                    float(bin_cells))
+    any_allowed = bool(allowed.any())
     # Per bin: the least cost of crossing it radially, counted only from the first bin past tol.
     slope = np.minimum(c_min, 1e30) * (bin_cells * resolution_m)
     slope[: int(math.ceil(tol / bin_cells - 1e-9))] = 0.0
     base = np.concatenate([[0.0], np.cumsum(slope)[:-1]])
-    if step_cells is None or not b_hi.size:
+    if step_cells is None or not any_allowed:
         return RadialHeuristic(base=base, slope=slope, bin_cells=bin_cells, tol_cells=tol)
-    step_cost = float(cost.min()) * step_cells * resolution_m
+    step_cost = float(cost_map.ravel()[allowed].min()) * step_cells * resolution_m
     return RadialHeuristic(base, slope, bin_cells, tol_cells=tol, step_cells=step_cells, step_cost=step_cost)

@@ -50,7 +50,13 @@ __all__ = [
     "SearchState",
     "astar_init",
     "astar_run",
-    "cell_graph_kernel",
+    "cell_bound_kernel",
+    "cell_distance_ranges",
+    "cell_weights_kernel",
+    "swept_least_kernel",
+    "radial_bound_cells",
+    "radial_cost_bins",
+    "reachable_kernel",
     "radial_bound",
     "remainder_2pi",
     "segment_cost",
@@ -416,22 +422,154 @@ def astar_run(cost: np.ndarray, step_m: float, walk: np.ndarray, hcell: np.ndarr
 
 
 @numba.njit(cache=True, nogil=True)
-def cell_graph_kernel(table: np.ndarray, walk: np.ndarray, width: int, height: int, end_xy: np.ndarray,
-                      end_start: np.ndarray, end_k: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """CSR ``(data, indices, indptr)`` of the reversed cell graph (row = end cell B, column = start A).
+def swept_least_kernel(cheap_pad: np.ndarray, width: int, height: int, pad: int, sets_xy: np.ndarray,
+                       sets_start: np.ndarray) -> np.ndarray:
+    """(sets, cells) per set of swept-cell offsets, the least cost per metre over each cell's offsets.
 
-    Row B holds, per offset ``o = end_xy[j]`` in order, the edge from ``A = B - o`` (in the grid) weighted
-    ``min table[A, k]`` over the headings ``end_k[end_start[j]:end_start[j+1]]``, if finite; a diagonal
-    offset ``(+-1, +-1)`` only if one of its two side cells is ``walk`` (a step cannot pass between two
-    blocked cells that touch at a corner).
+    ``cheap_pad``: (height + 2 pad, width + 2 pad) cost per metre, ``inf`` where not walkable and in the
+    ``pad`` border (outside the grid); set ``s`` is ``sets_xy[sets_start[s]:sets_start[s + 1]]`` (offsets
+    ``(ox, oy)`` of at most ``pad`` cells). Entry ``[s, iy * width + ix]`` = ``min cheap`` over the cells
+    ``(ix + ox, iy + oy)`` of set ``s``. The motions' steps share few distinct sets (8 for one-cell steps
+    on 24 headings), so the per-heading table (:meth:`gaze_nav.core.planner.Planner.motion_table`) is a
+    gather of these rows.
+    """
+    n_sets = sets_start.shape[0] - 1
+    least = np.full((n_sets, width * height), np.inf)
+    for s in range(n_sets):
+        row = least[s]
+        for t in range(sets_start[s], sets_start[s + 1]):
+            ox = sets_xy[t, 0] + pad
+            oy = sets_xy[t, 1] + pad
+            for iy in range(height):
+                src = cheap_pad[iy + oy]
+                base = iy * width
+                for ix in range(width):
+                    v = src[ix + ox]
+                    if v < row[base + ix]:
+                        row[base + ix] = v
+    return least
+
+
+@numba.njit(cache=True, nogil=True)
+def cell_weights_kernel(least: np.ndarray, walk: np.ndarray, width: int, height: int, step_m: float,
+                        end_xy: np.ndarray, group_start: np.ndarray, group_sets: np.ndarray) -> np.ndarray:
+    """(cells, offsets) the cell graph as a dense table: ``[A, j]`` the weight of the edge ``A -> A + end_xy[j]``.
+
+    ``step_m`` times the least ``least[s, A]`` (:func:`swept_least_kernel`) over the swept sets
+    ``group_sets[group_start[j]:group_start[j + 1]]`` of the headings whose step can end at offset ``j``
+    (= the least motion-table entry of those headings); ``inf`` (no edge) where ``A`` is not ``walk``, the end
+    cell is outside the grid, or a diagonal offset's two side cells are both blocked (a straight step cannot
+    pass between two blocked cells that touch at a corner).
+    """
+    n_off = end_xy.shape[0]
+    weights = np.full((width * height, n_off), np.inf)
+    for a in range(width * height):
+        if not walk[a]:
+            continue
+        ay = a // width
+        ax = a - ay * width
+        for j in range(n_off):
+            ox = end_xy[j, 0]
+            oy = end_xy[j, 1]
+            bx = ax + ox
+            by = ay + oy
+            if bx < 0 or bx >= width or by < 0 or by >= height:
+                continue
+            if (ox == 1 or ox == -1) and (oy == 1 or oy == -1):
+                if not walk[ay * width + bx] and not walk[by * width + ax]:
+                    continue
+            w = np.inf
+            for t in range(group_start[j], group_start[j + 1]):
+                v = least[group_sets[t], a]
+                if v < w:
+                    w = v
+            weights[a, j] = w * step_m
+    return weights
+
+
+@numba.njit(cache=True, nogil=True)
+def reachable_kernel(weights: np.ndarray, end_xy: np.ndarray, width: int, start_cell: int) -> np.ndarray:
+    """(cells,) bool: the cells the cell graph (:func:`cell_weights_kernel`) reaches from ``start_cell``
+    (breadth first along the finite edges; the start included)."""
+    size = weights.shape[0]
+    seen = np.zeros(size, dtype=np.bool_)
+    queue = np.empty(size, dtype=np.int64)
+    seen[start_cell] = True
+    queue[0] = start_cell
+    head, tail = 0, 1
+    while head < tail:
+        a = queue[head]
+        head += 1
+        for j in range(end_xy.shape[0]):
+            if weights[a, j] < np.inf:
+                b = a + end_xy[j, 1] * width + end_xy[j, 0]
+                if not seen[b]:
+                    seen[b] = True
+                    queue[tail] = b
+                    tail += 1
+    return seen
+
+
+@numba.njit(cache=True, nogil=True)
+def cell_bound_kernel(weights: np.ndarray, end_xy: np.ndarray, width: int, height: int, tx: float, ty: float,
+                      tol: float, init: np.ndarray) -> np.ndarray:
+    """(cells,) the cell lower bound towards the target disc (tx, ty, tol) [cells]: Dijkstra backwards over the
+    cell graph (:func:`cell_weights_kernel`), each cell's value raised to ``init`` on the way.
+
+    Sources (value 0): the cells whose square comes within ``tol`` (+1e-9) of the target. Every other cell
+    ``A`` gets the least fixpoint of ``h(A) = max(init[A], min_j weights[A, j] + h(A + end_xy[j]))``; ``inf``
+    where the graph has no way to a source. With ``init`` all 0 this is the plain shortest path (what
+    ``scipy.sparse.csgraph.dijkstra`` gives on :meth:`gaze_nav.core.planner.Planner.cell_graph`). Each
+    candidate ``max(init[A], w + h(B))`` is at least ``h(B)``, so settling cells in increasing order (label
+    setting) is exact, whatever the order of ties. If ``init`` is a lower bound of the cost-to-go from every
+    state in its cell, so is the result. The open cells are an indexed binary heap (decrease-key).
     """
     size = width * height
     n_off = end_xy.shape[0]
-    data = np.empty(size * n_off)
-    indices = np.empty(size * n_off, dtype=np.int64)
-    indptr = np.zeros(size + 1, dtype=np.int64)
-    count = 0
+    h = np.full(size, np.inf)
+    pos = np.full(size, -1, dtype=np.int64)  # -1: not reached, -2: settled, else the cell's heap index
+    keys = np.empty(size)
+    items = np.empty(size, dtype=np.int64)
+    delta = np.empty(n_off, dtype=np.int64)
+    for j in range(n_off):
+        delta[j] = end_xy[j, 1] * width + end_xy[j, 0]
+    n = 0
+    reach = tol + 1e-9
     for b in range(size):
+        by = b // width
+        bx = b - by * width
+        near_x = max(max(bx - tx, tx - (bx + 1.0)), 0.0)
+        near_y = max(max(by - ty, ty - (by + 1.0)), 0.0)
+        if near_x <= reach and near_y <= reach and math.hypot(near_x, near_y) <= reach:
+            h[b] = 0.0
+            keys[n] = 0.0
+            items[n] = b
+            pos[b] = n
+            n += 1
+    while n > 0:
+        d = keys[0]
+        b = items[0]
+        pos[b] = -2
+        n -= 1
+        if n > 0:  # the last entry sifts down from the root
+            key = keys[n]
+            item = items[n]
+            i = 0
+            while True:
+                child = 2 * i + 1
+                if child >= n:
+                    break
+                if child + 1 < n and keys[child + 1] < keys[child]:
+                    child += 1
+                if keys[child] >= key:
+                    break
+                keys[i] = keys[child]
+                items[i] = items[child]
+                pos[items[i]] = i
+                i = child
+            keys[i] = key
+            items[i] = item
+            pos[item] = i
         by = b // width
         bx = b - by * width
         for j in range(n_off):
@@ -439,23 +577,92 @@ def cell_graph_kernel(table: np.ndarray, walk: np.ndarray, width: int, height: i
             ay = by - end_xy[j, 1]
             if ax < 0 or ax >= width or ay < 0 or ay >= height:
                 continue
-            a = ay * width + ax
-            ox = end_xy[j, 0]
-            oy = end_xy[j, 1]
-            if (ox == 1 or ox == -1) and (oy == 1 or oy == -1):
-                if not walk[ay * width + bx] and not walk[by * width + ax]:
-                    continue
-            w = np.inf
-            for t in range(end_start[j], end_start[j + 1]):
-                v = table[a, end_k[t]]
-                if v < w:
-                    w = v
-            if w < np.inf:
-                data[count] = w
-                indices[count] = a
-                count += 1
-        indptr[b + 1] = count
-    return data[:count].copy(), indices[:count].copy(), indptr
+            a = b - delta[j]
+            p = pos[a]
+            if p == -2:
+                continue
+            w = weights[a, j]
+            if w == np.inf:
+                continue
+            c = d + w
+            if init[a] > c:
+                c = init[a]
+            if c < h[a]:
+                h[a] = c
+                if p == -1:
+                    p = n
+                    n += 1
+                i = p  # sift up (a new entry, or a decreased key)
+                while i > 0:
+                    parent = (i - 1) >> 1
+                    if keys[parent] <= c:
+                        break
+                    keys[i] = keys[parent]
+                    items[i] = items[parent]
+                    pos[items[i]] = i
+                    i = parent
+                keys[i] = c
+                items[i] = a
+                pos[a] = i
+    return h
+
+
+@numba.njit(cache=True, nogil=True)
+def cell_distance_ranges(allowed: np.ndarray, width: int, tx: float, ty: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per cell: the least and the greatest distance [cells] from (tx, ty) to a point of its square (0, 0
+    where not ``allowed``); ``allowed``: (cells,) bool, flat ``iy * width + ix``."""
+    size = allowed.shape[0]
+    d_lo = np.zeros(size)
+    d_hi = np.zeros(size)
+    for a in range(size):
+        if not allowed[a]:
+            continue
+        iy = a // width
+        ix = a - iy * width
+        ddx = max(max(ix - tx, tx - (ix + 1.0)), 0.0)
+        ddy = max(max(iy - ty, ty - (iy + 1.0)), 0.0)
+        d_lo[a] = math.hypot(ddx, ddy)
+        far_x = max(abs(ix - tx), abs(ix + 1.0 - tx))
+        far_y = max(abs(iy - ty), abs(iy + 1.0 - ty))
+        d_hi[a] = math.hypot(far_x, far_y)
+    return d_lo, d_hi
+
+
+@numba.njit(cache=True, nogil=True)
+def radial_cost_bins(allowed: np.ndarray, cost: np.ndarray, width: int, tx: float, ty: float,
+                     bin_cells: float) -> np.ndarray:
+    """``c_min`` of :func:`gaze_nav.core.planner.radial_heuristic`: per radial bin of ``bin_cells`` around
+    (tx, ty), the least ``cost`` of the ``allowed`` cells whose square reaches into it (``inf``: none);
+    ``floor(max d_hi / bin_cells) + 4`` bins (4 without allowed cells). Flat (cells,) inputs."""
+    d_lo, d_hi = cell_distance_ranges(allowed, width, tx, ty)
+    top = -1
+    for a in range(allowed.shape[0]):
+        if allowed[a]:
+            b_hi = int(math.floor(d_hi[a] / bin_cells))
+            if b_hi > top:
+                top = b_hi
+    c_min = np.full(top + 4 if top >= 0 else 4, np.inf)
+    for a in range(allowed.shape[0]):
+        if not allowed[a]:
+            continue
+        c = cost[a]
+        for b in range(int(math.floor(d_lo[a] / bin_cells)), int(math.floor(d_hi[a] / bin_cells)) + 1):
+            if c < c_min[b]:
+                c_min[b] = c
+    return c_min
+
+
+@numba.njit(cache=True, nogil=True)
+def radial_bound_cells(allowed: np.ndarray, width: int, tx: float, ty: float, base: np.ndarray, slope: np.ndarray,
+                       bin_cells: float, tol_cells: float, step_cells: float, step_cost: float) -> np.ndarray:
+    """(cells,) :func:`radial_bound` at each ``allowed`` cell's least distance from (tx, ty) (0 elsewhere): a
+    lower bound for every state in the cell, the radial bound growing with the distance."""
+    d_lo, _ = cell_distance_ranges(allowed, width, tx, ty)
+    out = np.zeros(allowed.shape[0])
+    for a in range(allowed.shape[0]):
+        if allowed[a]:
+            out[a] = radial_bound(base, slope, bin_cells, tol_cells, step_cells, step_cost, d_lo[a])
+    return out
 
 
 def warm_up() -> None:
@@ -466,12 +673,18 @@ def warm_up() -> None:
     turn_bound(0.0, 1.0, 1.0, 0.5, 0.05)
     n = 4
     headings = np.arange(n) * (_TWO_PI / n)
-    table = np.full((9, n), 0.15)
     walk = np.ones(9, dtype=np.bool_)
     hcell = np.zeros(9)
     h_params = np.array([0.5, 0.0, 1.0, 0.15, 0.05])
     one = np.array([0, 1], dtype=np.int64)
-    cell_graph_kernel(table, walk, 3, 3, np.array([[1, 0]], dtype=np.int64), one, np.array([0], dtype=np.int64))
+    end_xy = np.array([[1, 0]], dtype=np.int64)
+    least = swept_least_kernel(np.ones((5, 5)), 3, 3, 1, np.array([[0, 0], [1, 0]], dtype=np.int64),
+                               np.array([0, 2], dtype=np.int64))
+    weights = cell_weights_kernel(least, walk, 3, 3, 0.15, end_xy, one, np.array([0], dtype=np.int64))
+    reachable_kernel(weights, end_xy, 3, 0)
+    cell_bound_kernel(weights, end_xy, 3, 3, 2.5, 0.5, 0.5, np.zeros(9))
+    radial_cost_bins(walk, np.ones(9), 3, 2.5, 0.5, 0.5)
+    radial_bound_cells(walk, 3, 2.5, 0.5, base, slope, 0.5, 0.5, 1.0, 0.15)
     state = SearchState.create(9, 9 * 4 * n, 4, 1.0)
     astar_init(np.array([0], dtype=np.int64), np.array([0.15]), np.array([2.5]), np.array([1.5]), walk, hcell,
                base, slope, h_params, headings, 3, 3, 2, 2.5, 2.5, state.bin_state, state.bins, state.heap,
