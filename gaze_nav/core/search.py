@@ -14,9 +14,10 @@ returns when the open list's arrays are full; the caller doubles them and goes o
 Semantics are those documented in :mod:`gaze_nav.core.planner` (bins of half a cell and one heading,
 the exact position kept per bin, a step checked and costed on exactly the cells it crosses from that
 position (:func:`segment_cost`) plus its ``turn_cost``, f = g + h with
-``h = max(radial bound, cell bound) + turn bound``). The open list is a binary heap ordered by
-``(f, h, bin)`` lexicographically, so the expansion order is a pure function of the inputs: the same
-inputs always give the same path.
+``h = max(radial bound, cell bound) + turn bound``). The open list is a 4-ary heap ordered by
+``(f, h, bin)`` lexicographically, a total order, so the expansion order is a pure function of the inputs
+(not of the heap's shape): the same inputs always give the same path. A successor is rejected on its end
+cell and its bin before its step is traversed (each test only skips it, so their order changes nothing).
 
 Heuristic functions (:func:`radial_bound`, :func:`turn_bound`) are compiled too and are the single
 implementation: the kernel calls them, and so do :class:`gaze_nav.core.planner.RadialHeuristic` and
@@ -96,6 +97,20 @@ def remainder_2pi(x: float) -> float:
     return math.copysign(1.0, x) * r
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _wrap_2pi(x: float) -> float:
+    """:func:`remainder_2pi`, with a fast exact path for ``|x| <= 4 pi`` (one subtraction of 2 pi, exact there
+    by Sterbenz's lemma; ties and larger angles go to :func:`remainder_2pi`)."""
+    y = _TWO_PI
+    absx = abs(x)
+    if absx <= 0.5 * y:
+        return x
+    r = x + y if x < 0.0 else x - y
+    if absx <= 2.0 * y and abs(r) < 0.5 * y:
+        return r
+    return remainder_2pi(x)
+
+
 @numba.njit(cache=True, nogil=True)
 def radial_bound(base: np.ndarray, slope: np.ndarray, bin_cells: float, tol_cells: float, step_cells: float,
                  step_cost: float, distance_cells: float) -> float:
@@ -128,7 +143,7 @@ def _turn_bound(heading_rad: float, dx: float, dy: float, d: float, tol: float, 
     """:func:`turn_bound` with the distance ``d = hypot(dx, dy)`` already known."""
     if turn_cost_per_rad == 0.0 or d <= tol:
         return 0.0
-    off = abs(remainder_2pi(math.atan2(dy, dx) - heading_rad)) - math.asin(tol / d)
+    off = abs(_wrap_2pi(math.atan2(dy, dx) - heading_rad)) - math.asin(tol / d)
     return turn_cost_per_rad * off if off > 0.0 else 0.0
 
 
@@ -198,7 +213,7 @@ class SearchState:
             the parent bin (-1: the start; integers are exact in float64). One row per bin, so a lookup
             touches one cache line.
         cell_expanded: (cells,) uint8, 1 for the cells of expanded states (and the start cell).
-        heap: (capacity, 3) float64 the open list, a binary heap of rows ``(f, h, bin)``.
+        heap: (capacity, 3) float64 the open list, a 4-ary heap of rows ``(f, h, bin)``.
         ints: (5,) int64 heap size, expansion count, expanded states (incl. the start), closest bin, last bin.
         floats: (1,) float64 distance of the closest expanded state to the goal [cells].
     """
@@ -253,10 +268,10 @@ def _less(heap: np.ndarray, i: int, f: float, h: float, b: float) -> bool:
 
 @numba.njit(cache=True, nogil=True)
 def _push(heap: np.ndarray, size: int, f: float, h: float, b: float) -> int:
-    """Push ``(f, h, b)`` (capacity checked by the caller); returns the new size."""
+    """Push ``(f, h, b)`` on the 4-ary heap (capacity checked by the caller); returns the new size."""
     i = size
     while i > 0:
-        parent = (i - 1) >> 1
+        parent = (i - 1) >> 2
         if _less(heap, parent, f, h, b):
             break
         heap[i, 0], heap[i, 1], heap[i, 2] = heap[parent, 0], heap[parent, 1], heap[parent, 2]
@@ -267,20 +282,22 @@ def _push(heap: np.ndarray, size: int, f: float, h: float, b: float) -> int:
 
 @numba.njit(cache=True, nogil=True)
 def _pop(heap: np.ndarray, size: int) -> int:
-    """Remove the smallest entry (read row 0 before calling); returns the new size."""
+    """Remove the smallest entry of the 4-ary heap (read row 0 before calling); returns the new size."""
     size -= 1
     f, h, b = heap[size, 0], heap[size, 1], heap[size, 2]
     i = 0
     while True:
-        child = 2 * i + 1
-        if child >= size:
+        first = 4 * i + 1
+        if first >= size:
             break
-        if child + 1 < size and _less(heap, child + 1, heap[child, 0], heap[child, 1], heap[child, 2]):
-            child += 1
-        if not _less(heap, child, f, h, b):
+        best = first
+        for child in range(first + 1, min(first + 4, size)):
+            if _less(heap, child, heap[best, 0], heap[best, 1], heap[best, 2]):
+                best = child
+        if not _less(heap, best, f, h, b):
             break
-        heap[i, 0], heap[i, 1], heap[i, 2] = heap[child, 0], heap[child, 1], heap[child, 2]
-        i = child
+        heap[i, 0], heap[i, 1], heap[i, 2] = heap[best, 0], heap[best, 1], heap[best, 2]
+        i = best
     if size > 0:
         heap[i, 0], heap[i, 1], heap[i, 2] = f, h, b
     return size
@@ -386,19 +403,21 @@ def astar_run(cost: np.ndarray, step_m: float, walk: np.ndarray, hcell: np.ndarr
             break
         k = b % n
         for j in range(n_turns):
-            k2 = (k + turn_dk[j]) % n
+            k2 = k + turn_dk[j]  # (k + turn_dk[j]) mod n without an integer division
+            while k2 >= n:
+                k2 -= n
+            while k2 < 0:
+                k2 += n
             x2 = x + step_dx[k2]
             y2 = y + step_dy[k2]
-            c = segment_cost(walk, cost, width, height, x, y, x2, y2, step_m)
-            if c == np.inf:
-                continue
-            c += turn_cost[j]
+            # The cheap rejections first (end cell, closed bin), the step's traversal last; all of them only
+            # skip the successor, so their order does not change the search.
             ix2 = int(math.floor(x2))
             iy2 = int(math.floor(y2))
             if ix2 < 0 or ix2 >= width or iy2 < 0 or iy2 >= height:
-                continue  # a step ending exactly on the grid's far edge
+                continue  # leaves the grid (or ends exactly on its far edge)
             cell2 = iy2 * width + ix2
-            if not walk[cell2]:  # ending exactly on the edge of a blocked cell
+            if not walk[cell2]:  # ends in (or exactly on the edge of) a blocked cell
                 continue
             hc = hcell[cell2]
             if hc == np.inf:
@@ -407,6 +426,10 @@ def astar_run(cost: np.ndarray, step_m: float, walk: np.ndarray, hcell: np.ndarr
             state = bin_state[b2]
             if state == 2:
                 continue
+            c = segment_cost(walk, cost, width, height, x, y, x2, y2, step_m)
+            if c == np.inf:
+                continue
+            c += turn_cost[j]
             g2 = g + c
             if state == 0 or g2 < bins[b2, 0]:
                 bin_state[b2] = 1
