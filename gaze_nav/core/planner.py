@@ -51,9 +51,14 @@ Heuristic (admissible for that cost)
     - :meth:`Planner.cell_lower_bound`: Dijkstra over the cell graph, whose edge weights are the
       least cost a step from anywhere in the cell can have (``step_m`` times the cheapest walkable
       cell it may cross), so it knows the obstacles (a wall makes the search go round it, not flood
-      the space before it). It ignores the turn limit, and narrow staircase passages that the cells
-      allow but straight steps do not pass make it optimistic there (more expansions, never a wrong
-      path).
+      the space before it). On the way each cell's value is raised to the radial bound at the cell's
+      nearest point to the target, and the raised value propagates (``h(A) = max(radial(A), min_B
+      w(A, B) + h(B))``): where the way leads through cells the radial bound prices higher than the
+      graph (a corridor of unknown cells, a detour whose ring holds a cheap cell elsewhere) the cells
+      behind them inherit that. It ignores the turn limit, and narrow staircase passages that the
+      cells allow but straight steps do not pass make it optimistic there (more expansions, never a
+      wrong path); so does a cell's extent (a state near a cell's far side pays up to one step more
+      than the cell's value says), most where steps are dear (unknown space, ~1.8 per step).
 
     Both are implemented once, in :mod:`gaze_nav.core.search` (:func:`~gaze_nav.core.search.radial_bound`,
     :func:`~gaze_nav.core.search.turn_bound`), and used by the search kernel and from Python alike.
@@ -93,13 +98,14 @@ Goals that cannot be reached as given ("reachable" = the cell graph's cells from
       goal (APPROACHED), if one is closer than the robot; budget exhausted or cancelled: no path.
 
 Speed and budget
-    Per map, a numpy table of the least step cost ``[cell, heading]`` (the cell graph's weights) is
-    built with one shifted-array operation per precomputed swept-cell offset, and both heuristics are
-    tabulated
-    (per radial bin; per cell by Dijkstra in ``scipy.sparse.csgraph`` on a cell graph built by a
-    compiled kernel); the last map's tables are reused for another request on the same
-    :class:`Costmap`. The A* loop itself runs compiled (:mod:`gaze_nav.core.search`, numba, without
-    the GIL, each step traversed exactly from its state's position) in chunks of a few thousand
+    Per map, compiled kernels (:mod:`gaze_nav.core.search`, numba, without the GIL) build the cell
+    graph as a dense ``[cell, offset]`` table: the steps of the 24 headings share 8 distinct sets of
+    swept cells, so the least cost per metre over each set is taken once per cell and each edge weight
+    is the least over its headings' sets (the same values as the per-heading table
+    :meth:`Planner.motion_table`). Reachability (breadth first), the radial bins and the cell bound
+    (Dijkstra with an indexed heap) run compiled on that table; the last map's tables are reused for
+    another request on the same :class:`Costmap`. The A* loop itself runs compiled (each step traversed
+    exactly from its state's position) in chunks of a few thousand
     expansions; between chunks the ``cancel`` callable is polled
     and the CPU-time budget ``max_planning_time_s`` is checked against ``time.thread_time`` (the
     planning thread's CPU time, so waiting for the CPU or the GIL never counts). The expansion order

@@ -1,9 +1,12 @@
 """The planner's compiled search kernel: hybrid A* over the motion lattice, and its heuristics, once.
 
-:mod:`gaze_nav.core.planner` prepares per map a motion-cost table and two admissible heuristic tables
-(numpy/scipy); this module runs the A* loop on them in compiled code (numba, ``nopython``,
-``cache=True``, ``nogil=True``), so one expansion costs about a hundred nanoseconds instead of a few
-microseconds of interpreter time, and a search running in a worker thread does not hold the GIL.
+:mod:`gaze_nav.core.planner` prepares per map the cell graph and two admissible heuristic tables, with
+the compiled kernels here (:func:`swept_least_kernel`, :func:`cell_weights_kernel`,
+:func:`reachable_kernel`, :func:`radial_cost_bins`, :func:`cell_bound_kernel`); this module runs the A*
+loop on them in compiled code (numba, ``nopython``, ``cache=True``, ``nogil=True``), so one expansion
+costs a few hundred nanoseconds instead of tens of microseconds of interpreter time, and a search
+running in a worker thread does not hold the GIL. :func:`warm_up` compiles every kernel (or loads it
+from numba's cache) at start-up.
 
 The search state lives in numpy arrays owned by the caller (:class:`SearchState`), so the kernel runs
 in *chunks*: :func:`astar_run` expands states until a given expansion count, returns, and is called
