@@ -402,16 +402,20 @@ def figure_plan(bench: Bench) -> dict[str, Any]:
                                            p.get("step_m", 0.15))
     planner = planner_mod.Planner(_config_from(planner_mod.PlannerConfig, p, motions=motions))
     search_mod, support_mod = _require("gaze_nav.core.search", "gaze_nav.nodes.planner_support")
+    t_warm = time.perf_counter()
     search_mod.warm_up()  # the kernels' JIT or cache load, as the node does at start-up
+    warm_up_s = time.perf_counter() - t_warm
     from gaze_nav.geometry import invert, planar_transform, yaw_of
 
     inflation = support_mod.inflation_from(p)
     repeats = max(2, settings.plan_repeats // 5)
+    stages: dict[str, list[float]] = {"align_to_odom": [], "build_costmap": [], "plan": []}
 
     def replan(i: int) -> Any:
         """What planner_node does per map: the costmap on the odom lattice (``costmap_in_odom``), then plan."""
         case = cases[i % len(cases)]
         values, start, goal, inside = case.values, case.start, case.goal, None
+        t0 = time.perf_counter()
         if p.get("costmap_in_odom", True):
             values, odom_from_aligned, inside = costmap_mod.align_to_odom(values, case.resolution_m,
                                                                         case.t_odom_corner)
@@ -420,14 +424,21 @@ def figure_plan(bench: Bench) -> dict[str, Any]:
             start = (float(pose[0, 3]), float(pose[1, 3]), yaw_of(pose[:3, :3]))
             g = aligned_from_corner @ np.array([goal[0], goal[1], 0.0, 1.0])
             goal = (float(g[0]), float(g[1]))
+        t1 = time.perf_counter()
         costmap = costmap_mod.build_costmap(values, case.resolution_m, p.get("footprint_m", 0.60),
                                             footprint_model=p.get("footprint_model", "disc"), inflation=inflation,
                                             disc_margin_m=p.get("disc_margin_m", 0.0), inside=inside)
-        return planner.plan(costmap, start, goal)
+        t2 = time.perf_counter()
+        result = planner.plan(costmap, start, goal)
+        for name, seconds in zip(stages, (t1 - t0, t2 - t1, time.perf_counter() - t2), strict=True):
+            stages[name].append(1e3 * seconds)
+        return result
 
     per_case, times = [], []
     for i, case in enumerate(cases):
         result = replan(i)  # warm: tables and kernels
+        for samples in stages.values():
+            samples.pop()  # the warm-up's
         case_times = []
         for _ in range(repeats):
             t0 = time.perf_counter()
@@ -444,10 +455,15 @@ def figure_plan(bench: Bench) -> dict[str, Any]:
     baseline = {"status": "ok", "label": "camera frame period 1/30 s", "median": FRAME_PERIOD_MS,
                 "p90": FRAME_PERIOD_MS, "n": 1, "unit": "ms"}
     ratio = ours["p90"] / FRAME_PERIOD_MS
+    slowest = sorted(per_case, key=lambda c: c["median_ms"], reverse=True)[:5]
     result = _figure("plan_vs_frame", ours, baseline, ratio, "ours p90 / frame period", "p90 <= 0.3",
                      ratio <= 0.3, details={"cases": per_case, "repeats_per_case": repeats,
                                             "p50_ratio": ours["median"] / FRAME_PERIOD_MS,
-                                            "cases_without_path": failed})
+                                            "cases_without_path": failed,
+                                            "stages_ms": {name: summarize(v, "ms") for name, v in stages.items()},
+                                            "slowest_cases": [(c["case"], c["median_ms"], c["expansions"])
+                                                              for c in slowest],
+                                            "kernel_warm_up_s": warm_up_s})
     if settings.profile:
         result["profile"] = _profile(replan, min(len(cases), 20))
     return result
