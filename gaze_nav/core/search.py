@@ -391,11 +391,12 @@ def astar_run(cost: np.ndarray, step_m: float, walk: np.ndarray, hcell: np.ndarr
         cell = int(y) * width + int(x)
         cell_expanded[cell] = 1
         expanded += 1
-        if math.hypot(x - tx, y - ty) <= ttol:
+        # hypot(a, b) >= max(|a|, |b|): the cheap test only skips a hypot whose comparison would fail.
+        if max(abs(x - tx), abs(y - ty)) <= ttol and math.hypot(x - tx, y - ty) <= ttol:
             ints[I_LAST] = b
             code = REACHED
             break
-        if partial:
+        if partial and max(abs(x - gx), abs(y - gy)) < closest_d:
             d_goal = math.hypot(x - gx, y - gy)
             if d_goal < closest_d:
                 closest_d = d_goal
