@@ -67,6 +67,7 @@ Pure numpy/scipy, arrays indexed ``[iy, ix]`` (x along the width), no ROS.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -391,6 +392,15 @@ def build_costmap(
                    extra_cost_per_m=extra, footprint_model=footprint_model, inside=inside, unseen=unseen)
 
 
+@functools.lru_cache(maxsize=8)
+def _cell_centres(height: int, width: int, resolution_m: float) -> np.ndarray:
+    """(height, width, 2) read-only: the cell centres (x, y) [m] of a grid's corner frame (cached per size)."""
+    ix, iy = np.meshgrid(np.arange(width), np.arange(height))
+    centres = np.stack([(ix + 0.5) * resolution_m, (iy + 0.5) * resolution_m], axis=-1)
+    centres.setflags(write=False)
+    return centres
+
+
 def align_to_odom(values: np.ndarray, resolution_m: float, odom_from_corner: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The grid's values on the odom-aligned lattice (cell centres at integer multiples of the resolution).
@@ -416,11 +426,10 @@ def align_to_odom(values: np.ndarray, resolution_m: float, odom_from_corner: np.
     trans = np.asarray(odom_from_corner, dtype=np.float64)[:2, 3]
     if np.allclose(rot, np.eye(2), rtol=0.0, atol=1e-12):  # already aligned with odom
         return values, np.asarray(odom_from_corner, dtype=np.float64), np.ones(values.shape, dtype=bool)
-    ix, iy = np.meshgrid(np.arange(width), np.arange(height))
-    local = np.stack([(ix + 0.5) * res, (iy + 0.5) * res], axis=-1)
-    odom = local @ rot.T + trans
-    lattice = np.rint(odom / res)
-    on_lattice = np.allclose(odom / res, lattice, atol=1e-6)
+    odom = _cell_centres(height, width, res) @ rot.T + trans
+    scaled = odom / res
+    lattice = np.rint(scaled)
+    on_lattice = bool(np.all(np.abs(scaled - lattice) <= 1e-6 + 1e-5 * np.abs(lattice)))  # np.allclose(atol=1e-6)
     g = lattice.astype(np.int64)
     gx0, gy0 = int(g[..., 0].min()), int(g[..., 1].min())
     out_w, out_h = int(g[..., 0].max()) - gx0 + 1, int(g[..., 1].max()) - gy0 + 1
