@@ -168,7 +168,9 @@ def _translation(x_m: float, y_m: float) -> np.ndarray:
 
 def replan_times_ms(cases: Sequence[PlanCase], params: Mapping[str, Any] | None = None,
                     repeats: int = 5) -> list[tuple[PlanCase, Any, float]]:
-    """Time one whole replan per case (``build_costmap`` + ``Planner.plan``), as ``planner_node`` does it.
+    """Time one whole replan per case: ``build_costmap`` (its defaults: the bare disc, no inflation, the grid
+    as it is) + ``Planner.plan``. The bench's ``plan_vs_frame`` measures it with ``planner_node``'s costmap
+    settings and its odom alignment (``gaze-nav-bench --figures plan_vs_frame``).
 
     Args:
         cases: the cases.
