@@ -496,12 +496,10 @@ class Planner:
         to ``A + o_j`` (``o_j`` the j-th distinct end-cell offset of the motions), ``inf``: no edge (compiled,
         :func:`gaze_nav.core.search.cell_weights_kernel`, without the GIL)."""
         walk = np.ascontiguousarray(costmap.walkable(self.config.p_walkable).ravel())
-        lattice = self._lattice(costmap.resolution_m)
         # One "set" per heading: the table's own columns (step_m already in), grouped by end offset.
         end_xy, end_start, end_k = self._end_offsets(costmap.resolution_m)
         least = np.ascontiguousarray(np.asarray(table, dtype=np.float64).T)
-        return search.cell_weights_kernel(least, walk, costmap.width, costmap.height, 1.0, lattice.end_xy,
-                                          end_start, end_k)
+        return search.cell_weights_kernel(least, walk, costmap.width, costmap.height, 1.0, end_xy, end_start, end_k)
 
     def cell_lower_bound(
         self,
@@ -764,9 +762,8 @@ class Planner:
         walk = np.ascontiguousarray(costmap.walkable(self.config.p_walkable).ravel())
         cost = np.ascontiguousarray(costmap.cost_per_m(self.config.cost_gain).ravel())
         least = self._swept_least(costmap, walk, cost)
-        tables = _Tables(least=least, weights=self._weights(costmap, walk, least),
-                         end_xy=self._lattice(costmap.resolution_m).end_xy, width=costmap.width,
-                         height=costmap.height, walk=walk, cost=cost)
+        tables = _Tables(weights=self._weights(costmap, walk, least), end_xy=self._lattice(costmap.resolution_m).end_xy,
+                         width=costmap.width, height=costmap.height, walk=walk, cost=cost)
         self._tables_cache = (costmap, tables)
         return tables
 
@@ -962,7 +959,6 @@ class Planner:
 class _Tables:
     """Per-map search tables (built once per costmap)."""
 
-    least: np.ndarray  # (sets, cells) least cost per metre over each distinct swept set (Planner._swept_least)
     weights: np.ndarray  # (cells, J) the cell graph, dense (Planner.cell_weights)
     end_xy: np.ndarray  # (J, 2) the cell graph's offsets
     width: int
