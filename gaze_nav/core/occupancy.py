@@ -225,6 +225,22 @@ class GridViews:
     column_observed: np.ndarray
 
 
+@dataclass(frozen=True, eq=False)
+class TopView:
+    """What the top-view occupancy grid needs of :class:`GridViews`, alone (the planner's map: made and sent
+    before the rest of the views). Same arrays as the :class:`GridViews` of the same state.
+
+    Attributes:
+        pose: the gaze_grid pose the view is expressed in.
+        top_probability: (N_y, N_x) top view, ``max_z P``.
+        column_observed: (N_y, N_x) True where any cell of the column was ever updated.
+    """
+
+    pose: GridPose
+    top_probability: np.ndarray
+    column_observed: np.ndarray
+
+
 class EgocentricOccupancyGrid:
     """The egocentric 3D log-odds grid, stored world-anchored (see the module docstring).
 
@@ -559,10 +575,7 @@ class EgocentricOccupancyGrid:
     # ------------------------------------------------------------------ views
     def views(self) -> GridViews:
         """The egocentric grid at the current pose (nearest storage cell per egocentric cell)."""
-        nx, ny, nz = self._config.size_cells
-        columns = self._sample_xy.reshape(-1)
-        logodds_ego = self._logodds.reshape(-1, nz)[columns].reshape(ny, nx, nz)
-        observed = self._observed.reshape(-1, nz)[columns].reshape(ny, nx, nz)
+        logodds_ego, observed = self._sampled()
         probability = probability_of(logodds_ego)
         entropy = binary_entropy_bits(probability)
         return GridViews(
@@ -575,6 +588,20 @@ class EgocentricOccupancyGrid:
             column_entropy_bits=entropy.sum(axis=2),
             column_observed=observed.any(axis=2),
         )
+
+    def top_view(self) -> TopView:
+        """The top view and its observed columns alone, as :meth:`views` computes them (cheaper: no
+        entropy)."""
+        logodds_ego, observed = self._sampled()
+        return TopView(self._pose, probability_of(logodds_ego).max(axis=2), observed.any(axis=2))
+
+    def _sampled(self) -> tuple[np.ndarray, np.ndarray]:
+        """The egocentric (N_y, N_x, N_z) log-odds and observed flags: the nearest storage cell of each."""
+        nx, ny, nz = self._config.size_cells
+        columns = self._sample_xy.reshape(-1)
+        logodds_ego = self._logodds.reshape(-1, nz)[columns].reshape(ny, nx, nz)
+        observed = self._observed.reshape(-1, nz)[columns].reshape(ny, nx, nz)
+        return logodds_ego, observed
 
     def cell_centres(self) -> np.ndarray:
         """(N_y, N_x, N_z, 3) cell centres [m] in gaze_grid (C-order = the voxel cloud's point order)."""

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, fields
 from typing import Any
 
@@ -161,10 +162,11 @@ def config_problem(config: StereoConfig) -> str | None:
 
 @dataclass(frozen=True)
 class StereoTimings:
-    """Wall time of each stage of one pair [s]: ``rectify_s`` = grey conversion, input checks and (with
-    ``rectify``) remapping; ``match_s`` = the OpenCV matcher; ``reproject_s`` = depth limits, valid mask
-    and points; ``total_s`` = all of them. ``rectify_s`` includes the vertical alignment (its measurement on
-    every ``alignment_period``-th pair, its correction on every pair)."""
+    """Wall time of each stage of one pair [s]: ``match_s`` = the OpenCV matcher; ``reproject_s`` = depth
+    limits, valid mask and points (of the match used); ``total_s`` = the whole pair; ``rectify_s`` = the
+    rest: grey conversion, input checks, (with ``rectify``) remapping and the vertical alignment (its
+    correction on every pair; on a measuring pair, the wait for the measurement beyond the overlapped
+    match, and a second match if the new estimate moved the pixels)."""
 
     rectify_s: float
     match_s: float
@@ -291,6 +293,7 @@ class StereoProcessor:
         self._rect_cache: dict[str, tuple[CameraModel, np.ndarray, np.ndarray]] = {}
         self._ray_cache: tuple[tuple, np.ndarray, np.ndarray] | None = None
         self._alignment: VerticalAlignment | None = None
+        self._measure_pool: ThreadPoolExecutor | None = None
         self._pairs = 0
         self.set_config(config or StereoConfig())
 
@@ -326,6 +329,12 @@ class StereoProcessor:
     ) -> StereoResult:
         """Match one pair and reproject its valid pixels.
 
+        On a pair that measures the vertical alignment (every ``alignment_period``-th), the measurement
+        runs in a helper thread (OpenCV releases the GIL) while this thread matches the pair corrected with
+        the estimate *before* it; if the new estimate corrects the right image to the very same pixels (it
+        stays below ``min_correction_px``, or does not move), that match is the result, else the pair is
+        matched again with the new correction. The result is the same as measuring first, then matching.
+
         Args:
             left, right: images of ``encoding`` (see :func:`to_grey`), rectified unless ``config.rectify``.
             left_model, right_model: their calibration (CameraInfo); ``P`` gives the rectified geometry.
@@ -342,13 +351,52 @@ class StereoProcessor:
             left_grey = self.rectify("left", left_grey, left_model)
             right_grey = self.rectify("right", right_grey, right_model)
         alignment = AlignmentEstimate()
+        matched = None
         if self._alignment is not None:
             camera = (right_model.fx, right_model.cx, right_model.cy)
+            corrected = self._alignment.correct(right_grey, *camera)  # with the estimate so far
             if self._pairs % cfg.alignment_period == 0:
-                self._alignment.update(left_grey, right_grey, *camera)
-            right_grey = self._alignment.correct(right_grey, *camera)
+                measuring = self._measurer().submit(self._alignment.update, left_grey, right_grey, *camera)
+                try:
+                    matched = self._match(left_grey, corrected, left_model, right_model, baseline)
+                finally:
+                    measuring.result()  # the measurement's own exception, if any, goes to the caller
+                updated = self._alignment.correct(right_grey, *camera)
+                if updated is not corrected and not np.array_equal(updated, corrected):
+                    matched = None  # the new estimate moves pixels: match the newly corrected image
+                corrected = updated
+            right_grey = corrected
             alignment = self._alignment.estimate
         self._pairs += 1
+        if matched is None:
+            matched = self._match(left_grey, right_grey, left_model, right_model, baseline)
+        disparity, valid, points, match_s, reproject_s = matched
+        total = time.perf_counter() - t0
+
+        height, width = left_grey.shape
+        window = _valid_window(width, height, cfg)
+        return StereoResult(
+            disparity_px=disparity, valid=valid, points_m=points, focal_px=left_model.fx, baseline_m=baseline,
+            min_disparity_px=float(cfg.min_disparity),
+            max_disparity_px=float(cfg.min_disparity + cfg.num_disparities - 1),
+            valid_window=window,
+            timings=StereoTimings(rectify_s=total - match_s - reproject_s, match_s=match_s,
+                                  reproject_s=reproject_s, total_s=total),
+            alignment=alignment,
+        )
+
+    def _measurer(self) -> ThreadPoolExecutor:
+        """The helper thread of the alignment measurements (made on first use)."""
+        if self._measure_pool is None:
+            self._measure_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="stereo_alignment")
+        return self._measure_pool
+
+    def _match(self, left_grey: np.ndarray, right_grey: np.ndarray, left_model: CameraModel,
+               right_model: CameraModel, baseline: float
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:
+        """Match a grey pair ready for the matcher and reproject its valid pixels: ``(disparity, valid,
+        points, match_s, reproject_s)`` (the two wall times [s])."""
+        cfg = self._config
         t1 = time.perf_counter()
         try:
             raw = self._matcher.compute(left_grey, right_grey)
@@ -378,17 +426,7 @@ class StereoProcessor:
         if not np.array_equal(left_model.R, np.eye(3)):
             points = points @ left_model.R.astype(np.float32)  # rows: R^T p, rectified -> camera frame
         t3 = time.perf_counter()
-
-        height, width = left_grey.shape
-        window = _valid_window(width, height, cfg)
-        return StereoResult(
-            disparity_px=disparity, valid=valid, points_m=points, focal_px=fx, baseline_m=baseline,
-            min_disparity_px=float(cfg.min_disparity),
-            max_disparity_px=float(cfg.min_disparity + cfg.num_disparities - 1),
-            valid_window=window,
-            timings=StereoTimings(rectify_s=t1 - t0, match_s=t2 - t1, reproject_s=t3 - t2, total_s=t3 - t0),
-            alignment=alignment,
-        )
+        return disparity, valid, points, t2 - t1, t3 - t2
 
     def _rays(self, model: CameraModel) -> tuple[np.ndarray, np.ndarray]:
         """Per-pixel ``(u - cx) / fx`` and ``(v - cy) / fy`` (float32, (H, W)), cached per geometry."""

@@ -210,12 +210,13 @@ class OccupancyNode(Node):
 
         The transform goes first (as the bridge's transforms precede its images), so that a consumer
         of the grid or voxels normally has the grid's pose when the map arrives; the grid is sent
-        before the entropy and voxel messages are even built, so the planner starts at once.
+        before the rest of the views (entropy) and the entropy and voxel messages are even computed,
+        so the planner starts at once.
         """
-        views = self.grid.views()
-        transform, grid = self.messages.make_map(views, stamp)
+        transform, grid = self.messages.make_map(self.grid.top_view(), stamp)
         self.transform_pub.publish(transform)
         self.grid_pub.publish(grid)
+        views = self.grid.views()
         entropy, voxels = self.messages.make_details(views, stamp)
         self.entropy_pub.publish(entropy)
         self.voxels_pub.publish(voxels)

@@ -21,7 +21,7 @@ from std_msgs.msg import Header
 from gaze_nav.conversions.occupancy_grid import GridInfo, array_to_grid, probability_to_percent
 from gaze_nav.conversions.pointcloud import make_cloud
 from gaze_nav.conversions.transforms import matrix_to_transform
-from gaze_nav.core.occupancy import EgocentricOccupancyGrid, GridViews
+from gaze_nav.core.occupancy import EgocentricOccupancyGrid, GridViews, TopView
 from gaze_nav.geometry import make_transform
 
 
@@ -61,8 +61,9 @@ class MapMessages:
         entropy, voxels = self.make_details(views, stamp)
         return MapViewMessages(transform, grid, entropy, voxels)
 
-    def make_map(self, views: GridViews, stamp: Any) -> tuple[TransformStamped, OccupancyGrid]:
-        """What the planner waits for: the odom → grid transform and the top-view occupancy grid."""
+    def make_map(self, views: GridViews | TopView, stamp: Any) -> tuple[TransformStamped, OccupancyGrid]:
+        """What the planner waits for: the odom → grid transform and the top-view occupancy grid (of the
+        views, or of the top view alone: :meth:`EgocentricOccupancyGrid.top_view`)."""
         header = Header(stamp=stamp, frame_id=self.grid_frame)
         transform = matrix_to_transform(views.pose.matrix(), self.odom_frame, self.grid_frame, stamp)
         top = probability_to_percent(views.top_probability, views.column_observed)
