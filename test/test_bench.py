@@ -99,3 +99,31 @@ def test_octomap_scan_file_round_trip(tmp_path: Path) -> None:
     assert header.tolist() == [0.5, -1.0, 1.25, 0.0, 0.0, 0.0, 1.0]
     assert int(np.frombuffer(data[68:76], "<u8")[0]) == 2
     np.testing.assert_array_equal(np.frombuffer(data[76:], "<f4").reshape(-1, 3), points)
+
+
+def test_loop_children_get_the_fastdds_profile_unless_the_caller_names_one(monkeypatch: pytest.MonkeyPatch,
+                                                                           tmp_path: Path) -> None:
+    """The loop's nodes run with the shared-memory profile (a segment of SHM_SEGMENT_BYTES, no other
+    transport than shared memory and UDPv4); a profile the caller exported wins; no profile, no variable."""
+    import xml.etree.ElementTree as ElementTree
+
+    from gaze_nav.ros.qos import FASTDDS_PROFILE_ENV, SHM_SEGMENT_BYTES, write_fastdds_profile
+
+    path = write_fastdds_profile(tmp_path)
+    ns = {"p": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
+    root = ElementTree.parse(path).getroot()
+    descriptors = {d.findtext("p:transport_id", namespaces=ns): d
+                   for d in root.iterfind(".//p:transport_descriptor", ns)}
+    assert {d.findtext("p:type", namespaces=ns) for d in descriptors.values()} == {"SHM", "UDPv4"}
+    assert descriptors["gaze_nav_shm"].findtext("p:segment_size", namespaces=ns) == str(SHM_SEGMENT_BYTES)
+    participant = root.find("p:participant", ns)
+    assert participant.get("is_default_profile") == "true"
+    assert participant.findtext("p:rtps/p:useBuiltinTransports", namespaces=ns) == "false"
+    assert [t.text for t in participant.iterfind("p:rtps/p:userTransports/p:transport_id", ns)] == [
+        "gaze_nav_shm", "gaze_nav_udp"]
+
+    monkeypatch.delenv(FASTDDS_PROFILE_ENV, raising=False)
+    assert bench._child_env(path)[FASTDDS_PROFILE_ENV] == str(path)
+    assert FASTDDS_PROFILE_ENV not in bench._child_env(None)
+    monkeypatch.setenv(FASTDDS_PROFILE_ENV, "/elsewhere.xml")
+    assert bench._child_env(path)[FASTDDS_PROFILE_ENV] == "/elsewhere.xml"

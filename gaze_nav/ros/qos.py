@@ -1,4 +1,7 @@
-"""The QoS profiles of the topic contract (see the README's topic table)."""
+"""The QoS profiles of the topic contract (see the README's topic table), and a Fast DDS profile for the
+large messages of the loop."""
+
+from pathlib import Path
 
 from rclpy.qos import (
     DurabilityPolicy,
@@ -12,8 +15,10 @@ from rclpy.qos import (
 SENSOR_QOS = qos_profile_sensor_data
 
 #: ``/stereo/points``: reliable, volatile, keep last 10. A 320 x 240 cloud is ~650 kB, beyond Fast DDS's
-#: default shared-memory segment, so it crosses processes as ~10 UDP fragments; best effort loses the
-#: whole cloud with any fragment (about one in nine at 30 Hz on loopback), reliable resends the fragment.
+#: default shared-memory segment (512 kB), so it crosses processes as ~10 UDP fragments; best effort loses the
+#: whole cloud with any fragment (about one in nine at 30 Hz on loopback), reliable resends the fragment
+#: (after the writer's first heartbeat, 12 ms later: a quarter of the clouds came 12 ms late). With
+#: :data:`FASTDDS_PROFILE_XML` the clouds fit the writer's shared-memory segment instead.
 #: Keep-last never blocks the stereo node on a slow reader, and best-effort subscribers (RViz's sensor
 #: preset) still match.
 CLOUD_QOS = QoSProfile(
@@ -59,3 +64,48 @@ LATCHED_QUEUE_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
+
+
+#: Shared-memory segment of every participant under :data:`FASTDDS_PROFILE_XML` [bytes]: several clouds
+#: (~650 kB) and voxel clouds (~450 kB) in flight fit.
+SHM_SEGMENT_BYTES = 4 * 1024 * 1024
+
+#: A Fast DDS (2.x) XML profile for the loop's processes: the built-in transports (shared memory and UDPv4),
+#: the shared-memory segment enlarged to :data:`SHM_SEGMENT_BYTES`, so that a cloud goes through shared
+#: memory between processes of one machine instead of UDP fragments. Other hosts still use UDP. The
+#: discovery range (``ROS_AUTOMATIC_DISCOVERY_RANGE``) and the QoS are unchanged.
+FASTDDS_PROFILE_XML = f"""<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <transport_descriptors>
+    <transport_descriptor>
+      <transport_id>gaze_nav_shm</transport_id>
+      <type>SHM</type>
+      <segment_size>{SHM_SEGMENT_BYTES}</segment_size>
+    </transport_descriptor>
+    <transport_descriptor>
+      <transport_id>gaze_nav_udp</transport_id>
+      <type>UDPv4</type>
+    </transport_descriptor>
+  </transport_descriptors>
+  <participant profile_name="gaze_nav_participant" is_default_profile="true">
+    <rtps>
+      <userTransports>
+        <transport_id>gaze_nav_shm</transport_id>
+        <transport_id>gaze_nav_udp</transport_id>
+      </userTransports>
+      <useBuiltinTransports>false</useBuiltinTransports>
+    </rtps>
+  </participant>
+</profiles>
+"""
+
+#: The environment variable Fast DDS 2.x reads its default XML profile file from.
+FASTDDS_PROFILE_ENV = "FASTRTPS_DEFAULT_PROFILES_FILE"
+
+
+def write_fastdds_profile(directory: Path) -> Path:
+    """Write :data:`FASTDDS_PROFILE_XML` into ``directory``; returns the file (set it in
+    :data:`FASTDDS_PROFILE_ENV` of the processes to start)."""
+    path = Path(directory) / "gaze_nav_fastdds.xml"
+    path.write_text(FASTDDS_PROFILE_XML)
+    return path

@@ -26,7 +26,9 @@ never counted. Figures (median and p90 over the repetitions):
     last pair of each iteration (the map's stamp), image stamp -> ``/planner/path`` and, on gaze
     iterations, -> ``/gaze/target`` (arrival wall time minus the wall time the pair with that stamp was
     published), and dropped pairs (pairs published minus clouds the occupancy node integrated, from its
-    ``/diagnostics`` counters after the run). Goal: 0 dropped, p50 <= 33 ms, p99 <= 66 ms.
+    ``/diagnostics`` counters after the run). Goal: 0 dropped, p50 <= 33 ms, p99 <= 66 ms. The nodes run
+    with the Fast DDS profile :data:`gaze_nav.ros.qos.FASTDDS_PROFILE_XML` (clouds through shared memory;
+    ``--default-dds``: Fast DDS's defaults, the clouds as UDP fragments).
 ``mock_camera``
     the whole graph as a user runs it (``gaze-nav-bringup --walk`` on the paper's room, processes and
     ``--in-process``): stereo pairs per second the mock publishes, counted by the bench's own
@@ -110,6 +112,7 @@ class Settings:
     loop_warmup_s: float = 3.0
     loop_grace_s: float = 2.0
     loop_variants: tuple[str, ...] = ("processes", "in_process")
+    loop_dds_profile: bool = True
     live_timeout_s: float = 120.0
     profile: bool = False
     keep_logs: Path | None = None
@@ -644,11 +647,17 @@ class _LoopProbe:
             pub.publish(image)
 
 
-def _child_env() -> dict[str, str]:
-    """Environment of the loop's child processes: this gaze_nav first on the path, DDS on localhost."""
+def _child_env(dds_profile: Path | None = None) -> dict[str, str]:
+    """Environment of the loop's child processes: this gaze_nav first on the path, DDS on localhost and, with
+    ``dds_profile``, that Fast DDS profile (:data:`gaze_nav.ros.qos.FASTDDS_PROFILE_XML`) unless the caller's
+    environment names one."""
     import gaze_nav
 
     env = dict(os.environ)
+    if dds_profile is not None:
+        from gaze_nav.ros.qos import FASTDDS_PROFILE_ENV
+
+        env.setdefault(FASTDDS_PROFILE_ENV, str(dds_profile))
     root = str(Path(gaze_nav.__file__).resolve().parents[1])
     env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -705,7 +714,16 @@ def run_loop(bench: Bench, variant: str) -> dict[str, Any]:
         else:
             code = "import sys; from gaze_nav.tools.bench import serve_in_process as s; sys.exit(s(sys.argv))"
             commands.append(("in_process", [sys.executable, "-c", code, *ros_args]))
-        env = _child_env()
+        from gaze_nav.ros.qos import FASTDDS_PROFILE_ENV, SHM_SEGMENT_BYTES, write_fastdds_profile
+
+        profile = write_fastdds_profile(Path(tmp)) if settings.loop_dds_profile else None
+        env = _child_env(profile)
+        if os.environ.get(FASTDDS_PROFILE_ENV):
+            dds = f"{FASTDDS_PROFILE_ENV}={os.environ[FASTDDS_PROFILE_ENV]} (the caller's)"
+        elif profile is not None:
+            dds = f"gaze_nav.ros.qos.FASTDDS_PROFILE_XML (shared memory segment {SHM_SEGMENT_BYTES >> 20} MiB)"
+        else:
+            dds = "Fast DDS defaults"
         processes: list[subprocess.Popen] = []
         logs: list[Path] = []
         context = Context()
@@ -827,6 +845,7 @@ def run_loop(bench: Bench, variant: str) -> dict[str, Any]:
         "ratio": None if ours["median"] is None else ours["median"] / FRAME_PERIOD_MS, "met": met,
         "details": {
             "window_s": settings.loop_s, "warmup_s": settings.loop_warmup_s, "startup_s": startup_s,
+            "dds_profile": dds,
             "stamp_to_grid_ms": summarize(latency_ms(probe.grid_stamps), "ms"),
             "publish_interval_ms": summarize(intervals, "ms"), "late_ticks": late,
             "node_timings": _diagnostic_timings(diag_end),
@@ -1255,6 +1274,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="loop_30hz: only the in-process variant (default: both variants)")
     parser.add_argument("--loop-s", type=float,
                         help="loop_30hz measurement window [s] (default 60, quick 10)")
+    parser.add_argument("--default-dds", action="store_true",
+                        help="loop_30hz: the nodes with Fast DDS's default transports (default: the loop's profile, "
+                             "clouds through shared memory)")
     parser.add_argument("--live-s", type=float,
                         help="mock_camera / walk_ratio: longest live run [s] (default 120, quick 30)")
     parser.add_argument("--repeats", type=int,
@@ -1276,6 +1298,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         settings = replace(settings, loop_variants=("in_process",))
     if args.loop_s is not None:
         settings = replace(settings, loop_s=args.loop_s)
+    if args.default_dds:
+        settings = replace(settings, loop_dds_profile=False)
     if args.live_s is not None:
         settings = replace(settings, live_timeout_s=args.live_s)
     if args.repeats is not None:
