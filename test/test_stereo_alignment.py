@@ -78,3 +78,32 @@ def test_the_processor_measures_on_every_alignment_period_th_pair():
     assert estimates[0].tracks > 0 and estimates[0] == estimates[1] == estimates[2]
     with pytest.raises(ValueError, match="alignment_period"):
         StereoConfig(alignment_period=0)
+
+
+@pytest.mark.parametrize("texture", ["ideal", "realistic"])
+def test_the_overlapped_measurement_gives_what_measuring_first_gives(texture: str):
+    """The processor measures in a helper thread while it matches with the previous estimate: its points,
+    disparities and estimates are exactly those of measuring first, then correcting and matching (ideal:
+    the correction stays off, the overlapped match is kept; realistic: every new estimate moves the pixels,
+    the pair is matched again)."""
+    sim = Simulator(replace(load_scenario(PAPER), texture=texture))
+    cam = (sim.rig.right.fx, sim.rig.right.cx, sim.rig.right.cy)
+    processor = StereoProcessor(StereoConfig(alignment_period=2))
+    plain = StereoProcessor(StereoConfig(vertical_alignment=False))
+    reference = VerticalAlignment(max_disparity_px=StereoConfig().num_disparities)
+    corrections = 0
+    for i in range(5):
+        sim.set_neck_target(math.radians(8.0 * i), math.radians(30.0))
+        for _ in range(10):
+            sim.step(0.05)
+        left, right = sim.render()
+        result = processor.process(left, right, sim.rig.left, sim.rig.right)
+        if i % 2 == 0:
+            reference.update(left, right, *cam)
+        corrected = reference.correct(right, *cam)
+        corrections += corrected is not right
+        expected = plain.process(left, corrected, sim.rig.left, sim.rig.right)
+        np.testing.assert_array_equal(result.points_m, expected.points_m)
+        np.testing.assert_array_equal(result.disparity_px, expected.disparity_px)
+        assert result.alignment == reference.estimate
+    assert corrections == (0 if texture == "ideal" else 5)

@@ -359,8 +359,11 @@ class StereoProcessor:
                 measuring = self._measurer().submit(self._alignment.update, left_grey, right_grey, *camera)
                 try:
                     matched = self._match(left_grey, corrected, left_model, right_model, baseline)
-                finally:
-                    measuring.result()  # the measurement's own exception, if any, goes to the caller
+                except Exception:
+                    measuring.result()  # a failed measurement comes first, as when it ran first
+                    self._pairs += 1  # the pair counts, as when the matcher failed after the measurement
+                    raise
+                measuring.result()  # the measurement's own exception, if any, goes to the caller
                 updated = self._alignment.correct(right_grey, *camera)
                 if updated is not corrected and not np.array_equal(updated, corrected):
                     matched = None  # the new estimate moves pixels: match the newly corrected image
