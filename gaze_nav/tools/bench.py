@@ -26,9 +26,9 @@ never counted. Figures (median and p90 over the repetitions):
     last pair of each iteration (the map's stamp), image stamp -> ``/planner/path`` and, on gaze
     iterations, -> ``/gaze/target`` (arrival wall time minus the wall time the pair with that stamp was
     published), and dropped pairs (pairs published minus clouds the occupancy node integrated, from its
-    ``/diagnostics`` counters after the run). Goal: 0 dropped, p50 <= 33 ms, p99 <= 66 ms. The nodes run
-    with the Fast DDS profile :data:`gaze_nav.ros.qos.FASTDDS_PROFILE_XML` (clouds through shared memory;
-    ``--default-dds``: Fast DDS's defaults, the clouds as UDP fragments).
+    ``/diagnostics`` counters after the run). Goal: 0 dropped, p50 <= 33 ms, p99 <= 66 ms. The node
+    processes run with the Fast DDS profile :data:`gaze_nav.ros.qos.FASTDDS_PROFILE_XML` (clouds through
+    shared memory; ``--default-dds``: Fast DDS's defaults, the clouds as UDP fragments).
 ``mock_camera``
     the whole graph as a user runs it (``gaze-nav-bringup --walk`` on the paper's room, processes and
     ``--in-process``): stereo pairs per second the mock publishes, counted by the bench's own
@@ -716,7 +716,9 @@ def run_loop(bench: Bench, variant: str) -> dict[str, Any]:
             commands.append(("in_process", [sys.executable, "-c", code, *ros_args]))
         from gaze_nav.ros.qos import FASTDDS_PROFILE_ENV, SHM_SEGMENT_BYTES, write_fastdds_profile
 
-        profile = write_fastdds_profile(Path(tmp)) if settings.loop_dds_profile else None
+        # Only the processes variant sends clouds between processes; in one process they never leave it.
+        profile = (write_fastdds_profile(Path(tmp)) if settings.loop_dds_profile and variant == "processes"
+                   else None)
         env = _child_env(profile)
         if os.environ.get(FASTDDS_PROFILE_ENV):
             dds = f"{FASTDDS_PROFILE_ENV}={os.environ[FASTDDS_PROFILE_ENV]} (the caller's)"
@@ -1275,8 +1277,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--loop-s", type=float,
                         help="loop_30hz measurement window [s] (default 60, quick 10)")
     parser.add_argument("--default-dds", action="store_true",
-                        help="loop_30hz: the nodes with Fast DDS's default transports (default: the loop's profile, "
-                             "clouds through shared memory)")
+                        help="loop_30hz: the node processes with Fast DDS's default transports (default: the loop's "
+                             "profile, clouds through shared memory)")
     parser.add_argument("--live-s", type=float,
                         help="mock_camera / walk_ratio: longest live run [s] (default 120, quick 30)")
     parser.add_argument("--repeats", type=int,
