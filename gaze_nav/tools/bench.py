@@ -28,7 +28,9 @@ never counted. Figures (median and p90 over the repetitions):
     published), and dropped pairs (pairs published minus clouds the occupancy node integrated, from its
     ``/diagnostics`` counters after the run). Goal: 0 dropped, p50 <= 33 ms, p99 <= 66 ms. The node
     processes run with the Fast DDS profile :data:`gaze_nav.ros.qos.FASTDDS_PROFILE_XML` (clouds through
-    shared memory; ``--default-dds``: Fast DDS's defaults, the clouds as UDP fragments).
+    shared memory; ``--default-dds``: Fast DDS's defaults, the clouds as UDP fragments). The recorded head
+    sweep stands still, so the planner plans the standing way (``known_radius_m`` 0, as the standing
+    experiment: a held path would be an empty one).
 ``mock_camera``
     the whole graph as a user runs it (``gaze-nav-bringup --walk`` on the paper's room, processes and
     ``--in-process``): stereo pairs per second the mock publishes, counted by the bench's own
@@ -720,7 +722,10 @@ def run_loop(bench: Bench, variant: str) -> dict[str, Any]:
     recording = bench.recording(SPEC_320)
     period = 1.0 / CAMERA_RATE_HZ
     with tempfile.TemporaryDirectory(prefix="gaze_nav_bench_") as tmp:
-        ros_args = ["--ros-args", "--params-file", str(bench.params_file)]
+        # the recording stands still: no known-space gate (a per-node file after the parameters file wins)
+        standing = Path(tmp) / "standing.yaml"
+        standing.write_text(yaml.safe_dump({"planner_node": {"ros__parameters": {"known_radius_m": 0.0}}}))
+        ros_args = ["--ros-args", "--params-file", str(bench.params_file), "--params-file", str(standing)]
         commands: list[tuple[str, list[str]]] = []
         if variant == "processes":
             for name in LOOP_NODES:
