@@ -497,8 +497,10 @@ def test_bringup_runs_records_and_stops_cleanly_after_duration(tmp_path):
         stamps = {side: [header_stamp_ns(data)
                          for _, _, data in reader.messages([topics[f"/stereo/{side}/image_rect"]])]
                   for side in ("left", "right")}
-    # the same pairs in both eyes (but the last, when the recording ends between its two images) ...
-    assert stamps["left"] and len(set(stamps["left"]) ^ set(stamps["right"])) <= 1
+    # the same pairs in both eyes, but at the recording's two ends (it can start, as it can stop, between the
+    # two images of a pair) ...
+    both = sorted(set(stamps["left"]) | set(stamps["right"]))
+    assert stamps["left"] and set(stamps["left"]) ^ set(stamps["right"]) <= {both[0], both[-1]}
     # ... and one per 0.1 s bin of stamps
     assert len(stamps["left"]) == len({stamp // 100_000_000 for stamp in stamps["left"]})
 

@@ -299,7 +299,8 @@ def _clock_jump_graph(ros: Any) -> dict[str, Any]:
 
     nodes = {
         "occupancy": ros.node(OccupancyNode, diagnostics_period_s=0.0),
-        "planner": ros.node(PlannerNode, diagnostics_period_s=0.0),
+        # a standing graph: the paper's planner (no known-space gate), so every map has its path
+        "planner": ros.node(PlannerNode, diagnostics_period_s=0.0, parameter_overrides={"known_radius_m": 0.0}),
         "gaze": ros.node(GazeNode, diagnostics_period_s=0.0, parameter_overrides={"wait_for_plan": False}),
     }
     io = {

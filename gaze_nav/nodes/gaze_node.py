@@ -30,8 +30,8 @@ No path (:mod:`gaze_nav.core.recovery`): each iteration with an empty path is a 
 differ in where they look while walking): gaze at the best blocking cell within the neck's reach (source
 ``recovery``) or, if none, publish ``/gaze/turn_request`` (PoseStamped in ``odom_frame``, map stamp: the
 robot's x, y and the yaw to turn to).
-``recovery_max_tries`` tries, then ``goal unreachable`` (ERROR); a path that moves the robot or a new goal ends
-it; a turn in place does not (no try; looks only).
+``recovery_max_tries`` tries, then ``goal unreachable`` (ERROR), but while the planner holds a path (its gate)
+a new episode of looks; a path that moves the robot or a new goal ends it; a turn in place does not.
 
 Bad input (malformed voxels, a path with non-finite points or stamps that do not strictly increase, a
 non-finite goal or one in a frame not related to odom) is rejected (throttled warning, ``rejected.<reason>``
@@ -227,6 +227,9 @@ class GazeNode(Node):
         """The recovery on ``iteration`` (module docstring); True when it took this iteration's gaze."""
         if self._goal_odom_m is None:  # no goal: nothing to recover towards
             return False
+        held = support.held_xy(self._held, self._path, grid_from_odom, self.params["odom_frame"])
+        if held is not None and self.recovery.exhausted:  # a held path is no unreachable goal: look again
+            self.recovery.reset()
         state = self.recovery.observe(None if self._path is None else self._path.points_m[:, :2])  # any strategy
         if state in ("recovered", "unreachable", "try"):  # /diagnostics OK, ERROR or WARN
             level, text = self.recovery.status()
@@ -239,7 +242,6 @@ class GazeNode(Node):
         except TransformLookupError as error:
             self.health.reject("transform", f"base pose for the recovery gaze: {error}")
             return False
-        held = support.held_xy(self._held, self._path, grid_from_odom, self.params["odom_frame"])
         odom_from_grid = invert(grid_from_odom)
         action = self.recovery.decide(iteration.grid, grid_from_base, self._goal_odom_m[:2], odom_from_grid, held)
         header = Header(stamp=ns_to_stamp(iteration.stamp_ns), frame_id=self.params["odom_frame"])
