@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import sys
 import threading
+import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -13,13 +14,18 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
 
-def shutting_down(error: BaseException) -> bool:
+def shutting_down(error: BaseException, grace_s: float = 0.5) -> bool:
     """True when ``error`` is rclpy tearing down under a running callback after Ctrl-C / SIGTERM (the
-    signal handler shut the context down): e.g. "timer is canceled" or "cannot use Destroyable" from a
-    callback that was already taken. Configuration errors (``ValueError`` and parameter exceptions)
-    are never that."""
+    signal handler shuts the context down): e.g. "timer is canceled" or "cannot use Destroyable" from a
+    callback that was already taken, or a message take that the signal interrupted ("Unable to convert
+    call argument"), which can raise a moment before the handler has shut the context down: so the
+    context gets ``grace_s`` [s] to be seen shut down. Configuration errors (``ValueError`` and parameter
+    exceptions) are never that."""
     if isinstance(error, (ValueError, InvalidParameterValueException, ParameterException)):
         return False
+    deadline = time.monotonic() + grace_s
+    while rclpy.ok() and time.monotonic() < deadline:
+        time.sleep(0.01)
     return not rclpy.ok()
 
 
