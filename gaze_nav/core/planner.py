@@ -231,6 +231,14 @@ class PlannerConfig:
         """Time [s] to walk one motion: ``step_m / velocity_mps``."""
         return self.motions.step_m / self.velocity_mps
 
+    def turn_poses(self, x_m: float, y_m: float, yaw_from_rad: float, yaw_to_rad: float
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        """A turn in place at (``x_m``, ``y_m``) as timed poses ``(poses (N, 3), times_s (N,))``: headings
+        ``motions.heading_step_rad`` apart at ``turn_rate_dps`` (:func:`turn_in_place`)."""
+        yaws, times = turn_in_place(yaw_from_rad, yaw_to_rad, self.motions.heading_step_rad,
+                                    math.radians(self.turn_rate_dps))
+        return np.column_stack([np.full_like(yaws, x_m), np.full_like(yaws, y_m), yaws]), times
+
     def turn_time_s(self, angle_rad: float) -> float:
         """Time [s] to turn on the spot by ``angle_rad`` (wrapped to [-pi, pi]) at ``turn_rate_dps``."""
         return abs(math.remainder(angle_rad, 2.0 * math.pi)) / math.radians(self.turn_rate_dps)
@@ -613,11 +621,8 @@ class Planner:
             heading = math.atan2(y - start[1], x - start[0])
             if abs(math.remainder(heading - start[2], 2.0 * math.pi)) <= self.config.motions.max_turn_rad + _EPS:
                 return None
-        yaws, turn_times = turn_in_place(start[2], heading, self.config.motions.heading_step_rad,
-                                         math.radians(self.config.turn_rate_dps))
-        if len(yaws) < 2:
-            return None
-        return np.column_stack([np.full_like(yaws, start[0]), np.full_like(yaws, start[1]), yaws]), turn_times
+        turn = self.config.turn_poses(start[0], start[1], start[2], heading)
+        return turn if len(turn[0]) >= 2 else None
 
     def _plan(self, costmap: Costmap, start: tuple[float, float, float], goal: tuple[float, float],
               cancel: Callable[[], bool] | None, t0: float, cpu_deadline: float) -> PlanResult:

@@ -20,7 +20,7 @@ from gaze_nav.conversions.time import ns_to_stamp, stamp_to_ns
 from gaze_nav.conversions.transforms import matrix_to_pose
 from gaze_nav.core.costmap import Costmap, InflationConfig, KnownSpace, align_to_odom, build_costmap
 from gaze_nav.core.motions import generate_motions
-from gaze_nav.core.planner import Planner, PlannerConfig, PlanResult, turn_in_place
+from gaze_nav.core.planner import Planner, PlannerConfig, PlanResult
 from gaze_nav.geometry import invert, quat_to_matrix, rot_z, yaw_of
 from gaze_nav.ros.params import ParamSpec, check_frame_name
 from gaze_nav.ros.shared_parameters import FOOTPRINT_PARAMETER
@@ -273,10 +273,8 @@ def turn_path_msg(odom_from_base: np.ndarray, orientation: Any, config: PlannerC
     """A turn in place from the base's yaw to ``orientation``'s (a quaternion) as a timed Path in ``odom``:
     headings ``config``'s heading step apart at its ``turn_rate_dps`` (:func:`~gaze_nav.core.planner.turn_in_place`)."""
     q = orientation
-    yaws, times = turn_in_place(yaw_of(odom_from_base[:3, :3]), yaw_of(quat_to_matrix(q.x, q.y, q.z, q.w)),
-                                config.motions.heading_step_rad, math.radians(config.turn_rate_dps))
-    x, y = odom_from_base[0, 3], odom_from_base[1, 3]
-    poses = np.column_stack([np.full_like(yaws, x), np.full_like(yaws, y), yaws])
+    poses, times = config.turn_poses(float(odom_from_base[0, 3]), float(odom_from_base[1, 3]),
+                                     yaw_of(odom_from_base[:3, :3]), yaw_of(quat_to_matrix(q.x, q.y, q.z, q.w)))
     return timed_path_msg(poses, times, np.eye(4), stamp_ns, odom)
 
 
