@@ -145,6 +145,21 @@ def test_overrides_parse_yaml_values_and_reject_malformed_items() -> None:
             parse_overrides([bad])
 
 
+def test_overrides_take_an_integer_for_a_float_and_reject_what_the_node_would_refuse() -> None:
+    # A float parameter written as an integer is a float (ROS refuses an integer for a double parameter).
+    values = parse_overrides(["planner_node.known_radius_m=0", "occupancy_node.size_cells=[41, 41, 5]"])
+    assert values == {"planner_node": {"known_radius_m": 0.0}, "occupancy_node": {"size_cells": [41, 41, 5]}}
+    assert isinstance(values["planner_node"]["known_radius_m"], float)
+    for bad, why in (("planner_nod.known_radius_m=0.0", "no node 'planner_nod'"),
+                     ("planner_node.known_radius=0.0", "declares no parameter 'known_radius'"),
+                     ("planner_node.known_radius_m=fast", "of type float"),
+                     ("gaze_node.gaze_period=4.5", "of type int"),
+                     ("planner_node.known_radius_m=-1.0", "below the minimum"),
+                     ("gaze_node.strategy=sideways", "is not one of")):
+        with pytest.raises(ValueError, match=why):
+            parse_overrides([bad])
+
+
 def test_cli_rejects_a_period_that_is_not_a_whole_number_of_pairs(capsys) -> None:
     with pytest.raises(SystemExit) as exit_info:
         main(["--strategies", "active", "--seeds", "1", "--iterations", "1", "--iteration-period", "0.5",

@@ -8,6 +8,7 @@ and the store, and so the node's behaviour, is unchanged.
 
 from __future__ import annotations
 
+import importlib
 import math
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
@@ -21,6 +22,8 @@ from rcl_interfaces.msg import (
 )
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+
+from gaze_nav.executables import NODE_EXECUTABLES
 
 Validator = Callable[[Any], "str | None"]
 
@@ -92,6 +95,38 @@ class ParamSpec:
         if self.validate is not None:
             return self.validate(value)
         return None
+
+
+def node_parameters(node: str) -> tuple[ParamSpec, ...]:
+    """The parameters node ``node`` (a :data:`gaze_nav.executables.NODE_EXECUTABLES` name) declares.
+
+    Raises:
+        KeyError: for a name that is not one of the package's nodes.
+    """
+    return tuple(importlib.import_module(NODE_EXECUTABLES[node].split(":")[0]).PARAMETERS)
+
+
+def checked_value(spec: ParamSpec, value: Any) -> Any:
+    """``value`` as parameter ``spec`` takes it: an integer (or a list of them) where the declaration is a
+    float becomes a float, as a YAML parameters file's ``0`` would have to be written ``0.0`` for ROS.
+
+    Raises:
+        ValueError: naming the parameter, for a value of another type than the declaration's or one
+            :meth:`ParamSpec.check` rejects.
+    """
+    default = spec.default
+    if isinstance(value, int) and not isinstance(value, bool) and isinstance(default, float):
+        value = float(value)
+    elif isinstance(value, list) and isinstance(default, (list, tuple)) and default and all(
+            isinstance(v, float) for v in default):
+        value = [float(v) if isinstance(v, int) and not isinstance(v, bool) else v for v in value]
+    kind = list if isinstance(default, (list, tuple)) else type(default)
+    if not isinstance(value, kind) or isinstance(value, bool) != isinstance(default, bool):
+        raise ValueError(f"{spec.name}: expected a value of type {kind.__name__} (default {default!r}), got {value!r}")
+    reason = spec.check(value)
+    if reason is not None:
+        raise ValueError(reason if reason.startswith(spec.name) else f"{spec.name}: {reason}")
+    return value
 
 
 def check_name(value: Any) -> str | None:

@@ -378,10 +378,14 @@ def plot_path_entropy(summary: Mapping[str, Any], path: Path) -> None:
 
 
 def parse_overrides(items: Sequence[str]) -> dict[str, dict[str, Any]]:
-    """``NODE.PARAM=VALUE`` items (VALUE in YAML syntax) → ``{node: {param: value}}``.
+    """``NODE.PARAM=VALUE`` items (VALUE in YAML syntax) → ``{node: {param: value}}``, each value checked
+    against the node's declaration (:func:`gaze_nav.ros.params.checked_value`: ``0`` for a float is ``0.0``).
 
-    Raises ValueError naming the malformed item.
+    Raises ValueError naming the malformed item: no such node or parameter, a wrong type, out of range.
     """
+    from gaze_nav.executables import NODE_EXECUTABLES
+    from gaze_nav.ros.params import checked_value, node_parameters  # rclpy: imported when there are overrides
+
     out: dict[str, dict[str, Any]] = {}
     for item in items:
         key, sep, text = item.partition("=")
@@ -392,7 +396,15 @@ def parse_overrides(items: Sequence[str]) -> dict[str, dict[str, Any]]:
             value = yaml.safe_load(text)
         except yaml.YAMLError as error:
             raise ValueError(f"--set {item!r}: bad value ({error})") from None
-        out.setdefault(node, {})[name] = value
+        if node not in NODE_EXECUTABLES:
+            raise ValueError(f"--set {item!r}: no node {node!r}; nodes: {', '.join(NODE_EXECUTABLES)}")
+        spec = next((spec for spec in node_parameters(node) if spec.name == name), None)
+        if spec is None:
+            raise ValueError(f"--set {item!r}: {node} declares no parameter {name!r}")
+        try:
+            out.setdefault(node, {})[name] = checked_value(spec, value)
+        except ValueError as error:
+            raise ValueError(f"--set {item!r}: {error}") from None
     return out
 
 

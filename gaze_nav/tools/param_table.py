@@ -6,9 +6,8 @@ checks that it is what the nodes declare, so the documented interface cannot dri
 
 from __future__ import annotations
 
-import importlib
-
 from gaze_nav.executables import NODE_EXECUTABLES
+from gaze_nav.ros.params import node_parameters
 
 BEGIN, END = "<!-- parameters:begin -->", "<!-- parameters:end -->"
 
@@ -20,9 +19,8 @@ def _cell(text: str) -> str:
 def render() -> str:
     """The Markdown table of every node's declared parameters: default, range or choices, description."""
     lines = ["| node | parameter | default | range / choices | description |", "|---|---|---|---|---|"]
-    for node, target in NODE_EXECUTABLES.items():
-        module = importlib.import_module(target.split(":")[0])
-        for spec in module.PARAMETERS:
+    for node in NODE_EXECUTABLES:
+        for spec in node_parameters(node):
             if spec.choices:
                 valid = " \\| ".join(spec.choices)
             elif spec.minimum is not None or spec.maximum is not None:
