@@ -260,8 +260,16 @@ def test_rooms_figure_is_written(tmp_path) -> None:
                       final_path_collides=False, walk_collided=seed == 1, reached_goal=seed != 1,
                       no_path_iterations=0, wall_time_s=1.0, time_to_goal_s=12.0 + seed, gt_time_s=10.0)
             for name in ("active", "target") for seed in range(3)]
-    summary = summarize(runs, "rooms", iterations=1, seeds=1, extra={"rooms": [{}, {}, {}], "walk": True},
-                        rooms=True)
+    listed = [{"seed": seed, "solvable": True, "time_s": 10.0, "planner_on_truth": {"time_s": 11.0 + seed}}
+              for seed in range(3)]
+    summary = summarize(runs, "rooms", iterations=1, seeds=1, extra={"rooms": listed, "walk": True}, rooms=True)
+    # time to the goal / the planner's time on the perfect map, over the reached rooms 0 and 2: 12/11, 14/13
+    # (to 3 decimals: 1.091, 1.077)
+    versus = summary["strategies"]["active"]["time_to_goal_vs_truth_plan"]
+    assert versus == {"median": 1.084, "p90": pytest.approx(1.0896, abs=1e-9), "n": 2}
+    assert [r["time_to_goal_vs_truth_plan"] for r in summary["strategies"]["active"]["rooms"]] == [
+        round(12 / 11, 3), None, round(14 / 13, 3)]
+    assert summary["planner_on_truth_ratio"] == {"median": 1.2, "p90": 1.28, "n": 3}  # 1.1, 1.2, 1.3
     plot_rooms(summary, tmp_path / "rooms.png")
     assert (tmp_path / "rooms.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
@@ -306,6 +314,11 @@ def test_cli_runs_a_generated_room_and_writes_it_with_its_ground_truth_route(tmp
     assert data["solvable"] == 1 and data["walk_collisions"] == 0 and len(data["path_entropy_runs"][0]) == 3
     (detail,) = data["rooms"]
     assert (detail["seed"], detail["gt_length_m"], detail["iterations"]) == (4, round(route.length_m, 3), 3)
+    truth = listed["planner_on_truth"]  # the planner on the room's perfect map; standing: no time to the goal
+    assert truth["status"] == "reached" and truth["time_s"] >= listed["time_s"]
+    assert summary["planner_on_truth_ratio"] == {"median": round(truth["time_s"] / listed["time_s"], 6),
+                                                 "p90": round(truth["time_s"] / listed["time_s"], 6), "n": 1}
+    assert detail["time_to_goal_vs_truth_plan"] is None and data["time_to_goal_vs_truth_plan"]["n"] == 0
     assert sum(detail["plan_status_counts"].values()) == 3
     runs = json.loads((out / "runs" / "active_4.json").read_text())
     assert [r["index"] for r in runs] == [1, 2, 3] and runs[0]["base_pose"] == [0.0, 0.0, 0.0]
@@ -327,6 +340,8 @@ def test_cli_walking_run_stops_after_the_goal_and_times_it(tmp_path) -> None:
     assert route["solvable"] and route["length_m"] == pytest.approx(0.9, abs=0.06)
     assert summary["route_time_factor"] == 3.0 and summary["iterations"] == math.ceil(3.0 * route["time_s"] - 1e-9)
     assert summary["iterations"] > 16  # 3 x the route's ~6 s
+    # the planner on the perfect map: straight, 6 steps of 0.15 m at 1 step/s
+    assert summary["planner_on_truth"] == {"status": "reached", "length_m": 0.9, "time_s": 6.0}
     data = summary["strategies"]["target"]
     assert data["reached_goal"] == 1 and data["walk_collisions"] == 0
     runs = json.loads((out / "runs" / "target_0.json").read_text())

@@ -34,7 +34,9 @@ pair closes it and stamps the map, which is then planned on and, on the gaze sch
     is within 0.3 m of the goal, one-iteration resolution, divided by the ground-truth route's walking
     time) and ``reached_goal_fraction`` (of the runs in solvable rooms). The summary's
     ``ground_truth_route`` is the scenario's shortest route (:func:`gaze_nav.sim.rooms.ground_truth_route`:
-    length [m], walking time [s] at the planner's ``velocity_mps``, waypoints).
+    length [m], walking time [s] at the planner's ``velocity_mps``, waypoints), and ``planner_on_truth``
+    the planner's own path on the scenario's perfect map (:mod:`gaze_nav.tools.truth_plan`: ``status``,
+    ``length_m``, ``time_s``): what its lattice, lethal disc and inflation cost with every cell seen.
 ``path_entropy.png``
     the paper's Fig. 9: median path entropy vs iteration per strategy, the seeds' range shaded, the
     gaze-decision iterations marked.
@@ -63,9 +65,12 @@ random baseline's seed (``--seeds`` does not apply). A walking room runs
 the rooms, ``solvable`` (rooms solvable on the ground truth: all generated rooms are), and ``rooms``:
 per room ``seed``, ``gt_length_m``, ``gt_time_s``, ``iterations``, ``reached``, ``collided``,
 ``first_collision_iteration``, ``time_to_goal_s``, ``time_to_goal_ratio``, ``no_path_iterations``,
-``plan_status_counts``, ``final_plan_status``, ``last_no_path_reason``; the top level lists each
-room's ground-truth route (``rooms``). ``rooms.png`` shows, per strategy, goals reached and walk
-collisions, and the time-to-goal ratio of each room.
+``plan_status_counts``, ``final_plan_status``, ``last_no_path_reason``, ``time_to_goal_vs_truth_plan``
+(the time to the goal divided by the planner's path time on the room's perfect map: what perception
+costs), with its ``{"median", "p90", "n"}`` per strategy; the top level lists each room's ground-truth
+route and ``planner_on_truth`` plan (``rooms``) and ``planner_on_truth_ratio`` (that plan's time divided
+by the route's, over the rooms: what the planner costs with every cell seen). ``rooms.png`` shows, per
+strategy, goals reached and walk collisions, and the time-to-goal ratio of each room.
 
 Example::
 
@@ -331,9 +336,22 @@ def summarize(results: Sequence[RunResult], scenario_name: str, iterations: int,
         }
         if rooms:
             strategies[name]["rooms"] = [_room_detail(r) for r in runs]
+            truth = {room.get("seed"): (room.get("planner_on_truth") or {}).get("time_s")
+                     for room in (extra or {}).get("rooms", [])}
+            for room in strategies[name]["rooms"]:
+                t = truth.get(room["seed"])
+                room["time_to_goal_vs_truth_plan"] = (None if not t or room["time_to_goal_s"] is None
+                                                      or not room["reached"] else round(room["time_to_goal_s"] / t, 3))
+            strategies[name]["time_to_goal_vs_truth_plan"] = _ratio_stats(
+                [room["time_to_goal_vs_truth_plan"] for room in strategies[name]["rooms"]
+                 if room["solvable"] and room["time_to_goal_vs_truth_plan"] is not None])
     summary: dict[str, Any] = {"scenario": scenario_name, "iterations": iterations, "seeds": seeds,
                                "strategies": strategies}
     summary.update(extra or {})
+    if rooms:
+        summary["planner_on_truth_ratio"] = _ratio_stats(
+            [room["planner_on_truth"]["time_s"] / room["time_s"] for room in summary.get("rooms", [])
+             if room.get("solvable") and (room.get("planner_on_truth") or {}).get("time_s") and room.get("time_s")])
     return summary
 
 
@@ -503,6 +521,7 @@ def run_experiment(scenario: Path | None, strategies: Sequence[str], seeds: int,
     """
     from gaze_nav.sim.rooms import ground_truth_route
     from gaze_nav.sim.scenario import default_scenario_path, load_scenario
+    from gaze_nav.tools.truth_plan import plan_on_truth, planner_values
 
     first, period = gaze_schedule(config, overrides)
     velocity = float(_node_parameter(config, overrides, "planner_node", "velocity_mps", 0.15))
@@ -514,6 +533,9 @@ def run_experiment(scenario: Path | None, strategies: Sequence[str], seeds: int,
                             "texture": load_scenario(scenario or default_scenario_path()).texture,
                             "camera_rate_hz": camera_rate_hz, "first_gaze_update": first, "gaze_period": period,
                             "after_goal": after_goal, "ground_truth_route": route.as_dict(),
+                            "planner_on_truth": plan_on_truth(load_scenario(scenario or default_scenario_path()),
+                                                              planner_values(config or default_config_path(),
+                                                                             overrides)).as_dict(),
                             "route_time_factor": ROUTE_TIME_FACTOR,
                             "iterations": iterations,
                             "overrides": {n: dict(v) for n, v in (overrides or {}).items()}}
@@ -570,7 +592,11 @@ def run_rooms(prepared: Sequence[tuple[int, Path, Any]], strategies: Sequence[st
     :func:`room_iterations` iterations; returns the results (strategy-major, rooms in order) and the run
     settings. ``jobs`` > 1: that many worker processes (:func:`_run_tasks`); the runs are the same either
     way (each is deterministic in its own lockstep graph)."""
+    from gaze_nav.sim.scenario import load_scenario
+    from gaze_nav.tools.truth_plan import plan_on_truth, planner_values
+
     first, period = gaze_schedule(config, overrides)
+    planner = planner_values(config or default_config_path(), overrides)
     node_overrides = {node: dict(values) for node, values in (overrides or {}).items()}
     results: list[RunResult] = []
     info: dict[str, Any] = {
@@ -578,7 +604,8 @@ def run_rooms(prepared: Sequence[tuple[int, Path, Any]], strategies: Sequence[st
         "first_gaze_update": first, "gaze_period": period, "after_goal": after_goal,
         "min_iterations": iterations, "route_time_factor": ROUTE_TIME_FACTOR,
         "rooms": [{"seed": seed, "file": f"rooms/{path.name}",
-                   "iterations": room_iterations(route, iterations, walk, iteration_period_s), **route.as_dict()}
+                   "iterations": room_iterations(route, iterations, walk, iteration_period_s), **route.as_dict(),
+                   "planner_on_truth": plan_on_truth(load_scenario(path), planner).as_dict()}
                   for seed, path, route in prepared],
         "overrides": {n: dict(v) for n, v in (overrides or {}).items()},
     }
@@ -834,6 +861,10 @@ def format_report(summary: Mapping[str, Any]) -> str:
     else:
         head = f"scenario {summary['scenario']}, {summary['seeds']} seeds x {iterations} iterations"
     lines = [head + (", walking" if summary.get("walk") else "")]
+    truth = summary.get("planner_on_truth_ratio") or {}
+    if truth.get("n"):
+        lines.append(f"  the planner on the ground truth (every cell seen): its path's time / GT route median "
+                     f"{truth['median']:.2f} p90 {truth['p90']:.2f}")
     for name, data in summary["strategies"].items():
         def at(iteration: int, data: Mapping[str, Any] = data) -> str:
             values = data["path_entropy_mean"]
@@ -854,6 +885,9 @@ def format_report(summary: Mapping[str, Any]) -> str:
         timing = ""
         if summary.get("walk") and ratio.get("n"):
             timing = f" | time to goal / GT route median {ratio['median']:.2f} p90 {ratio['p90']:.2f}"
+            versus = data.get("time_to_goal_vs_truth_plan") or {}
+            if versus.get("n"):
+                timing += f" (/ planner on the ground truth median {versus['median']:.2f} p90 {versus['p90']:.2f})"
         lines.append(
             f"  {name:7s} mean path entropy i1 {at(1)} i3 {at(3)} i7 {at(7)} i{iterations} "
             f"{at(iterations)} | swept i3 {swept_at(3)} i7 {swept_at(7)} i{iterations} {swept_at(iterations)}"
