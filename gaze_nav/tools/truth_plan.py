@@ -81,8 +81,10 @@ def plan_on_truth(scenario: Any, values: Mapping[str, Any]) -> TruthPlan:
     parameter ``values`` (:func:`planner_values`; its ``known_radius_m`` is ignored: everything is seen)."""
     from gaze_nav.core.costmap import build_costmap
     from gaze_nav.core.planner import Planner, PlanStatus
+    from gaze_nav.core.search import warm_up
     from gaze_nav.nodes.planner_support import inflation_from, planner_config_from
 
+    warm_up()  # the kernel's JIT (or its cache load) outside the plan's CPU budget, as planner_node does
     values = {**values, "known_radius_m": 0.0}
     resolution = float(values["step_m"])
     grid, odom_from_corner = truth_values(scenario, resolution)
