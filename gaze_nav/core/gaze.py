@@ -152,8 +152,7 @@ def _lattice_indices(values: np.ndarray, spacing_m: float | None, axis: str) -> 
 
 def _min_spacing(values: np.ndarray) -> float | None:
     """Smallest gap [m] between distinct coordinate values, None if all are equal."""
-    unique = np.unique(values)
-    gaps = np.diff(unique)
+    gaps = np.diff(np.sort(values))  # repeated values give gaps of 0, dropped below (a sort beats np.unique)
     gaps = gaps[gaps > _MERGE_TOLERANCE_M]
     return float(gaps.min()) if gaps.size else None
 
@@ -203,7 +202,7 @@ def entropy_grid_from_cells(
     if nx * ny * nz > _MAX_FILL_FACTOR * x.size:
         raise ValueError(f"cells span a {nx}x{ny}x{nz} lattice, far more than the {x.size} cells given")
     flat = (iy * nx + ix) * nz + iz
-    if np.unique(flat).size != flat.size:
+    if np.bincount(flat, minlength=nx * ny * nz).max() > 1:  # O(cells); the fill factor bounds the lattice
         raise ValueError("duplicate cells")
     grid = np.full(nx * ny * nz, UNKNOWN_CELL_BITS)
     grid[flat] = h
