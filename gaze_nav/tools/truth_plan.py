@@ -79,18 +79,17 @@ def truth_values(scenario: Any, resolution_m: float) -> tuple[np.ndarray, np.nda
 def plan_on_truth(scenario: Any, values: Mapping[str, Any]) -> TruthPlan:
     """planner_node's plan from ``scenario``'s start to its goal on the perfect map, with the planner
     parameter ``values`` (:func:`planner_values`; its ``known_radius_m`` is ignored: everything is seen)."""
-    from gaze_nav.core.costmap import build_costmap
+    from gaze_nav.conversions.occupancy_grid import GridInfo
     from gaze_nav.core.planner import Planner, PlanStatus
     from gaze_nav.core.search import warm_up
-    from gaze_nav.nodes.planner_support import inflation_from, planner_config_from
+    from gaze_nav.nodes.planner_support import plan_costmap, planner_config_from
 
     warm_up()  # the kernel's JIT (or its cache load) outside the plan's CPU budget, as planner_node does
     values = {**values, "known_radius_m": 0.0}
     resolution = float(values["step_m"])
     grid, odom_from_corner = truth_values(scenario, resolution)
-    costmap = build_costmap(grid, resolution, float(values["footprint_m"]),
-                            footprint_model=str(values["footprint_model"]), inflation=inflation_from(values),
-                            disc_margin_m=float(values["disc_margin_m"]))
+    info = GridInfo(resolution, grid.shape[1], grid.shape[0], odom_from_corner, str(values["odom_frame"]))
+    costmap, _info, odom_from_corner = plan_costmap(grid, info, odom_from_corner, values)  # planner_node's
     x, y, yaw = (float(v) for v in scenario.robot_start)
     corner = odom_from_corner[:2, 3]
     goal = (float(scenario.goal[0]) - corner[0], float(scenario.goal[1]) - corner[1])
