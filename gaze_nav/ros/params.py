@@ -12,8 +12,10 @@ import importlib
 import math
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
+import yaml
 from rcl_interfaces.msg import (
     FloatingPointRange,
     IntegerRange,
@@ -104,6 +106,19 @@ def node_parameters(node: str) -> tuple[ParamSpec, ...]:
         KeyError: for a name that is not one of the package's nodes.
     """
     return tuple(importlib.import_module(NODE_EXECUTABLES[node].split(":")[0]).PARAMETERS)
+
+
+def node_values(node: str, config: str | Path, overrides: Mapping[str, Mapping[str, Any]] | None = None
+                ) -> dict[str, Any]:
+    """Node ``node``'s parameter values as a run sets them: its declared defaults, then the parameters file
+    ``config``'s (``/**``, then the node's own section), then ``overrides`` (``{node: {name: value}}``)."""
+    with open(config, encoding="utf-8") as stream:
+        document = yaml.safe_load(stream) or {}
+    values = {spec.name: spec.default for spec in node_parameters(node)}
+    for section in ("/**", node):
+        values.update((document.get(section) or {}).get("ros__parameters") or {})
+    values.update((overrides or {}).get(node, {}))
+    return values
 
 
 def checked_value(spec: ParamSpec, value: Any) -> Any:

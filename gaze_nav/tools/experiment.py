@@ -303,6 +303,8 @@ def summarize(results: Sequence[RunResult], scenario_name: str, iterations: int,
     runs are generated rooms (adds the per-room details).
     """
     strategies: dict[str, Any] = {}
+    truth = {room.get("seed"): (room.get("planner_on_truth") or {}).get("time_s")
+             for room in (extra or {}).get("rooms", [])}  # the planner's time on each room's perfect map
     for name in dict.fromkeys(r.strategy for r in results):
         runs = [r for r in results if r.strategy == name]
         matrix = _series_matrix([r.path_entropy for r in runs], iterations)
@@ -336,8 +338,6 @@ def summarize(results: Sequence[RunResult], scenario_name: str, iterations: int,
         }
         if rooms:
             strategies[name]["rooms"] = [_room_detail(r) for r in runs]
-            truth = {room.get("seed"): (room.get("planner_on_truth") or {}).get("time_s")
-                     for room in (extra or {}).get("rooms", [])}
             for room in strategies[name]["rooms"]:
                 t = truth.get(room["seed"])
                 room["time_to_goal_vs_truth_plan"] = (None if not t or room["time_to_goal_s"] is None
@@ -428,19 +428,16 @@ def parse_overrides(items: Sequence[str]) -> dict[str, dict[str, Any]]:
 
 def gaze_schedule(config: Path | None, overrides: Mapping[str, Mapping[str, Any]] | None) -> tuple[int, int]:
     """``(first_gaze_update, gaze_period)`` in iterations: the parameters file's, or the overrides'."""
-    with open(config or default_config_path(), encoding="utf-8") as stream:
-        values = dict((yaml.safe_load(stream) or {}).get("gaze_node", {}).get("ros__parameters", {}))
-    values.update((overrides or {}).get("gaze_node", {}))
-    return int(values.get("first_gaze_update", 3)), int(values.get("gaze_period", 4))
+    values = _node_values(config, overrides, "gaze_node")
+    return int(values["first_gaze_update"]), int(values["gaze_period"])
 
 
-def _node_parameter(config: Path | None, overrides: Mapping[str, Mapping[str, Any]] | None, node: str,
-                    name: str, default: Any) -> Any:
-    """A node parameter's value in the run: the overrides', else the parameters file's, else ``default``."""
-    with open(config or default_config_path(), encoding="utf-8") as stream:
-        values = dict((yaml.safe_load(stream) or {}).get(node, {}).get("ros__parameters", {}))
-    values.update((overrides or {}).get(node, {}))
-    return values.get(name, default)
+def _node_values(config: Path | None, overrides: Mapping[str, Mapping[str, Any]] | None, node: str
+                 ) -> dict[str, Any]:
+    """A node's parameter values in the run (:func:`gaze_nav.ros.params.node_values`)."""
+    from gaze_nav.ros.params import node_values
+
+    return node_values(node, config or default_config_path(), overrides)
 
 
 def _record_json(record: IterationRecord) -> dict[str, Any]:
@@ -521,25 +518,23 @@ def run_experiment(scenario: Path | None, strategies: Sequence[str], seeds: int,
     """
     from gaze_nav.sim.rooms import ground_truth_route
     from gaze_nav.sim.scenario import default_scenario_path, load_scenario
-    from gaze_nav.tools.truth_plan import plan_on_truth, planner_values
+    from gaze_nav.tools.truth_plan import plan_on_truth
 
     first, period = gaze_schedule(config, overrides)
-    velocity = float(_node_parameter(config, overrides, "planner_node", "velocity_mps", 0.15))
-    route = ground_truth_route(load_scenario(scenario or default_scenario_path()), velocity_mps=velocity)
+    planner = _node_values(config, overrides, "planner_node")
+    room = load_scenario(scenario or default_scenario_path())
+    route = ground_truth_route(room, velocity_mps=float(planner["velocity_mps"]))
     iterations = room_iterations(route, iterations, walk, iteration_period_s)
     node_overrides = {node: dict(values) for node, values in (overrides or {}).items()}
     results: list[RunResult] = []
-    info: dict[str, Any] = {"walk": walk, "iteration_period_s": iteration_period_s,
-                            "texture": load_scenario(scenario or default_scenario_path()).texture,
+    info: dict[str, Any] = {"walk": walk, "iteration_period_s": iteration_period_s, "texture": room.texture,
                             "camera_rate_hz": camera_rate_hz, "first_gaze_update": first, "gaze_period": period,
                             "after_goal": after_goal, "ground_truth_route": route.as_dict(),
-                            "planner_on_truth": plan_on_truth(load_scenario(scenario or default_scenario_path()),
-                                                              planner_values(config or default_config_path(),
-                                                                             overrides)).as_dict(),
+                            "planner_on_truth": plan_on_truth(room, planner).as_dict(),
                             "route_time_factor": ROUTE_TIME_FACTOR,
                             "iterations": iterations,
                             "overrides": {n: dict(v) for n, v in (overrides or {}).items()}}
-    info["scenario_name"] = load_scenario(scenario or default_scenario_path()).name
+    info["scenario_name"] = room.name
     tasks = [(LockstepSettings(scenario=scenario, strategy=strategy, seed=seed, walk=walk,
                                iteration_period_s=iteration_period_s, camera_rate_hz=camera_rate_hz,
                                config=config, overrides=node_overrides), iterations, after_goal, route, out)
@@ -593,10 +588,10 @@ def run_rooms(prepared: Sequence[tuple[int, Path, Any]], strategies: Sequence[st
     settings. ``jobs`` > 1: that many worker processes (:func:`_run_tasks`); the runs are the same either
     way (each is deterministic in its own lockstep graph)."""
     from gaze_nav.sim.scenario import load_scenario
-    from gaze_nav.tools.truth_plan import plan_on_truth, planner_values
+    from gaze_nav.tools.truth_plan import plan_on_truth
 
     first, period = gaze_schedule(config, overrides)
-    planner = planner_values(config or default_config_path(), overrides)
+    planner = _node_values(config, overrides, "planner_node")
     node_overrides = {node: dict(values) for node, values in (overrides or {}).items()}
     results: list[RunResult] = []
     info: dict[str, Any] = {
@@ -801,7 +796,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     prepared: list[tuple[int, Path, Any]] = []
     if args.rooms is not None:
-        velocity = float(_node_parameter(args.config, overrides, "planner_node", "velocity_mps", 0.15))
+        velocity = float(_node_values(args.config, overrides, "planner_node")["velocity_mps"])
         prepared = prepare_rooms(args.room_seed, args.rooms, args.out, velocity, args.texture)
         total = len(strategies) * sum(room_iterations(route, args.iterations, args.walk, args.iteration_period)
                                       for _seed, _path, route in prepared)

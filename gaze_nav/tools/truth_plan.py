@@ -20,11 +20,9 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 
 @dataclass(frozen=True)
@@ -42,20 +40,6 @@ class TruthPlan:
             return round(float(value), digits) if math.isfinite(value) else None
 
         return {"status": self.status, "length_m": num(self.length_m, 3), "time_s": num(self.time_s, 2)}
-
-
-def planner_values(config: Path, overrides: Mapping[str, Mapping[str, Any]] | None = None) -> dict[str, Any]:
-    """planner_node's parameter values in a run: its declared defaults, then the parameters file's
-    (``/**`` and ``planner_node``), then the run's ``overrides``."""
-    from gaze_nav.nodes.planner_support import PARAMETERS
-
-    with open(config, encoding="utf-8") as stream:
-        document = yaml.safe_load(stream) or {}
-    values = {spec.name: spec.default for spec in PARAMETERS}
-    for section in ("/**", "planner_node"):
-        values.update((document.get(section) or {}).get("ros__parameters") or {})
-    values.update((overrides or {}).get("planner_node", {}))
-    return values
 
 
 def truth_values(scenario: Any, resolution_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -78,7 +62,8 @@ def truth_values(scenario: Any, resolution_m: float) -> tuple[np.ndarray, np.nda
 
 def plan_on_truth(scenario: Any, values: Mapping[str, Any]) -> TruthPlan:
     """planner_node's plan from ``scenario``'s start to its goal on the perfect map, with the planner
-    parameter ``values`` (:func:`planner_values`; its ``known_radius_m`` is ignored: everything is seen)."""
+    parameter ``values`` (:func:`gaze_nav.ros.params.node_values`; its ``known_radius_m`` is ignored: everything
+    is seen)."""
     from gaze_nav.conversions.occupancy_grid import GridInfo
     from gaze_nav.core.planner import Planner, PlanStatus
     from gaze_nav.core.search import warm_up
@@ -99,4 +84,4 @@ def plan_on_truth(scenario: Any, values: Mapping[str, Any]) -> TruthPlan:
     return TruthPlan(result.status.value, float(result.length_m), float(result.times_s[-1]))
 
 
-__all__ = ["TruthPlan", "plan_on_truth", "planner_values", "truth_values"]
+__all__ = ["TruthPlan", "plan_on_truth", "truth_values"]
