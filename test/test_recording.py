@@ -17,7 +17,7 @@ from std_msgs.msg import Float32
 
 from gaze_nav.conversions.image import array_to_image
 from gaze_nav.ros.qos import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS
-from gaze_nav.tools.recording import BagRecorder, message_class, qos_for_publishers, to_bag_qos
+from gaze_nav.tools.recording import BagRecorder, StampLattice, message_class, qos_for_publishers, to_bag_qos
 
 
 def _profile(reliability: ReliabilityPolicy, durability: DurabilityPolicy) -> QoSProfile:
@@ -165,6 +165,31 @@ def test_rate_limit_compression_and_metadata(ros, tmp_path):
     with open(bag / "bag.mcap", "rb") as stream:
         summary = make_reader(stream).get_summary()
     assert {c.compression for c in summary.chunk_indexes} == {"zstd"}
+
+
+def test_stamp_lattice_keeps_the_same_stamps_in_every_topic_of_a_group():
+    """Pairs at 30 Hz (stamps 0, 33, 66, ... ms) thinned to 10 Hz: the left eye's subscription starts one
+    pair before the right's, the right loses one image; both keep the same stamps wherever both have them."""
+    lattice = StampLattice(100)  # [ms] here
+    stamps = [0, 33, 66, 100, 133, 166, 200, 233]
+    kept = {"left": [], "right": []}
+    for stamp in stamps:
+        for side in ("left", "right"):
+            if side == "right" and stamp in (0, 100):  # not subscribed yet at 0 ms, lost in transit at 100 ms
+                continue
+            if lattice.keep(side, stamp):
+                kept[side].append(stamp)
+    assert kept == {"left": [0, 100, 200], "right": [200]}  # 33 is bin 0's second stamp: not the right's
+    assert not lattice.keep("left", 200)  # once per topic
+    assert lattice.keep("other", 200) and not lattice.keep("other", 233)
+
+
+def test_stamp_lattice_forgets_old_bins():
+    lattice = StampLattice(10)
+    for stamp in range(0, 10 * (StampLattice.BINS_KEPT + 5), 10):
+        assert lattice.keep("a", stamp)
+    assert not lattice.keep("b", 0)  # older than the bins remembered: dropped, not re-chosen
+    assert lattice.keep("b", 10 * (StampLattice.BINS_KEPT + 4))
 
 
 def test_compressible_stream_is_written_compressed(tmp_path):

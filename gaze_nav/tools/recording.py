@@ -127,6 +127,40 @@ def message_class(type_name: str) -> type:
         raise ValueError(f"{type_name}: message type not available ({error})") from None
 
 
+class StampLattice:
+    """Thins a group of topics to one message per ``interval_ns`` bin of stamps, on the *same* stamps in
+    every topic of the group: the first stamp to arrive in a bin, from any of the group's topics, is the
+    bin's, and each topic keeps its message of that stamp (once) and drops the others. So the two images
+    of a stereo pair are both kept or both dropped, whichever eye's subscription started first or lost a
+    message. Only the newest :attr:`BINS_KEPT` bins are remembered; a message older than those is dropped.
+    """
+
+    BINS_KEPT = 64
+
+    def __init__(self, interval_ns: int) -> None:
+        self.interval_ns = interval_ns
+        self._chosen: dict[int, int] = {}  # bin → its stamp
+        self._kept: dict[int, set[str]] = {}  # bin → topics that kept its stamp
+        self._floor = None  # bins below this were forgotten
+
+    def keep(self, topic: str, stamp_ns: int) -> bool:
+        """Whether ``topic``'s message stamped ``stamp_ns`` is kept."""
+        bin_index = stamp_ns // self.interval_ns
+        if self._floor is not None and bin_index < self._floor:
+            return False
+        if self._chosen.setdefault(bin_index, stamp_ns) != stamp_ns:
+            return False
+        kept = self._kept.setdefault(bin_index, set())
+        if topic in kept:
+            return False
+        kept.add(topic)
+        while len(self._chosen) > self.BINS_KEPT:
+            oldest = min(self._chosen)
+            del self._chosen[oldest], self._kept[oldest]
+            self._floor = oldest + 1
+        return True
+
+
 class BagRecorder:
     """Record topics seen by ``node`` into a new MCAP bag at ``path`` (a directory that must not exist).
 
@@ -140,9 +174,9 @@ class BagRecorder:
         compression: chunk compression (``"zstd"``, ``"lz4"`` or ``""``).
         flush_period_s: chunks are written at most this long after their first message [s].
         max_rates: regular expression → rate [Hz]: a topic matching one (``re.fullmatch``, the first
-            match counts) keeps a message only when at least ``1/rate`` s (receive time) passed since
-            the last one it kept, e.g. ``{"/stereo/.*image_rect": 2.0}``; the rest are counted in
-            :attr:`throttled`.
+            match counts) keeps one message per ``1/rate`` s bin of its header stamps (of its receive
+            times without a header), e.g. ``{"/stereo/.*image_rect": 2.0}``; the topics of one pattern keep
+            the same stamps (:class:`StampLattice`). The rest are counted in :attr:`throttled`.
 
     Call :meth:`close` (or use it as a context manager) to finish the bag; a bag that was not closed
     lacks its summary and ``metadata.yaml`` (``gaze-nav-bag-reindex`` restores both).
@@ -173,8 +207,8 @@ class BagRecorder:
             self.max_rates.append((re.compile(pattern), float(rate)))
         self.counts: dict[str, int] = {}
         self.throttled: dict[str, int] = {}  # topic → messages not kept because of its max rate
-        self._min_interval_ns: dict[str, int] = {}
-        self._last_kept_ns: dict[str, int] = {}
+        self._rate_of: dict[str, int] = {}  # topic → index of its max_rates pattern
+        self._lattices: dict[Any, StampLattice] = {}  # pattern index (header stamps) or (index, topic)
         self.skipped: dict[str, str] = {}  # topic → why it is not recorded
         self._typestore = get_typestore(Stores.ROS2_JAZZY)
         self._lock = threading.Lock()
@@ -233,9 +267,9 @@ class BagRecorder:
             topic, type_name, msgdef, type_hash=self._typestore.hash_rihs01(type_name),
             offered_qos_profiles=[to_qos_dict(p) for p in offered])
         self.counts[topic] = 0
-        rate = next((r for pattern, r in self.max_rates if pattern.fullmatch(topic)), None)
-        if rate is not None:
-            self._min_interval_ns[topic] = int(1e9 / rate)
+        index = next((i for i, (pattern, _) in enumerate(self.max_rates) if pattern.fullmatch(topic)), None)
+        if index is not None:
+            self._rate_of[topic] = index
             self.throttled[topic] = 0
         self._subscriptions.append(self.node.create_subscription(
             msg_type, topic, lambda data, name=topic: self._write(name, data), profile,
@@ -247,20 +281,24 @@ class BagRecorder:
         with self._lock:
             if self._closed:
                 return
-            interval = self._min_interval_ns.get(topic)
-            if interval is not None:
-                # one message per bin of the header stamp's lattice (the receive time without a header):
-                # the left and right images of one pair share a stamp, so both are kept or both dropped
-                try:
-                    bin_index = self._header_stamp_ns(data) // interval
-                except ValueError:
-                    bin_index = stamp_ns // interval
-                if self._last_kept_ns.get(topic) == bin_index:
-                    self.throttled[topic] += 1
-                    return
-                self._last_kept_ns[topic] = bin_index
+            index = self._rate_of.get(topic)
+            if index is not None and not self._thinned_keep(index, topic, data, stamp_ns):
+                self.throttled[topic] += 1
+                return
             self._writer.write(self._connections[topic], stamp_ns, data)
             self.counts[topic] += 1
+
+    def _thinned_keep(self, index: int, topic: str, data: bytes, receive_ns: int) -> bool:
+        """Whether a message of a rate-limited topic is kept: header stamps on the lattice its pattern's
+        topics share, receive times on one of its own."""
+        try:
+            stamp_ns, key = self._header_stamp_ns(data), index
+        except ValueError:
+            stamp_ns, key = receive_ns, (index, topic)
+        lattice = self._lattices.get(key)
+        if lattice is None:
+            lattice = self._lattices[key] = StampLattice(int(1e9 / self.max_rates[index][1]))
+        return lattice.keep(topic, stamp_ns)
 
     def _flush_if_due(self) -> None:
         with self._lock:
@@ -293,5 +331,5 @@ class BagRecorder:
         self.close()
 
 
-__all__ = ["BAG_VERSION", "BagRecorder", "TopicQos", "message_class", "qos_for_publishers", "to_bag_qos",
-           "to_qos_dict"]
+__all__ = ["BAG_VERSION", "BagRecorder", "StampLattice", "TopicQos", "message_class", "qos_for_publishers",
+           "to_bag_qos", "to_qos_dict"]
