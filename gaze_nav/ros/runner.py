@@ -1,7 +1,9 @@
-"""``main()`` for every node: init, spin, clean shutdown on Ctrl-C or an external shutdown."""
+"""``main()`` for every node: init, spin, clean shutdown on Ctrl-C, SIGTERM or an external shutdown."""
 
 from __future__ import annotations
 
+import faulthandler
+import signal
 import sys
 import threading
 import time
@@ -12,6 +14,9 @@ import rclpy
 from rclpy.exceptions import InvalidParameterValueException, ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+
+from gaze_nav.tools.supervisor import STOP_SIGNALS, forward_signals
 
 
 def shutting_down(error: BaseException, grace_s: float = 0.5) -> bool:
@@ -29,17 +34,46 @@ def shutting_down(error: BaseException, grace_s: float = 0.5) -> bool:
     return not rclpy.ok()
 
 
+#: A node still shutting down this long after its spin ended prints every thread's traceback to stderr.
+SHUTDOWN_REPORT_S = 3.0
+
+#: The spin loop's longest wait [s]: how soon a stop signal ends it when no callback is due.
+SPIN_PERIOD_S = 0.1
+
+
 def run_node(
     node_factory: Callable[[], Node],
     args: Sequence[str] | None = None,
     executor_cls: type = SingleThreadedExecutor,
 ) -> int:
-    """Run one node until Ctrl-C (SIGINT) or shutdown; returns the process exit status.
+    """Run one node until SIGINT (Ctrl-C), SIGTERM or an external shutdown; returns the exit status.
 
-    ``rclpy.init`` → build the node → spin → destroy the node → ``try_shutdown`` in ``finally``.
-    A node that fails to start (an invalid parameter, say) exits with status 1 and its reason.
+    ``rclpy.init`` → build the node → spin → destroy the node → shutdown, all in this (the main) thread.
+    The stop signals are this process's own: their handler only asks the spin loop to stop, so the
+    callback running when a signal arrives completes, and the node is torn down after the last callback,
+    never beside it. (rclpy's own handlers shut the context down from rclpy's signal thread while this
+    thread may already be destroying the node, and raise KeyboardInterrupt inside whatever callback runs;
+    the handler of SIGTERM does nothing once the context is down.) A second stop signal ends the process
+    at once.
+
+    A node that fails to start (an invalid parameter, say) exits with status 1 and its reason. A fatal
+    signal (SIGSEGV, SIGABRT, ...) prints the Python traceback of every thread to stderr, and so does a
+    teardown still running :data:`SHUTDOWN_REPORT_S` after the spin ended (then the process goes on).
     """
-    rclpy.init(args=args if args is not None else sys.argv)
+    faulthandler.enable()
+    rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
+    stop: list[str] = []
+
+    def on_signal(name: str) -> None:
+        stop.append(name)
+        for sig in STOP_SIGNALS:  # the next one is not asked nicely
+            signal.signal(sig, signal.SIG_DFL)
+
+    with forward_signals(on_signal):
+        return _spin_and_tear_down(node_factory, executor_cls, stop)
+
+
+def _spin_and_tear_down(node_factory: Callable[[], Node], executor_cls: type, stop: list[str]) -> int:
     node = None
     status = 0
     try:
@@ -47,8 +81,10 @@ def run_node(
         executor = executor_cls()
         executor.add_node(node)
         try:
-            executor.spin()
+            while not stop and rclpy.ok():
+                executor.spin_once(timeout_sec=SPIN_PERIOD_S)
         finally:
+            faulthandler.dump_traceback_later(SHUTDOWN_REPORT_S)
             executor.shutdown()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
