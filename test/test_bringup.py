@@ -313,6 +313,26 @@ def test_record_rates_and_tf_option(monkeypatch, capsys):
         == ""
 
 
+def test_node_processes_get_gaze_nav_dds_profile_unless_told_otherwise(tmp_path):
+    from gaze_nav.ros.qos import FASTDDS_PROFILE_ENV, FASTDDS_PROFILE_XML
+
+    cfg = bringup.BringupConfig(config=tmp_path / "c.yaml", scenario=tmp_path / "s.yaml", goal_xy_m=(3.0, 2.0))
+    env = {"RMW_IMPLEMENTATION": "rmw_fastrtps_cpp"}
+    with bringup._dds_profile(cfg, env) as said:
+        profile = Path(env[FASTDDS_PROFILE_ENV])
+        assert profile.read_text() == FASTDDS_PROFILE_XML and "4 MiB shared-memory segments" in said
+    assert not profile.exists()  # the run's own temporary file
+    for env, expected in (({FASTDDS_PROFILE_ENV: "/mine.xml"}, "the profile of FASTRTPS_DEFAULT_PROFILES_FILE"),
+                          ({"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"}, "rmw_cyclonedds_cpp, its defaults")):
+        before = dict(env)
+        with bringup._dds_profile(cfg, env) as said:
+            assert env == before and said.startswith(expected), said
+    cfg = bringup.resolve(bringup.build_parser().parse_args(["--default-dds"]))
+    env = {}
+    with bringup._dds_profile(cfg, env) as said:
+        assert env == {} and said == "Fast DDS's defaults (--default-dds)"
+
+
 def test_goal_only_prints_nothing_and_publishes_the_goal(tmp_path):
     """Beside ``ros2 launch``: no status line, no 'nodes 0/0', no summary; exit 0 after its duration."""
     process = _bringup("--goal-only", "--duration", "2")
@@ -483,6 +503,7 @@ def test_bringup_runs_records_and_stops_cleanly_after_duration(tmp_path):
     _assert_gone(*pids.values())
     assert process.returncode == 0, output
     assert "stopping: duration of 10 s reached" in output and "all nodes exited cleanly" in output
+    assert "DDS between the node processes: " in output
     assert any(STATUS_LINE.match(line) for line in output.splitlines()), output
     assert "strategy random" in (logs / "gaze_node.log").read_text()  # the override reached the node
     with Reader(bag) as reader:

@@ -175,6 +175,7 @@ class BringupConfig:
     status_period_s: float | None = 2.0
     log_dir: Path | None = None
     stop_timeout_s: float = 5.0
+    dds_profile: bool = True
 
 
 def node_overrides(strategy: str | None, walk: bool, scenario: Path) -> dict[str, dict[str, Any]]:
@@ -360,6 +361,27 @@ def graph_nodes(cfg: BringupConfig) -> tuple[str, ...]:
     return NODE_ORDER + ((TF_RELAY,) if cfg.tf else ())
 
 
+@contextlib.contextmanager
+def _dds_profile(cfg: BringupConfig, env: dict[str, str]) -> Iterator[str]:
+    """Point ``env`` at gaze_nav's Fast DDS profile (:data:`gaze_nav.ros.qos.FASTDDS_PROFILE_XML`, written to
+    a temporary file for the run) unless the run has ``dds_profile`` off or ``env`` names a profile already;
+    yields what the nodes use, in words."""
+    from gaze_nav.ros.qos import FASTDDS_PROFILE_ENV, SHM_SEGMENT_BYTES, write_fastdds_profile
+
+    rmw = env.get("RMW_IMPLEMENTATION") or "rmw_fastrtps_cpp"
+    if not rmw.startswith("rmw_fastrtps"):
+        yield f"{rmw}, its defaults"
+    elif env.get(FASTDDS_PROFILE_ENV):
+        yield f"the profile of {FASTDDS_PROFILE_ENV}={env[FASTDDS_PROFILE_ENV]}"
+    elif not cfg.dds_profile:
+        yield "Fast DDS's defaults (--default-dds)"
+    else:
+        with tempfile.TemporaryDirectory(prefix="gaze_nav_dds_") as tmp:
+            env[FASTDDS_PROFILE_ENV] = str(write_fastdds_profile(Path(tmp)))
+            yield (f"gaze_nav's Fast DDS profile ({SHM_SEGMENT_BYTES >> 20} MiB shared-memory segments: clouds "
+                   "through shared memory)")
+
+
 def run_processes(cfg: BringupConfig, nodes: Sequence[str] | None = None) -> int:
     """Run ``nodes`` (default :func:`graph_nodes`) as child processes until stopped; returns the exit
     status (0: all clean). With no node at all (``--goal-only``) it prints nothing but errors."""
@@ -380,7 +402,9 @@ def run_processes(cfg: BringupConfig, nodes: Sequence[str] | None = None) -> int
         supervisor.request_stop(signame)  # a second signal while stopping cuts the waits short
         run.request_stop(f"{signame} received")
 
-    with forward_signals(on_signal):
+    with forward_signals(on_signal), _dds_profile(cfg, env) as dds:
+        if nodes:
+            print(f"DDS between the node processes: {dds}", flush=True)
         try:
             for name in nodes:  # started from the main thread (the death signal is per thread)
                 argv = node_command(name, cfg.config, cfg.overrides.get(name, {}))
@@ -521,6 +545,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--log-dir", type=Path, default=None,
                         help="write each node's output to DIR/<node>.log instead of this terminal")
     parser.add_argument("--status-period", type=float, default=2.0, metavar="S", help="status line period [s]")
+    parser.add_argument("--default-dds", action="store_true",
+                        help="node processes with Fast DDS's default transports, not gaze_nav's profile (a 4 MiB "
+                             "shared-memory segment, so that the ~650 kB clouds go through shared memory "
+                             "instead of UDP fragments); a FASTRTPS_DEFAULT_PROFILES_FILE of the environment "
+                             "is used in either case")
     parser.add_argument("--stop-timeout", type=float, default=5.0, metavar="S",
                         help="wait this long after SIGINT before escalating to SIGTERM, then SIGKILL [s]")
     return parser
@@ -583,6 +612,7 @@ def resolve(args: argparse.Namespace) -> BringupConfig:
         status_period_s=args.status_period,
         log_dir=args.log_dir,
         stop_timeout_s=args.stop_timeout,
+        dds_profile=not args.default_dds,
     )
 
 
