@@ -35,7 +35,8 @@ never counted. Figures (median and p90 over the repetitions):
     the whole graph as a user runs it (``gaze-nav-bringup --walk`` on the paper's room, processes and
     ``--in-process``): stereo pairs per second the mock publishes, counted by the bench's own
     subscriber in another process, vs the camera's 30 Hz. Goal: >= 30 Hz. The same runs give the map
-    -> path latency (one map per iteration) measured from outside.
+    -> path latency (one map per iteration) measured from outside: each map's first path (a second path
+    with a map's stamp, the turn in place the gaze recovery asks for after a stop, is counted apart).
 ``walk_ratio``
     the same live runs: time from the first ``/planner/path`` to the robot within 0.3 m of the goal
     (``/odom``), divided by the duration of that first path. Goal: <= 1.5.
@@ -1053,8 +1054,17 @@ def run_live(bench: Bench, variant: str) -> dict[str, Any]:
     # camera rate from outside: frames while the graph ran (from the first path to the end)
     frames = [t for t in probe.frames if t >= first_arrival]
     camera_hz = (len(frames) - 1) / (frames[-1] - frames[0]) if len(frames) > 2 else 0.0
-    map_to_path = [1e3 * (arrival - probe.grids[stamp]) for stamp, arrival, _, _ in probe.paths
-                   if stamp in probe.grids]
+    # a map's path is the planner's first answer to it; a later path with the same stamp is the turn in place
+    # the gaze recovery asked for after the map's stop (published on that request, not planned on the map)
+    answered: dict[int, float] = {}
+    later = []
+    for stamp, arrival, _, _ in probe.paths:
+        if stamp in probe.grids:
+            if stamp in answered:
+                later.append(1e3 * (arrival - probe.grids[stamp]))
+            else:
+                answered[stamp] = arrival
+    map_to_path = [1e3 * (arrival - probe.grids[stamp]) for stamp, arrival in answered.items()]
     grid_stamps = sorted(probe.grids)
     periods = np.diff(np.asarray(grid_stamps, dtype=float)) * 1e-9
     planner = next((v for k, v in diagnostics.items() if k.startswith("planner_node")), {})
@@ -1065,6 +1075,7 @@ def run_live(bench: Bench, variant: str) -> dict[str, Any]:
         "variant": variant, "camera_hz": camera_hz, "frames": len(frames),
         "maps": len(grid_stamps), "map_period_s": summarize(periods, "s"),
         "map_to_path_ms": summarize(map_to_path, "ms"),
+        "later_paths_of_a_map": {"count": len(later), "after_map_ms": [round(v, 1) for v in later]},
         "first_path_duration_s": first_duration, "time_to_goal_s": walk_s,
         "reached_goal": reached_ns is not None, "walk_ratio": walk_s / first_duration if first_duration else None,
         "paths": len(probe.paths), "empty_paths": len(probe.paths) - len(paths),
@@ -1210,7 +1221,8 @@ def format_table(report: dict[str, Any]) -> str:
                     continue
                 if name == "mock_camera":
                     text = (f"{v['camera_hz']:.1f} Hz; {v['maps']} maps, map -> path "
-                            f"{_p50_p99(v['map_to_path_ms'])}")
+                            f"{_p50_p99(v['map_to_path_ms'])}; "
+                            f"{v['later_paths_of_a_map']['count']} turns in place on request")
                     vratio = f"{v['camera_hz'] / CAMERA_RATE_HZ:.2f}"
                 else:
                     text = (f"{v['time_to_goal_s']:.1f} s{'' if v['reached_goal'] else ' (not reached)'} "
