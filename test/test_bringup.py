@@ -106,6 +106,31 @@ def test_polite_children_stop_clean_on_sigint():
     _assert_gone(*(p.pid for p in children))
 
 
+def test_one_at_a_time_stops_the_newest_first_each_after_the_one_before_ended(tmp_path):
+    log = tmp_path / "stops.txt"
+    slow = _python(f"""
+        import sys, time
+        try:
+            while True:
+                time.sleep(0.05)
+        except KeyboardInterrupt:
+            start = time.monotonic()
+            time.sleep(0.3)  # a teardown
+            with open({str(log)!r}, "a") as out:
+                out.write(f"{{sys.argv[1]}} {{start}} {{time.monotonic()}}\\n")
+    """)
+    sup = Supervisor(sigint_timeout_s=5.0, one_at_a_time=True)
+    children = [sup.start(f"node{i}", [*slow, f"node{i}"]) for i in range(3)]
+    _wait_started(children[-1], 0.8)
+    results = sup.stop()
+    assert sup.all_clean() and [r.signals_sent for r in results] == [("SIGINT",)] * 3
+    stops = [line.split() for line in log.read_text().splitlines()]
+    assert [name for name, _, _ in stops] == ["node2", "node1", "node0"]
+    for (_, _, ended), (_, started, _) in zip(stops, stops[1:]):
+        assert float(started) >= float(ended)  # the next one was told to stop after this one ended
+    _assert_gone(*(p.pid for p in children))
+
+
 def test_stop_escalates_within_the_bounded_wait():
     sup = Supervisor(sigint_timeout_s=0.5, sigterm_timeout_s=0.5, kill_timeout_s=2.0)
     deaf = sup.start("deaf", DEAF_TO_SIGINT)

@@ -685,14 +685,13 @@ def _child_env(dds_profile: Path | None = None) -> dict[str, str]:
 
 
 def _stop(processes: Sequence[subprocess.Popen]) -> None:
-    """SIGINT the children we started, then terminate / kill whichever does not exit."""
-    for proc in processes:
+    """SIGINT the children we started, one at a time, the newest first (DDS participants that tear down
+    together can deadlock: :mod:`gaze_nav.tools.supervisor`), terminating / killing one that does not exit."""
+    for proc in reversed(processes):
         if proc.poll() is None:
             proc.send_signal(signal.SIGINT)
-    deadline = time.monotonic() + 8.0
-    for proc in processes:
         try:
-            proc.wait(timeout=max(0.1, deadline - time.monotonic()))
+            proc.wait(timeout=8.0)
         except subprocess.TimeoutExpired:
             proc.terminate()
             try:

@@ -391,7 +391,7 @@ def run_processes(cfg: BringupConfig, nodes: Sequence[str] | None = None) -> int
 
     env = child_environment()
     run = _Run(cfg)
-    supervisor = Supervisor(sigint_timeout_s=cfg.stop_timeout_s)
+    supervisor = Supervisor(sigint_timeout_s=cfg.stop_timeout_s, one_at_a_time=True)  # DDS teardowns apart
     logs: list[Any] = []
 
     def check_children() -> None:

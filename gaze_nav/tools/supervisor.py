@@ -7,6 +7,12 @@ then decides the order, and so a child's own children are stopped with it). Stop
 2. after ``sigint_timeout_s`` SIGTERM to the groups still alive,
 3. after ``sigterm_timeout_s`` SIGKILL.
 
+With ``one_at_a_time`` the children go through these steps one after the other, the newest first, each
+only once the one before it has ended. DDS participants that tear down together can deadlock: Fast DDS
+2.14 (Jazzy) waits in ``DomainParticipant::set_listener(nullptr)`` for a discovery callback that is
+itself blocked, while a peer's endpoints are being removed; 4 of 191 rounds of five rclpy processes
+stopped together hung there, a node never exiting (neither on SIGINT nor SIGTERM).
+
 A child counts as *clean* when its process exited with status 0 on the first signal and left no other
 process in its group behind. On Linux every child also gets ``prctl(PR_SET_PDEATHSIG)`` in its
 ``preexec_fn``, so it is signalled when the supervising process dies without stopping it (``kill -9``).
@@ -207,6 +213,8 @@ class Supervisor:
         kill_timeout_s: wait after SIGKILL for the kernel to reap [s].
         death_signal: signal a child gets when this process dies without stopping it (Linux
             ``PR_SET_PDEATHSIG``); SIGTERM by default (rclpy shuts down cleanly on it); ``None`` disables.
+        one_at_a_time: stop the children one after the other, newest first (module docstring), each
+            with the whole escalation, instead of all at once.
 
     Use as a context manager (``with Supervisor() as sup:``) so :meth:`stop` runs on every exit path.
     """
@@ -217,11 +225,13 @@ class Supervisor:
         sigterm_timeout_s: float = 3.0,
         kill_timeout_s: float = 2.0,
         death_signal: signal.Signals | None = signal.SIGTERM,
+        one_at_a_time: bool = False,
     ) -> None:
         self.sigint_timeout_s = sigint_timeout_s
         self.sigterm_timeout_s = sigterm_timeout_s
         self.kill_timeout_s = kill_timeout_s
         self.death_signal = death_signal
+        self.one_at_a_time = one_at_a_time
         self.stop_requested = threading.Event()
         self.received_signal: str | None = None
         self._hurry = threading.Event()
@@ -301,13 +311,15 @@ class Supervisor:
             (signal.SIGTERM, self.sigterm_timeout_s),
             (signal.SIGKILL, self.kill_timeout_s),
         )
-        for sig, timeout_s in phases:
-            targets = [child for child in self._children if not child.finished()]
-            if not targets:
-                break
-            for child in targets:
-                child.signal_group(sig)
-            self._wait(targets, timeout_s)
+        batches = [[child] for child in reversed(self._children)] if self.one_at_a_time else [self._children]
+        for batch in batches:
+            for sig, timeout_s in phases:
+                targets = [child for child in batch if not child.finished()]
+                if not targets:
+                    break
+                for child in targets:
+                    child.signal_group(sig)
+                self._wait(targets, timeout_s)
         results = []
         for child in self._children:
             try:
