@@ -92,3 +92,19 @@ def test_a_second_signal_ends_a_hung_teardown_whose_threads_were_reported():
             process.kill()
         process.wait()
     assert process.returncode == -signal.SIGTERM
+
+
+def test_a_repeated_sigint_lets_the_teardown_finish():
+    """A terminal's Ctrl-C and then ``ros2 launch``'s own SIGINT: the node still tears down and exits 0."""
+    process = _start(teardown_s=1.0)
+    try:
+        _wait_for(process, "start")
+        process.send_signal(signal.SIGINT)
+        _wait_for(process, "destroying")
+        process.send_signal(signal.SIGINT)  # during the teardown's 1 s
+        _, err = process.communicate(timeout=20)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.communicate()
+    assert process.returncode == 0, err

@@ -16,7 +16,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from gaze_nav.tools.supervisor import STOP_SIGNALS, forward_signals
+from gaze_nav.tools.supervisor import forward_signals
 
 
 def shutting_down(error: BaseException, grace_s: float = 0.5) -> bool:
@@ -53,8 +53,8 @@ def run_node(
     callback running when a signal arrives completes, and the node is torn down after the last callback,
     never beside it. (rclpy's own handlers shut the context down from rclpy's signal thread while this
     thread may already be destroying the node, and raise KeyboardInterrupt inside whatever callback runs;
-    the handler of SIGTERM does nothing once the context is down.) A second stop signal ends the process
-    at once.
+    the handler of SIGTERM does nothing once the context is down.) A SIGTERM after the first stop signal
+    ends the process at once; a repeated SIGINT does not.
 
     A node that fails to start (an invalid parameter, say) exits with status 1 and its reason. A fatal
     signal (SIGSEGV, SIGABRT, ...) prints the Python traceback of every thread to stderr, and so does a
@@ -66,8 +66,9 @@ def run_node(
 
     def on_signal(name: str) -> None:
         stop.append(name)
-        for sig in STOP_SIGNALS:  # the next one is not asked nicely
-            signal.signal(sig, signal.SIG_DFL)
+        # a SIGTERM after this is not asked nicely; a repeated SIGINT (a terminal's Ctrl-C and then
+        # ros2 launch's own SIGINT to each process) lets the teardown go on
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
     with forward_signals(on_signal):
         return _spin_and_tear_down(node_factory, executor_cls, stop)
