@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
 import sys
 import textwrap
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -39,11 +41,19 @@ NODE = """
 """
 
 
-def _start(teardown_s: float = 0.0) -> subprocess.Popen:
+@contextlib.contextmanager
+def _node(teardown_s: float = 0.0) -> Iterator[subprocess.Popen]:
+    """The node of :data:`NODE` in its own process; killed on the way out if still running."""
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
            "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-    return subprocess.Popen([sys.executable, "-c", textwrap.dedent(NODE.format(teardown_s=teardown_s))], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    process = subprocess.Popen([sys.executable, "-c", textwrap.dedent(NODE.format(teardown_s=teardown_s))],
+                               env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        yield process
+    finally:
+        if process.poll() is None:
+            process.kill()
+        process.wait()
 
 
 def _wait_for(process: subprocess.Popen, line: str) -> list[str]:
@@ -57,24 +67,18 @@ def _wait_for(process: subprocess.Popen, line: str) -> list[str]:
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_a_stop_signal_lets_the_running_callback_end_then_tears_down_and_exits_0(sig):
-    process = _start()
-    try:
+    with _node() as process:
         _wait_for(process, "start")
         process.send_signal(sig)  # in the middle of the callback's 0.4 s
         out, err = process.communicate(timeout=20)
-    finally:
-        if process.poll() is None:
-            process.kill()
-            process.communicate()
     lines = ["start", *out.split()]
     assert process.returncode == 0, err
     assert lines[:3] == ["start", "end", "destroying"], lines  # the callback ended, no other one began
     assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
 
 
-def test_a_second_signal_ends_a_hung_teardown_whose_threads_were_reported():
-    process = _start(teardown_s=60.0)
-    try:
+def test_a_sigterm_ends_a_hung_teardown_whose_threads_were_reported():
+    with _node(teardown_s=60.0) as process:
         _wait_for(process, "start")
         process.send_signal(signal.SIGINT)
         _wait_for(process, "destroying")
@@ -87,24 +91,15 @@ def test_a_second_signal_ends_a_hung_teardown_whose_threads_were_reported():
             report += chunk
         process.send_signal(signal.SIGTERM)
         process.wait(timeout=10)
-    finally:
-        if process.poll() is None:
-            process.kill()
-        process.wait()
     assert process.returncode == -signal.SIGTERM
 
 
 def test_a_repeated_sigint_lets_the_teardown_finish():
     """A terminal's Ctrl-C and then ``ros2 launch``'s own SIGINT: the node still tears down and exits 0."""
-    process = _start(teardown_s=1.0)
-    try:
+    with _node(teardown_s=1.0) as process:
         _wait_for(process, "start")
         process.send_signal(signal.SIGINT)
         _wait_for(process, "destroying")
         process.send_signal(signal.SIGINT)  # during the teardown's 1 s
         _, err = process.communicate(timeout=20)
-    finally:
-        if process.poll() is None:
-            process.kill()
-            process.communicate()
     assert process.returncode == 0, err
