@@ -8,6 +8,7 @@ observed (-1) unless a test adds obstacles. The paper's goal: 3 m ahead and 2 m 
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import fields
 from pathlib import Path as FilePath
 from typing import Any
@@ -307,8 +308,8 @@ def test_parameters_match_the_yaml_defaults_and_the_core() -> None:
 
 def _maze() -> np.ndarray:
     """Walls everywhere but a hall around the robot and a 1-cell corridor out of it with a sharp corner:
-    connected cell by cell, but no sequence of motions (turns <= 30 deg) takes the corner, so the search
-    floods the whole hall in every heading before it gives up (twice: then with a turn in place)."""
+    connected cell by cell, but no sequence of motions (turns <= 30 deg) takes the corner: the goal at the
+    corridor's end is unreachable, and the planner approaches the reachable cell closest to it."""
     values = np.full((N, N), 100, dtype=np.int8)
     values[5:56, 5:40] = 0
     values[30, 40:50] = 0
@@ -317,13 +318,26 @@ def _maze() -> np.ndarray:
 
 
 def _slow_harness(ros: Any) -> Harness:
-    # No dilation (the corridor stays open), 5 deg headings (72): a slow exhaustive search on the maze.
-    return Harness(ros, footprint_m=0.1, turn_step_deg=5.0, max_expansions=100_000_000, max_planning_time_s=10.0)
+    # No dilation (a 0.1 m footprint without the disc's margin: the corridor stays open), 5 deg headings (72).
+    return Harness(ros, footprint_m=0.1, disc_margin_m=0.0, turn_step_deg=5.0, max_expansions=100_000_000,
+                   max_planning_time_s=10.0)
 
 
 def test_a_newer_grid_cancels_the_running_search_and_transforms_keep_coming_in(ros: Any) -> None:
     harness = _slow_harness(ros)
     node = harness.node
+    # The maze's search runs until it is cancelled (the planner's reachability check makes the real one end in
+    # about 10 ms, too short to be seen running every time); then the real search, cancelled, gives its result.
+    real_plan, calls = node.planner.plan, []
+
+    def plan_until_cancelled(costmap: Any, start: Any, goal: Any, cancel: Any = None) -> Any:
+        calls.append(goal)
+        deadline = time.monotonic() + 10.0
+        while len(calls) == 1 and not cancel() and time.monotonic() < deadline:
+            time.sleep(0.001)
+        return real_plan(costmap, start, goal, cancel=cancel)
+
+    node.planner.plan = plan_until_cancelled
     goal = grid_point(3.0, 2.7)  # the corridor's end, cell (50, 48)
     harness.send_goal(goal_msg(goal), expect_path=False)
     harness.send_transforms(STAMP_NS)
