@@ -107,7 +107,7 @@ def test_loop_children_get_the_fastdds_profile_unless_the_caller_names_one(monke
     transport than shared memory and UDPv4); a profile the caller exported wins; no profile, no variable."""
     import xml.etree.ElementTree as ElementTree
 
-    from gaze_nav.ros.qos import FASTDDS_PROFILE_ENV, SHM_SEGMENT_BYTES, write_fastdds_profile
+    from gaze_nav.ros.qos import FASTDDS_PROFILE_ENV, SHM_SEGMENT_BYTES, use_fastdds_profile, write_fastdds_profile
 
     path = write_fastdds_profile(tmp_path)
     ns = {"p": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
@@ -123,7 +123,13 @@ def test_loop_children_get_the_fastdds_profile_unless_the_caller_names_one(monke
         "gaze_nav_shm", "gaze_nav_udp"]
 
     monkeypatch.delenv(FASTDDS_PROFILE_ENV, raising=False)
-    assert bench._child_env(path)[FASTDDS_PROFILE_ENV] == str(path)
-    assert FASTDDS_PROFILE_ENV not in bench._child_env(None)
+    env = bench._child_env()
+    use_fastdds_profile(env, tmp_path)
+    assert env[FASTDDS_PROFILE_ENV] == str(path)
+    env = bench._child_env()
+    use_fastdds_profile(env, tmp_path, "--default-dds")
+    assert FASTDDS_PROFILE_ENV not in env
     monkeypatch.setenv(FASTDDS_PROFILE_ENV, "/elsewhere.xml")
-    assert bench._child_env(path)[FASTDDS_PROFILE_ENV] == "/elsewhere.xml"
+    env = bench._child_env()
+    use_fastdds_profile(env, tmp_path)
+    assert env[FASTDDS_PROFILE_ENV] == "/elsewhere.xml"

@@ -109,3 +109,19 @@ def write_fastdds_profile(directory: Path) -> Path:
     path = Path(directory) / "gaze_nav_fastdds.xml"
     path.write_text(FASTDDS_PROFILE_XML)
     return path
+
+
+def use_fastdds_profile(env: dict[str, str], directory: Path, off_because: str | None = None) -> str:
+    """Point ``env`` (of the processes to start) at :data:`FASTDDS_PROFILE_XML`, written into ``directory``,
+    unless ``off_because`` says why not, ``env`` names a profile of its own (it wins) or its RMW is not Fast
+    DDS; returns what those processes use, in words."""
+    rmw = env.get("RMW_IMPLEMENTATION") or "rmw_fastrtps_cpp"
+    if not rmw.startswith("rmw_fastrtps"):
+        return f"{rmw}, its defaults"
+    if env.get(FASTDDS_PROFILE_ENV):
+        return f"the profile of {FASTDDS_PROFILE_ENV}={env[FASTDDS_PROFILE_ENV]} (the caller's)"
+    if off_because is not None:
+        return f"Fast DDS's defaults ({off_because})"
+    env[FASTDDS_PROFILE_ENV] = str(write_fastdds_profile(directory))
+    return (f"gaze_nav's Fast DDS profile, gaze_nav.ros.qos.FASTDDS_PROFILE_XML ({SHM_SEGMENT_BYTES >> 20} MiB "
+            "shared-memory segments: clouds through shared memory)")

@@ -666,17 +666,11 @@ class _LoopProbe:
             pub.publish(image)
 
 
-def _child_env(dds_profile: Path | None = None) -> dict[str, str]:
-    """Environment of the loop's child processes: this gaze_nav first on the path, DDS on localhost and, with
-    ``dds_profile``, that Fast DDS profile (:data:`gaze_nav.ros.qos.FASTDDS_PROFILE_XML`) unless the caller's
-    environment names one."""
+def _child_env() -> dict[str, str]:
+    """Environment of the bench's child processes: this gaze_nav first on the path, DDS on localhost."""
     import gaze_nav
 
     env = dict(os.environ)
-    if dds_profile is not None:
-        from gaze_nav.ros.qos import FASTDDS_PROFILE_ENV
-
-        env.setdefault(FASTDDS_PROFILE_ENV, str(dds_profile))
     root = str(Path(gaze_nav.__file__).resolve().parents[1])
     env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -735,18 +729,13 @@ def run_loop(bench: Bench, variant: str) -> dict[str, Any]:
         else:
             code = "import sys; from gaze_nav.tools.bench import serve_in_process as s; sys.exit(s(sys.argv))"
             commands.append(("in_process", [sys.executable, "-c", code, *ros_args]))
-        from gaze_nav.ros.qos import FASTDDS_PROFILE_ENV, SHM_SEGMENT_BYTES, write_fastdds_profile
+        from gaze_nav.ros.qos import use_fastdds_profile
 
         # Only the processes variant sends clouds between processes; in one process they never leave it.
-        profile = (write_fastdds_profile(Path(tmp)) if settings.loop_dds_profile and variant == "processes"
-                   else None)
-        env = _child_env(profile)
-        if os.environ.get(FASTDDS_PROFILE_ENV):
-            dds = f"{FASTDDS_PROFILE_ENV}={os.environ[FASTDDS_PROFILE_ENV]} (the caller's)"
-        elif profile is not None:
-            dds = f"gaze_nav.ros.qos.FASTDDS_PROFILE_XML (shared memory segment {SHM_SEGMENT_BYTES >> 20} MiB)"
-        else:
-            dds = "Fast DDS defaults"
+        off_because = ("--default-dds" if not settings.loop_dds_profile
+                       else "one process: the clouds never leave it" if variant != "processes" else None)
+        env = _child_env()
+        dds = use_fastdds_profile(env, Path(tmp), off_because)
         processes: list[subprocess.Popen] = []
         logs: list[Path] = []
         context = Context()

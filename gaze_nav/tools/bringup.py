@@ -363,23 +363,12 @@ def graph_nodes(cfg: BringupConfig) -> tuple[str, ...]:
 
 @contextlib.contextmanager
 def _dds_profile(cfg: BringupConfig, env: dict[str, str]) -> Iterator[str]:
-    """Point ``env`` at gaze_nav's Fast DDS profile (:data:`gaze_nav.ros.qos.FASTDDS_PROFILE_XML`, written to
-    a temporary file for the run) unless the run has ``dds_profile`` off or ``env`` names a profile already;
-    yields what the nodes use, in words."""
-    from gaze_nav.ros.qos import FASTDDS_PROFILE_ENV, SHM_SEGMENT_BYTES, write_fastdds_profile
+    """``env`` pointed at gaze_nav's Fast DDS profile for the run (:func:`gaze_nav.ros.qos.use_fastdds_profile`,
+    the file in a temporary directory while inside); yields what the nodes use, in words."""
+    from gaze_nav.ros.qos import use_fastdds_profile
 
-    rmw = env.get("RMW_IMPLEMENTATION") or "rmw_fastrtps_cpp"
-    if not rmw.startswith("rmw_fastrtps"):
-        yield f"{rmw}, its defaults"
-    elif env.get(FASTDDS_PROFILE_ENV):
-        yield f"the profile of {FASTDDS_PROFILE_ENV}={env[FASTDDS_PROFILE_ENV]}"
-    elif not cfg.dds_profile:
-        yield "Fast DDS's defaults (--default-dds)"
-    else:
-        with tempfile.TemporaryDirectory(prefix="gaze_nav_dds_") as tmp:
-            env[FASTDDS_PROFILE_ENV] = str(write_fastdds_profile(Path(tmp)))
-            yield (f"gaze_nav's Fast DDS profile ({SHM_SEGMENT_BYTES >> 20} MiB shared-memory segments: clouds "
-                   "through shared memory)")
+    with tempfile.TemporaryDirectory(prefix="gaze_nav_dds_") as tmp:
+        yield use_fastdds_profile(env, Path(tmp), None if cfg.dds_profile else "--default-dds")
 
 
 def run_processes(cfg: BringupConfig, nodes: Sequence[str] | None = None) -> int:
