@@ -87,7 +87,7 @@ def _spin_and_tear_down(node_factory: Callable[[], Node], executor_cls: type, st
         finally:
             faulthandler.dump_traceback_later(SHUTDOWN_REPORT_S)
             executor.shutdown()
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except ExternalShutdownException:  # the context shut down between the loop's check and its wait
         pass
     except (ValueError, InvalidParameterValueException, ParameterException) as error:
         # configuration errors: say why and exit non-zero
