@@ -29,15 +29,17 @@ def pytest_addoption(parser: pytest.Parser) -> None:
 class RosTestEnv:
     """One test's ROS world: a context, its nodes and an executor."""
 
-    def __init__(self, domain_id: int) -> None:
+    def __init__(self, domain_id: int, executor_kind: str | None = None) -> None:
         import rclpy
         from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
+
+        from gaze_nav.ros.executors import make_executor
 
         self.domain_id = domain_id
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain_id)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        # the executor the nodes run on in a process (gaze_nav.ros.executors), unless the test asks for one
+        self.executor = make_executor(self.context, executor_kind)
         self.nodes: list[Any] = []
         self._helper = None
 
@@ -114,6 +116,16 @@ class RosTestEnv:
 def ros():
     """A fresh ROS test environment (own Context) for one test."""
     env = RosTestEnv(int(os.environ["ROS_DOMAIN_ID"]))
+    try:
+        yield env
+    finally:
+        env.close()
+
+
+@pytest.fixture
+def ros_wait_set():
+    """As ``ros``, spun by rclpy's ``SingleThreadedExecutor`` (the other executor kind a node can run on)."""
+    env = RosTestEnv(int(os.environ["ROS_DOMAIN_ID"]), executor_kind="wait_set")
     try:
         yield env
     finally:

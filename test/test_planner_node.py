@@ -187,6 +187,19 @@ def test_paper_goal_gives_a_timed_path_in_odom_from_the_robot_to_the_goal(harnes
     assert harness.planner_status(lambda s: s.level == DiagnosticStatus.OK and "reached" in s.message)
 
 
+def test_the_search_result_comes_back_on_rclpy_s_wait_set_executor_too(ros_wait_set: Any) -> None:
+    """The worker hands its result back as an executor task: on the wait-set executor as on the events
+    executor the other tests run on (a guard condition would not run on the events executor)."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    harness = Harness(ros_wait_set)
+    assert type(ros_wait_set.executor) is SingleThreadedExecutor
+    harness.send_goal(goal_msg((ODOM_FROM_BASE @ np.array([3.0, 2.0, 0.0, 1.0]))[:3]), expect_path=False)
+    path = harness.send_grid(-np.ones((N, N), dtype=np.int8), STAMP_NS)
+    assert stamp_to_ns(path.header.stamp) == STAMP_NS and len(path.poses) > 20
+    assert harness.node.health.snapshot()["plans"] == 1
+
+
 def test_unreachable_goals_behave_as_specified(harness: Harness) -> None:
     unknown = -np.ones((N, N), dtype=np.int8)
     harness.send_grid(unknown, STAMP_NS, expect_path=False)

@@ -106,3 +106,30 @@ def test_transform_listener_fills_history_and_rejects_bad_transforms(ros):
     assert ros.spin_until(lambda: listener.received == 2 and health.snapshot().get("rejected") == 1)
     assert history.lookup("grid", "base", 5_000_000_000)[:2, 3] == pytest.approx([1.0, -2.0])
     assert "bad" not in history.frames()
+
+
+def test_nodes_spin_on_the_events_executor_unless_told_otherwise():
+    """``GAZE_NAV_EXECUTOR`` picks the executor; unset, rclpy's events executor (Jazzy's rclpy has it)."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    from gaze_nav.ros.executors import EXECUTOR_ENV, executor_kind
+
+    assert executor_kind({}) == "events" and executor_kind({EXECUTOR_ENV: " "}) == "events"
+    assert executor_kind({EXECUTOR_ENV: "wait_set"}) == "wait_set"
+    with pytest.raises(ValueError, match="expected one of events, wait_set"):
+        executor_kind({EXECUTOR_ENV: "multi_threaded"})
+    import rclpy
+    from rclpy.context import Context
+
+    from gaze_nav.ros.executors import make_executor
+
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        events, wait_set = make_executor(context, "events"), make_executor(context, "wait_set")
+        assert type(wait_set) is SingleThreadedExecutor
+        assert type(events).__name__ == "EventsExecutor"  # rclpy.experimental's (a C++ class)
+        for executor in (events, wait_set):
+            executor.shutdown()
+    finally:
+        rclpy.shutdown(context=context)

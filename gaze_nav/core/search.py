@@ -728,7 +728,7 @@ class LatestOnlyWorker:
     :meth:`submit` queues a task and cancels the one running or waiting (its cancel callable starts
     returning True; the compiled kernel releases the GIL, so the submitting thread keeps running while a
     search runs). A finished task's result is kept for :meth:`take` only if no newer task was submitted
-    meanwhile; ``notify`` (thread-safe, e.g. a guard condition's ``trigger``) is called from the worker
+    meanwhile; ``notify`` (thread-safe, e.g. one that creates an executor task) is called from the worker
     thread whenever a task finishes. A task that raises gives its exception as its result.
 
     Args:

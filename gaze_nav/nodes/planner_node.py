@@ -4,11 +4,11 @@ In: ``/occupancy/grid``, ``/goal_pose`` (any durability), ``/gaze/turn_request``
 ``/planner/path`` (odom, latched), ``/planner/explored`` (closed list, Fig. 2 cyan), ``/planner/costmap``. Per
 grid planned on (each new grid, or at ``replan_rate_hz``; and on a new goal), from the robot's pose at its stamp:
 one Path, ``header.stamp`` = the grid's, pose ``i`` at ``header.stamp + t_i``. The search runs in a latest-only
-worker thread (the compiled kernel releases the GIL): a newer grid or goal cancels it; results come back through
-a guard condition. Budget: ``max_expansions`` and ``max_planning_time_s`` of the worker's CPU time. A failed
-search keeps the previous path to the same goal while its remainder is walkable (pose stamps kept), else
-publishes an empty Path; ``/diagnostics`` ``path_source`` says which (planned / kept_previous / stop /
-turn_in_place). A ``/gaze/turn_request`` (the gaze recovery: what blocks the way is beyond the neck) for the map
+worker thread (the compiled kernel releases the GIL): a newer grid or goal cancels it; results come back as an
+executor task (:mod:`gaze_nav.ros.executors`). Budget: ``max_expansions`` and ``max_planning_time_s`` of the
+worker's CPU time. A failed search keeps the previous path to the same goal while its remainder is walkable (pose
+stamps kept), else publishes an empty Path; ``/diagnostics`` ``path_source`` says which (planned / kept_previous /
+stop / turn_in_place). A ``/gaze/turn_request`` (the gaze recovery: what blocks the way is beyond the neck) for the map
 whose path was empty is answered once with a turn-in-place path (``turn_rate_dps``, ``turn_step_deg`` steps),
 continued on the next maps while they get no path (:class:`~gaze_nav.nodes.planner_support.TurnInPlace`).
 Malformed input is rejected (counted, throttled warning). A grid waits up to ``transform_wait_s`` for its
@@ -94,13 +94,12 @@ class PlannerNode(Node):
         self.create_subscription(OccupancyGrid, "/occupancy/grid", self.on_grid, LATCHED_QOS, callback_group=group)
         self.goal = GoalSubscription(self, self.on_goal, callback_group=group)
         self.create_subscription(PoseStamped, "/gaze/turn_request", self.on_turn_request, 10, callback_group=group)
-        self._result_guard = self.create_guard_condition(self._on_results, callback_group=group)
         if (rate := float(self.params["replan_rate_hz"])) > 0.0:
             self.create_timer(1.0 / rate, lambda: self._grid is not None and self.plan_latest(), callback_group=group)
         started = time.perf_counter()
         warm_up()  # the kernel's JIT (or numba's cache load) happens here, not in the first plan
         self.health.timing("kernel_warm_up", time.perf_counter() - started)
-        self.worker = LatestOnlyWorker(self._result_guard.trigger, name="planner_search")
+        self.worker = LatestOnlyWorker(self._results_ready, name="planner_search")
         self.get_logger().info(f"planner_node: footprint {self.params['footprint_m']} m, p_walkable "
                                f"{self.params['p_walkable']}, kernel ready in {time.perf_counter() - started:.2f} s")
 
@@ -224,6 +223,12 @@ class PlannerNode(Node):
                                 (float(goal[0]), float(goal[1])), self._goal_seq, time.perf_counter()))
         return True
 
+    def _results_ready(self) -> None:
+        """Worker thread: the executor takes the results in a task (thread-safe; no guard conditions in the
+        events executor)."""
+        if (executor := self.executor) is not None:
+            executor.create_task(self._on_results)
+
     def _on_results(self) -> None:
         """Executor thread: publish the finished search that no newer request superseded."""
         for item in self.worker.take():
@@ -238,16 +243,9 @@ class PlannerNode(Node):
         self.health.set("plans_cancelled", self.worker.superseded)
 
     def _robot_pose(self, stamp_ns: int) -> np.ndarray:
-        """odom → base at ``stamp_ns``; the newest sample if the stamp is after it (pose unchanged)."""
-        odom, base = self.params["odom_frame"], self.params["base_frame"]
-        try:
-            return self.history.lookup(odom, base, stamp_ns)
-        except ExtrapolationError:
-            latest = self.history.latest_stamp_ns(odom, base)
-            if latest is None or latest > stamp_ns:
-                raise
-            self.health.count("robot_pose_latest_used")
-            return self.history.lookup(odom, base, latest)
+        """odom → base at ``stamp_ns`` (:func:`~gaze_nav.nodes.planner_support.robot_pose`)."""
+        return support.robot_pose(self.history, self.params["odom_frame"], self.params["base_frame"], stamp_ns,
+                                  self.health)
 
     def _publish(self, job: support.PlanJob, result: PlanResult) -> None:
         """Path (odom: new, kept remainder or empty), explored cells (grid frame) and the diagnostics."""

@@ -24,7 +24,7 @@ from gaze_nav.core.planner import Planner, PlannerConfig, PlanResult
 from gaze_nav.geometry import invert, quat_to_matrix, rot_z, yaw_of
 from gaze_nav.ros.params import ParamSpec, check_frame_name
 from gaze_nav.ros.shared_parameters import FOOTPRINT_PARAMETER
-from gaze_nav.transform_history import TransformLookupError
+from gaze_nav.transform_history import ExtrapolationError, TransformLookupError
 
 __all__ = ["PARAMETERS", "check_all", "explored_msg", "inflation_from", "path_msg", "planner_config_from"]
 
@@ -258,6 +258,19 @@ def plan_costmap(values: np.ndarray, info: GridInfo, odom_from_corner: np.ndarra
                             footprint_model=str(params["footprint_model"]), inflation=inflation_from(params),
                             disc_margin_m=float(params["disc_margin_m"]), inside=inside, known=known)
     return costmap, info, odom_from_corner
+
+
+def robot_pose(history: Any, odom: str, base: str, stamp_ns: int, health: Any) -> np.ndarray:
+    """odom → base at ``stamp_ns`` from ``history``; the newest sample if the stamp is after it (the pose
+    unchanged since: counted as ``robot_pose_latest_used``). Raises TransformLookupError otherwise."""
+    try:
+        return history.lookup(odom, base, stamp_ns)
+    except ExtrapolationError:
+        latest = history.latest_stamp_ns(odom, base)
+        if latest is None or latest > stamp_ns:
+            raise
+        health.count("robot_pose_latest_used")
+        return history.lookup(odom, base, latest)
 
 
 def pose_or_error(lookup: Any, stamp_ns: int) -> tuple[np.ndarray | None, str]:

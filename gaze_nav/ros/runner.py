@@ -12,10 +12,11 @@ from typing import Any
 
 import rclpy
 from rclpy.exceptions import InvalidParameterValueException, ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from gaze_nav.ros.executors import make_executor
 from gaze_nav.tools.supervisor import forward_signals
 
 
@@ -44,11 +45,13 @@ SPIN_PERIOD_S = 0.1
 def run_node(
     node_factory: Callable[[], Node],
     args: Sequence[str] | None = None,
-    executor_cls: type = SingleThreadedExecutor,
+    make: Callable[[], Any] = make_executor,
 ) -> int:
     """Run one node until SIGINT (Ctrl-C), SIGTERM or an external shutdown; returns the exit status.
 
-    ``rclpy.init`` → build the node → spin → destroy the node → shutdown, all in this (the main) thread.
+    ``rclpy.init`` → build the node → spin (the executor ``make()`` returns: by default
+    :func:`gaze_nav.ros.executors.make_executor`) → destroy the node → shutdown, all in this (the main)
+    thread.
     The stop signals are this process's own: their handler only asks the spin loop to stop, so the
     callback running when a signal arrives completes, and the node is torn down after the last callback,
     never beside it. (rclpy's own handlers shut the context down from rclpy's signal thread while this
@@ -71,15 +74,15 @@ def run_node(
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
     with forward_signals(on_signal):
-        return _spin_and_tear_down(node_factory, executor_cls, stop)
+        return _spin_and_tear_down(node_factory, make, stop)
 
 
-def _spin_and_tear_down(node_factory: Callable[[], Node], executor_cls: type, stop: list[str]) -> int:
+def _spin_and_tear_down(node_factory: Callable[[], Node], make: Callable[[], Any], stop: list[str]) -> int:
     node = None
     status = 0
     try:
         node = node_factory()
-        executor = executor_cls()
+        executor = make()
         executor.add_node(node)
         try:
             while not stop and rclpy.ok():
@@ -104,14 +107,15 @@ def _spin_and_tear_down(node_factory: Callable[[], Node], executor_cls: type, st
 
 
 class IsolatedExecutors:
-    """Several nodes in one process, each in its own ``SingleThreadedExecutor`` spun by its own thread (the
-    pattern of ROS 2's ``component_container_isolated``).
+    """Several nodes in one process, each in its own executor (:func:`gaze_nav.ros.executors.make_executor`)
+    spun by its own thread (the pattern of ROS 2's ``component_container_isolated``).
 
-    One executor for all nodes rebuilds the wait set of *every* entity of every node on each wake-up, in
-    Python, so at a 30 Hz camera the executor's own overhead holds the interpreter more than the nodes'
-    callbacks do; with one executor per node a message wakes only the executor of the node it is for. A
-    single-threaded executor per node also never runs into rclpy's race on a timer cancelled while another
-    thread has it ready (ros2/rclpy#1485). Callbacks of one node still run one at a time.
+    One wait-set executor for all nodes rebuilds the wait set of *every* entity of every node on each
+    wake-up, in Python, so at a 30 Hz camera the executor's own overhead holds the interpreter more than
+    the nodes' callbacks do; with one executor per node a message wakes only the executor of the node it is
+    for (and the events executor has no wait set to rebuild). A single-threaded executor per node also never
+    runs into rclpy's race on a timer cancelled while another thread has it ready (ros2/rclpy#1485).
+    Callbacks of one node still run one at a time.
 
     :meth:`spin_once` is for the caller's own loop (status, deadlines): it waits ``timeout_sec`` and raises,
     in the caller's thread, the first exception a node callback raised in its thread (its traceback kept).
@@ -121,7 +125,7 @@ class IsolatedExecutors:
         self.nodes = list(nodes)
         self._executors = []
         for node in self.nodes:
-            executor = SingleThreadedExecutor(context=context)
+            executor = make_executor(context)
             executor.add_node(node)
             self._executors.append(executor)
         self._stop = threading.Event()

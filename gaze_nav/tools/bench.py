@@ -13,6 +13,11 @@ never counted. Figures (median and p90 over the repetitions):
     Image + CameraInfo messages in -> PointCloud2 out through ``StereoNode.add`` (pairing, conversion,
     the core, the cloud message, publish), in-process, vs raw ``cv2.StereoBM.compute`` +
     ``cv2.reprojectImageTo3D`` on the same pair. Goal: <= 1.5x.
+``executor_overhead``
+    the CPU per second of a ``gaze_node`` process taking the robot's 90 transforms a second (30 Hz, three
+    per frame) on the executor gaze_nav's nodes spin on (rclpy's events executor,
+    :mod:`gaze_nav.ros.executors`) vs rclpy's ``SingleThreadedExecutor``, rounds alternating
+    (:mod:`gaze_nav.tools.bench_executor`). Goal: < 1x.
 ``plan_vs_frame``
     replans (costmap from the top view + search) on *mapped* rooms: the maps of a replay after 1 to
     300 frames and of the three shipped scenarios, each with its scenario's goal
@@ -80,8 +85,8 @@ import yaml
 
 from gaze_nav.tools.bench_inputs import Recording, RecordingSpec, cache_dir, record
 
-FIGURES = ("integration_vs_octomap", "stereo_node_overhead", "plan_vs_frame", "loop_30hz", "mock_camera",
-           "walk_ratio", "scale")
+FIGURES = ("integration_vs_octomap", "stereo_node_overhead", "executor_overhead", "plan_vs_frame", "loop_30hz",
+           "mock_camera", "walk_ratio", "scale")
 #: The camera rate of the paper (KOBIAN's cameras) [Hz].
 CAMERA_RATE_HZ = 30.0
 FRAME_PERIOD_MS = 1000.0 / CAMERA_RATE_HZ
@@ -116,6 +121,7 @@ class Settings:
     loop_grace_s: float = 2.0
     loop_variants: tuple[str, ...] = ("processes", "in_process")
     loop_dds_profile: bool = True
+    executor_rounds: int = 3
     live_timeout_s: float = 120.0
     profile: bool = False
     keep_logs: Path | None = None
@@ -124,7 +130,7 @@ class Settings:
     def quick(cls) -> Settings:
         """The ``--quick`` smoke preset."""
         return cls(integration_repeats=30, stereo_repeats=30, plan_repeats=10, scale_pairs=15, loop_s=10.0,
-                   loop_warmup_s=2.0, loop_grace_s=1.5, live_timeout_s=30.0)
+                   loop_warmup_s=2.0, loop_grace_s=1.5, live_timeout_s=30.0, executor_rounds=1)
 
 
 @dataclass
@@ -678,6 +684,15 @@ def _child_env() -> dict[str, str]:
     return env
 
 
+def _process_cpu_s(pid: int) -> float | None:
+    """User + system CPU time [s] of process ``pid`` so far (``/proc``; None where there is none)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def _stop(processes: Sequence[subprocess.Popen]) -> None:
     """SIGINT the children we started, one at a time, the newest first (DDS participants that tear down
     together can deadlock: :mod:`gaze_nav.tools.supervisor`), terminating / killing one that does not exit."""
@@ -711,6 +726,7 @@ def run_loop(bench: Bench, variant: str) -> dict[str, Any]:
     from rclpy.executors import SingleThreadedExecutor
 
     from gaze_nav.executables import NODE_EXECUTABLES
+    from gaze_nav.ros.executors import executor_kind
 
     settings = bench.settings
     recording = bench.recording(SPEC_320)
@@ -802,8 +818,14 @@ def run_loop(bench: Bench, variant: str) -> dict[str, Any]:
                 t_next += period
                 if i == n_warm - 1:
                     diag_start = {k: dict(v) for k, v in probe.diagnostics.items()}
+                    cpu_start = (time.monotonic(), [_process_cpu_s(p.pid) for p in processes])
+                if i == n_warm + n_window - 1 and n_warm > 0:
+                    elapsed = time.monotonic() - cpu_start[0]
+                    cpu_per_s = {name: None if a is None or b is None else round((b - a) / elapsed, 3)
+                                 for (name, _), a, b in zip(commands, cpu_start[1],
+                                                            [_process_cpu_s(p.pid) for p in processes])}
             if n_warm == 0:
-                diag_start = {}
+                diag_start, cpu_per_s = {}, {}
             time.sleep(2.5)  # two more diagnostics periods: the final counters
             diag_end = {k: dict(v) for k, v in probe.diagnostics.items()}
             window = {recording.stamp_ns(i) for i in range(n_warm, n_warm + n_window)}
@@ -861,6 +883,8 @@ def run_loop(bench: Bench, variant: str) -> dict[str, Any]:
             "stamp_to_grid_ms": summarize(latency_ms(probe.grid_stamps), "ms"),
             "publish_interval_ms": summarize(intervals, "ms"), "late_ticks": late,
             "node_timings": _diagnostic_timings(diag_end),
+            "process_cpu_s_per_s": cpu_per_s,
+            "executor": executor_kind(env),
             "node_counter_deltas": deltas,
             "node_counter_deltas_span": "warm-up end to 2.5 s after the grace period (1 s report period)",
             "plans_ok": plans_ok, "plans_failed": plans_failed,
@@ -1128,9 +1152,17 @@ def figure_walk_ratio(bench: Bench) -> dict[str, Any]:
     return result
 
 
+def figure_executor(bench: Bench) -> dict[str, Any]:
+    """``executor_overhead``: a node process's CPU on the transform stream, events vs wait-set executor."""
+    from gaze_nav.tools import bench_executor
+
+    return bench_executor.figure(bench, summarize, _figure, _child_env(), rounds=bench.settings.executor_rounds)
+
+
 FIGURE_FUNCTIONS: dict[str, Callable[[Bench], dict[str, Any]]] = {
     "integration_vs_octomap": figure_integration,
     "stereo_node_overhead": figure_stereo,
+    "executor_overhead": figure_executor,
     "plan_vs_frame": figure_plan,
     "loop_30hz": figure_loop,
     "mock_camera": figure_mock_camera,
