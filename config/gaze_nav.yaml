@@ -46,7 +46,7 @@ stereo_node:
     max_disparity_jump_px: 1.5  # drop pixels beside occluding edges (block matching's foreground fattening)
     rectify: false            # read-only; true: subscribe image_raw, rectify with CameraInfo K, D, R, P
     vertical_alignment: true  # measure and remove the pair's residual vertical misalignment (a slightly wrong calibration)
-    alignment_period: 15      # ... on every 15th pair (twice a second at 30 Hz)
+    alignment_period: 15      # ... on the first pair, then every 15th from the 7th (twice a second at 30 Hz, between iteration ends)
 
 occupancy_node:
   ros__parameters:

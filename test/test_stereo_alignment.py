@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gaze_nav.core.stereo import StereoConfig, StereoProcessor
+from gaze_nav.core.stereo import StereoConfig, StereoProcessor, measures_alignment
 from gaze_nav.core.stereo_alignment import AlignmentEstimate, VerticalAlignment, fit_rotation
 from gaze_nav.sim.scenario import load_scenario
 from gaze_nav.sim.scene import APPEARANCES
@@ -69,13 +69,20 @@ def test_a_well_aligned_pair_is_matched_untouched():
     np.testing.assert_array_equal(with_alignment.disparity_px, without.disparity_px)
 
 
-def test_the_processor_measures_on_every_alignment_period_th_pair():
+def test_the_processor_measures_on_the_first_pair_then_every_period_half_a_period_later():
+    assert [i for i in range(40) if measures_alignment(i, 15)] == [0, 7, 22, 37]
+    assert [i for i in range(8) if measures_alignment(i, 3)] == [0, 1, 4, 7]
+    assert all(measures_alignment(i, 1) for i in range(5))
+    # at 30 Hz and 1 s iterations (and 5 pairs an iteration in lockstep) the iteration is closed by pair 0,
+    # then by every 30th (5th): after the first, no closing pair measures
+    assert not any(measures_alignment(i, 15) for i in range(5, 3000, 5))
     left, right, sim = _pair("realistic")
     processor = StereoProcessor(StereoConfig(alignment_period=3))
     estimates = [processor.process(left, right, sim.rig.left, sim.rig.right).alignment for _ in range(7)]
-    measured = processor._alignment.pairs  # pairs 0, 3 and 6
+    measured = processor._alignment.pairs  # pairs 0, 1 and 4
     assert measured == 3
-    assert estimates[0].tracks > 0 and estimates[0] == estimates[1] == estimates[2]
+    assert estimates[0].tracks > 0  # between measurements the estimate stays:
+    assert estimates[1] == estimates[2] == estimates[3] and estimates[4] == estimates[5] == estimates[6]
     with pytest.raises(ValueError, match="alignment_period"):
         StereoConfig(alignment_period=0)
 
@@ -98,7 +105,7 @@ def test_the_overlapped_measurement_gives_what_measuring_first_gives(texture: st
             sim.step(0.05)
         left, right = sim.render()
         result = processor.process(left, right, sim.rig.left, sim.rig.right)
-        if i % 2 == 0:
+        if measures_alignment(i, 2):  # pairs 0, 1 and 3
             reference.update(left, right, *cam)
         corrected = reference.correct(right, *cam)
         corrections += corrected is not right

@@ -104,8 +104,9 @@ class StereoConfig:
         rectify: undistort and rectify the images with their CameraInfo before matching.
         vertical_alignment: measure the pair's residual vertical misalignment from the images and
             resample the right image to remove it before matching (:mod:`gaze_nav.core.stereo_alignment`).
-        alignment_period: measure it on every this many-th pair (the first pair included); the
-            correction of the last measurements applies to every pair.
+        alignment_period: measure it on the first pair, then on every this many-th pair half a period
+            later (:func:`measures_alignment`); the correction of the last measurements applies to every
+            pair.
     """
 
     algorithm: str = "bm"
@@ -282,6 +283,20 @@ def check_pair(
     return baseline
 
 
+def measures_alignment(index: int, period: int) -> bool:
+    """True for the pairs (0-based ``index`` of the processor's pairs) that measure the vertical alignment:
+    the first, then every ``period``-th from ``period // 2`` on (period 15: 0, 7, 22, 37, ...).
+
+    A measuring pair costs more CPU (the measurement runs beside the match). The map's iteration is
+    closed by the first pair and then by a whole number of camera periods (30 pairs at 30 Hz and 1 s, 5 in
+    the lockstep experiment), usually a multiple of the period: measuring half a period later keeps the
+    measurement off the pair whose map, plan and gaze decision the graph is waiting for."""
+    if index == 0:
+        return True
+    offset = index - period // 2
+    return offset >= 0 and offset % period == 0
+
+
 class StereoProcessor:
     """Disparity and 3D points from stereo pairs, with a fixed :class:`StereoConfig`.
 
@@ -329,7 +344,7 @@ class StereoProcessor:
     ) -> StereoResult:
         """Match one pair and reproject its valid pixels.
 
-        On a pair that measures the vertical alignment (every ``alignment_period``-th), the measurement
+        On a pair that measures the vertical alignment (:func:`measures_alignment`), the measurement
         runs in a helper thread (OpenCV releases the GIL) while this thread matches the pair corrected with
         the estimate *before* it; if the new estimate corrects the right image to the very same pixels (it
         stays below ``min_correction_px``, or does not move), that match is the result, else the pair is
@@ -355,7 +370,7 @@ class StereoProcessor:
         if self._alignment is not None:
             camera = (right_model.fx, right_model.cx, right_model.cy)
             corrected = self._alignment.correct(right_grey, *camera)  # with the estimate so far
-            if self._pairs % cfg.alignment_period == 0:
+            if measures_alignment(self._pairs, cfg.alignment_period):
                 measuring = self._measurer().submit(self._alignment.update, left_grey, right_grey, *camera)
                 try:
                     matched = self._match(left_grey, corrected, left_model, right_model, baseline)

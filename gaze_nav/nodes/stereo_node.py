@@ -85,8 +85,9 @@ PARAMETERS = (
               "of taking image_rect. Read-only: it selects the topics.", read_only=True),
     ParamSpec("vertical_alignment", True, "Measure the pair's residual vertical misalignment (a slightly wrong "
               "calibration) from the images and resample the right image to remove it before matching."),
-    ParamSpec("alignment_period", 15, "Measure the vertical misalignment on every this many-th pair "
-              "(its last estimate corrects every pair).", minimum=1, maximum=100000),
+    ParamSpec("alignment_period", 15, "Measure the vertical misalignment on the first pair, then on every this "
+              "many-th pair half a period later (its last estimate corrects every pair).", minimum=1,
+              maximum=100000),
 )
 
 
