@@ -152,9 +152,8 @@ class GazeNode(Node):
             self.health.count("evaluated_without_new_plan")
             self._evaluate(self._ready)
         self._ready = iteration
-        if not self.params["wait_for_plan"] or (
-            self._path is not None and self._path.plan_stamp_ns >= iteration.stamp_ns
-        ):
+        path = self._path
+        if not self.params["wait_for_plan"] or (path is not None and path.plan_stamp_ns >= iteration.stamp_ns):
             self._evaluate(iteration)
 
     def _on_no_transform(self, iteration: _Iteration, _reason: str, text: str) -> None:
@@ -213,14 +212,15 @@ class GazeNode(Node):
                 self.entropy_pub.publish(Float32(data=value))
                 self.health.count("path_entropy_published")
                 self.health.set("path_entropy_bits", value)
-            footprint = self.info_gain.config.footprint_m
-            self.last_swept_entropy_bits = swept_path_entropy_bits(iteration.grid, path, footprint)
-            self.health.set("swept_path_entropy_bits", self.last_swept_entropy_bits)
         if not (related and self._recover(iteration, grid_from_odom)) and self.is_decision_iteration(iteration.index):
             if not related:
                 self.health.count("held.frames")
             else:
                 self._decide(iteration, path, grid_from_odom)
+        if path is not None and len(path) > 0:  # a diagnostics value: after the gaze target, not before it
+            footprint = self.info_gain.config.footprint_m
+            self.last_swept_entropy_bits = swept_path_entropy_bits(iteration.grid, path, footprint)
+            self.health.set("swept_path_entropy_bits", self.last_swept_entropy_bits)
         self.health.timing("evaluate", time.perf_counter() - started)
 
     def _recover(self, iteration: _Iteration, grid_from_odom: np.ndarray) -> bool:
@@ -278,9 +278,9 @@ class GazeNode(Node):
             return
         odom_from_grid = invert(grid_from_odom)
         header = Header(stamp=ns_to_stamp(iteration.stamp_ns), frame_id=self.params["odom_frame"])
+        self._publish(messages.target_msg(header, odom_from_grid, decision.point_m), decision)  # the neck first
         self.candidates_pub.publish(support.decision_markers(header, decision, scored, odom_from_grid,
                                                              self.selector.config.uncertainty_threshold_bits))
-        self._publish(messages.target_msg(header, odom_from_grid, decision.point_m), decision)
         self.last_decision_time_s = time.perf_counter() - started
         self.health.timing("decide", self.last_decision_time_s)
 
