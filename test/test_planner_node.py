@@ -200,6 +200,25 @@ def test_the_search_result_comes_back_on_rclpy_s_wait_set_executor_too(ros_wait_
     assert harness.node.health.snapshot()["plans"] == 1
 
 
+def test_the_closed_list_is_built_only_while_someone_subscribes(harness: Harness, monkeypatch: Any) -> None:
+    """``/planner/explored`` (thousands of cells made in Python) is built only for a subscriber (RViz, a
+    bag): without one the path goes out and no GridCells is made."""
+    from gaze_nav.nodes import planner_support
+
+    built: list[int] = []
+    original = planner_support.explored_msg
+    monkeypatch.setattr(planner_support, "explored_msg", lambda *a: built.append(1) or original(*a))
+    harness.send_goal(goal_msg((ODOM_FROM_BASE @ np.array([3.0, 2.0, 0.0, 1.0]))[:3]), expect_path=False)
+    harness.send_grid(-np.ones((N, N), dtype=np.int8), STAMP_NS)
+    assert built == [1] and harness.ros.spin_until(lambda: len(harness.explored) == 1)
+    helper = harness.ros.helper_node()
+    for sub in [s for s in helper.subscriptions if s.topic_name == "/planner/explored"]:
+        helper.destroy_subscription(sub)
+    assert harness.ros.spin_until(lambda: harness.node.explored_pub.get_subscription_count() == 0)
+    path = harness.send_grid(-np.ones((N, N), dtype=np.int8), STAMP_NS + 1_000_000_000)
+    assert len(path.poses) > 20 and built == [1] and len(harness.explored) == 1
+
+
 def test_unreachable_goals_behave_as_specified(harness: Harness) -> None:
     unknown = -np.ones((N, N), dtype=np.int8)
     harness.send_grid(unknown, STAMP_NS, expect_path=False)

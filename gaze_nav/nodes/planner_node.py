@@ -269,7 +269,8 @@ class PlannerNode(Node):
         self._stop_stamp_ns = job.stamp_ns if source == "stop" else None
         self.held_pub.publish(support.held_path_msg(result, job, self.params["odom_frame"]))
         self.path_pub.publish(path)
-        self.explored_pub.publish(support.explored_msg(result, job.info, job.stamp_ns))
+        if self.explored_pub.get_subscription_count():  # thousands of cells, in Python: only for a subscriber
+            self.explored_pub.publish(support.explored_msg(result, job.info, job.stamp_ns))
         reason, moved = support.result_text(result, job, self._goal_msg, self.params["odom_frame"], self.history)
         self.health.set("goal_moved_to", moved or "")
         for key, value in (("last_status", result.status.value), ("last_reason", reason), ("path_source", source),
