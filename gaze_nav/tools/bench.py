@@ -723,9 +723,10 @@ def run_loop(bench: Bench, variant: str) -> dict[str, Any]:
     _require(*(f"gaze_nav.nodes.{name}" for name in LOOP_NODES))
     import rclpy
     from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
 
     from gaze_nav.executables import NODE_EXECUTABLES
-    from gaze_nav.ros.executors import executor_kind, make_executor
+    from gaze_nav.ros.executors import executor_kind
 
     settings = bench.settings
     recording = bench.recording(SPEC_320)
@@ -764,7 +765,7 @@ def run_loop(bench: Bench, variant: str) -> dict[str, Any]:
                 with open(log, "wb") as out:
                     processes.append(subprocess.Popen(command, env=env, stdout=out, stderr=subprocess.STDOUT))
             probe = _LoopProbe(context, recording)
-            executor = make_executor(context)  # the nodes' own executor (gaze_nav.ros.executors)
+            executor = SingleThreadedExecutor(context=context)
             executor.add_node(probe.node)
             running.set()
 
