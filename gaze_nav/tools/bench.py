@@ -587,12 +587,11 @@ class _LoopProbe:
 
         from gaze_nav.conversions.camera_info import model_to_camera_info
         from gaze_nav.conversions.image import array_to_image
-        from gaze_nav.ros.qos import LATCHED_QOS, SENSOR_QOS
+        from gaze_nav.ros.qos import LATCHED_QOS, SENSOR_QOS, TRANSFORM_QOS
 
         self.recording = recording
         self.node = Node("gaze_nav_bench", context=context)
-        transform_qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-        self.pub_tf = self.node.create_publisher(TransformStamped, "/kobian_bridge/transforms", transform_qos)
+        self.pub_tf = self.node.create_publisher(TransformStamped, "/kobian_bridge/transforms", TRANSFORM_QOS)
         self.pub_img = [self.node.create_publisher(Image, f"/stereo/{s}/image_rect", SENSOR_QOS)
                         for s in ("left", "right")]
         self.pub_info = [self.node.create_publisher(CameraInfo, f"/stereo/{s}/camera_info", SENSOR_QOS)
@@ -1154,9 +1153,21 @@ def figure_walk_ratio(bench: Bench) -> dict[str, Any]:
 
 def figure_executor(bench: Bench) -> dict[str, Any]:
     """``executor_overhead``: a node process's CPU on the transform stream, events vs wait-set executor."""
-    from gaze_nav.tools import bench_executor
+    from gaze_nav.ros.executors import executor_kind
+    from gaze_nav.tools import bench_executor as be
 
-    return bench_executor.figure(bench, summarize, _figure, _child_env(), rounds=bench.settings.executor_rounds)
+    if executor_kind({}) != "events":
+        raise FigureUnavailableError("this rclpy has no rclpy.experimental.EventsExecutor")
+    values = be.measure(bench.params_file, _child_env(), bench.settings.executor_rounds)
+    ours = summarize(values["events"], "ms/s")
+    ours["label"] = (f"gaze_node process CPU per second, {len(be.TRANSFORMS_PER_FRAME) * be.RATE_HZ:g} "
+                     "transforms/s in, rclpy.experimental.EventsExecutor (gaze_nav's)")
+    baseline = summarize(values["wait_set"], "ms/s")
+    baseline.update(status="ok", label="the same with rclpy's SingleThreadedExecutor (wait set)")
+    ratio = ours["median"] / baseline["median"]
+    return _figure("executor_overhead", ours, baseline, ratio, "ours median / wait-set median", "< 1x",
+                   ratio < 1.0, details={"rounds": len(values["events"]), "window_s": be.WINDOW_S,
+                                         "values_ms_per_s": values})
 
 
 FIGURE_FUNCTIONS: dict[str, Callable[[Bench], dict[str, Any]]] = {

@@ -18,7 +18,6 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
 
 #: The robot's transforms per camera frame and the camera rate [Hz].
 TRANSFORMS_PER_FRAME = (("odom", "base_footprint"), ("base_footprint", "camera_left_optical_frame"),
@@ -77,17 +76,16 @@ def measure(params_file: Path, env: dict[str, str], rounds: int = ROUNDS) -> dic
     from geometry_msgs.msg import TransformStamped
     from rclpy.context import Context
     from rclpy.node import Node
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
 
     from gaze_nav.conversions.time import ns_to_stamp
+    from gaze_nav.ros.qos import TRANSFORM_QOS
 
     context = Context()
     rclpy.init(context=context)
     node = Node("gaze_nav_bench_transforms", context=context)
     out: dict[str, list[float]] = {"events": [], "wait_set": []}
     try:
-        publisher = node.create_publisher(TransformStamped, "/kobian_bridge/transforms",
-                                          QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+        publisher = node.create_publisher(TransformStamped, "/kobian_bridge/transforms", TRANSFORM_QOS)
         messages = []
         for parent, child in TRANSFORMS_PER_FRAME:
             msg = TransformStamped()
@@ -125,25 +123,4 @@ def measure(params_file: Path, env: dict[str, str], rounds: int = ROUNDS) -> dic
     return out
 
 
-def figure(bench: Any, summarize: Callable[..., dict[str, Any]], make_figure: Callable[..., dict[str, Any]],
-           env: dict[str, str], rounds: int = ROUNDS) -> dict[str, Any]:
-    """The ``executor_overhead`` figure record (``bench``: :class:`gaze_nav.tools.bench.Bench`)."""
-    from gaze_nav.ros.executors import executor_kind
-
-    if executor_kind({}) != "events":
-        from gaze_nav.tools.bench import FigureUnavailableError
-
-        raise FigureUnavailableError("this rclpy has no rclpy.experimental.EventsExecutor")
-    values = measure(bench.params_file, env, rounds)
-    ours = summarize(values["events"], "ms/s")
-    ours["label"] = (f"gaze_node process CPU per second, {len(TRANSFORMS_PER_FRAME) * RATE_HZ:g} transforms/s "
-                     "in, rclpy.experimental.EventsExecutor (gaze_nav's)")
-    baseline = summarize(values["wait_set"], "ms/s")
-    baseline.update(status="ok", label="the same with rclpy's SingleThreadedExecutor (wait set)")
-    ratio = ours["median"] / baseline["median"]
-    return make_figure("executor_overhead", ours, baseline, ratio, "ours median / wait-set median", "< 1x",
-                       ratio < 1.0, details={"rounds": len(values["events"]), "window_s": WINDOW_S,
-                                             "values_ms_per_s": values})
-
-
-__all__ = ["figure", "measure", "serve"]
+__all__ = ["RATE_HZ", "TRANSFORMS_PER_FRAME", "WINDOW_S", "measure", "serve"]
