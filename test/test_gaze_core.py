@@ -115,6 +115,21 @@ def test_profile_samples_every_crossed_column_even_a_clipped_corner():
     assert [(int(i), int(j)) for i, j in zip(profile.ix, profile.iy)] == [(0, 1), (1, 1), (1, 2), (2, 2)]
 
 
+def test_profile_pieces_of_a_polyline_are_exact_across_vertices_boundaries_and_repeated_poses():
+    grid = EntropyGrid(np.zeros((6, 6, 5)), 0.0, 0.0, 1.0, Z_CENTRES)
+    # x from 0 to 2 (boundaries at 0.5, 1.5), a repeated pose, then up from (2, 0) to (2, 1.5): the vertex
+    # (2, 0) is a column centre, the last pose lies on the boundary y = 1.5
+    xy = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 0.0], [2.0, 1.5]])
+    profile = entropy_profile(grid, TimedPath(xy, np.array([0.0, 4.0, 5.0, 8.0])))
+    # pieces [0, .25], [.25, .75], [.75, 1] of the first segment; the stop (a zero-length segment, 1 s) one
+    # piece in its column; [0, 1/3], [1/3, 1] of the last (the boundary y = 0.5 at a third of it); each
+    # sampled at its middle
+    np.testing.assert_array_equal(profile.t_s, [0.5, 2.0, 3.5, 4.5, 5.5, 7.0])
+    np.testing.assert_array_equal(profile.xy_m, [[0.25, 0.0], [1.0, 0.0], [1.75, 0.0], [2.0, 0.0], [2.0, 0.25],
+                                                 [2.0, 1.0]])
+    assert list(zip(profile.ix.tolist(), profile.iy.tolist())) == [(0, 0), (1, 0), (2, 0), (2, 0), (2, 0), (2, 1)]
+
+
 def test_times_follow_the_pose_stamps():
     grid = row_grid({}, n=16)
     # 2 s per cell on the first half, 0.5 s per cell afterwards: t is from the stamps, not the arc length

@@ -267,17 +267,32 @@ class EntropyProfile:
     column_bits: np.ndarray
 
 
-def _cell_pieces(uv0: np.ndarray, uv1: np.ndarray) -> np.ndarray:
-    """Fractions ``s`` in [0, 1] at which the segment uv0 -> uv1 crosses a column boundary, with 0, 1."""
-    cuts = [np.array([0.0, 1.0])]
+def _path_pieces(uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The pieces of the polyline ``uv`` (N >= 2, 2) [column units] inside one column each: per piece its
+    segment index and the fraction along that segment of its middle, in path order.
+
+    A segment is cut at the fractions ``s`` in [0, 1] at which it crosses a column boundary (with 0 and 1);
+    pieces between equal fractions (a boundary crossed at a vertex) or shorter than 1e-12 are dropped."""
+    n = len(uv) - 1
+    segments, fractions = [np.arange(n), np.arange(n)], [np.zeros(n), np.ones(n)]
     for axis in range(2):
-        a, b = uv0[axis] + 0.5, uv1[axis] + 0.5  # boundaries at integer values of a..b
-        if b == a:
-            continue
-        lo, hi = min(a, b), max(a, b)
-        ks = np.arange(math.floor(lo) + 1, math.ceil(hi))
-        cuts.append((ks - a) / (b - a))
-    return np.unique(np.clip(np.concatenate(cuts), 0.0, 1.0))
+        a, b = uv[:-1, axis] + 0.5, uv[1:, axis] + 0.5  # boundaries at integer values between a and b
+        first = np.floor(np.minimum(a, b)) + 1.0
+        count = np.where(b == a, 0, np.maximum(0.0, np.ceil(np.maximum(a, b)) - first)).astype(np.int64)
+        segment = np.repeat(np.arange(n), count)
+        k = first[segment] + (np.arange(segment.size) - np.repeat(np.cumsum(count) - count, count))
+        segments.append(segment)
+        fractions.append((k - a[segment]) / (b[segment] - a[segment]))
+    segment, s = np.concatenate(segments), np.clip(np.concatenate(fractions), 0.0, 1.0)
+    order = np.lexsort((s, segment))
+    segment, s = segment[order], s[order]
+    distinct = np.ones(s.size, dtype=bool)
+    distinct[1:] = (segment[1:] != segment[:-1]) | (s[1:] != s[:-1])
+    segment, s = segment[distinct], s[distinct]
+    same = segment[1:] == segment[:-1]
+    low, high = s[:-1][same], s[1:][same]
+    keep = high - low > 1e-12
+    return segment[:-1][same][keep], (0.5 * (low + high))[keep]
 
 
 def entropy_profile(grid: EntropyGrid, path: TimedPath) -> EntropyProfile:
@@ -291,15 +306,9 @@ def entropy_profile(grid: EntropyGrid, path: TimedPath) -> EntropyProfile:
     if len(path) == 1:
         xy, t = path.xy_m.copy(), path.t_s.copy()
     else:
-        uv = grid.lattice_coords(path.xy_m)
-        xs, ts = [], []
-        for i in range(len(path) - 1):
-            s = _cell_pieces(uv[i], uv[i + 1])
-            mid = 0.5 * (s[:-1] + s[1:])
-            mid = mid[s[1:] - s[:-1] > 1e-12]
-            xs.append(path.xy_m[i] + mid[:, None] * (path.xy_m[i + 1] - path.xy_m[i]))
-            ts.append(path.t_s[i] + mid * (path.t_s[i + 1] - path.t_s[i]))
-        xy, t = np.concatenate(xs), np.concatenate(ts)
+        segment, mid = _path_pieces(grid.lattice_coords(path.xy_m))
+        xy = path.xy_m[segment] + mid[:, None] * (path.xy_m[segment + 1] - path.xy_m[segment])
+        t = path.t_s[segment] + mid * (path.t_s[segment + 1] - path.t_s[segment])
     ix, iy, inside = grid.column_index(xy)
     bits = np.full(t.size, np.nan)
     bits[inside] = grid.column_bits[iy[inside], ix[inside]]

@@ -19,7 +19,8 @@ planned on them (``path.header.stamp >=`` their stamp) is there (paper: map → 
 iteration comes first, with the latest path then (``wait_for_plan: false``: at once). Evaluating:
 
 - ``/gaze/path_entropy`` (std_msgs/Float32): mean cell entropy along the path [bit] (Fig. 9), every
-  iteration that has a path crossing the grid; the swept-footprint mean goes to ``/diagnostics``.
+  iteration that has a path crossing the grid, after the gaze decision (it is not on the decision's path);
+  the swept-footprint mean goes to ``/diagnostics``.
 - On iterations ``first_gaze_update``, then every ``gaze_period`` (3, 7, 11, ... by default): a gaze
   decision (:class:`gaze_nav.core.gaze.GazeSelector`, strategy ``active``/``target``/``random``; or
   ``info_gain``, :mod:`gaze_nav.nodes.gaze_support`), published as ``/gaze/target`` (PointStamped in
@@ -206,18 +207,17 @@ class GazeNode(Node):
             except TransformLookupError as error:
                 related = False
                 self.health.reject("transform", f"path {self._path.frame_id} -> {iteration.frame_id}: {error}")
-        if path is not None and len(path) > 0:
-            value = path_entropy_bits(iteration.grid, path)
-            if math.isfinite(value):
-                self.entropy_pub.publish(Float32(data=value))
-                self.health.count("path_entropy_published")
-                self.health.set("path_entropy_bits", value)
         if not (related and self._recover(iteration, grid_from_odom)) and self.is_decision_iteration(iteration.index):
             if not related:
                 self.health.count("held.frames")
             else:
                 self._decide(iteration, path, grid_from_odom)
-        if path is not None and len(path) > 0:  # a diagnostics value: after the gaze target, not before it
+        if path is not None and len(path) > 0:  # the paper's Fig. 9 value and a diagnostic: after the target
+            value = path_entropy_bits(iteration.grid, path)
+            if math.isfinite(value):
+                self.entropy_pub.publish(Float32(data=value))
+                self.health.count("path_entropy_published")
+                self.health.set("path_entropy_bits", value)
             footprint = self.info_gain.config.footprint_m
             self.last_swept_entropy_bits = swept_path_entropy_bits(iteration.grid, path, footprint)
             self.health.set("swept_path_entropy_bits", self.last_swept_entropy_bits)
