@@ -553,3 +553,25 @@ def planar_matrix(pose_stamped: PoseStamped) -> np.ndarray:
     from gaze_nav.conversions.transforms import pose_to_matrix
 
     return pose_to_matrix(pose_stamped.pose)[:3, :3]
+
+
+def test_a_timed_path_message_holds_each_pose_mapped_into_odom_exactly() -> None:
+    from gaze_nav.conversions.transforms import matrix_to_pose
+    from gaze_nav.geometry import rot_z
+    from gaze_nav.nodes.planner_support import timed_path_msg
+
+    rng = np.random.default_rng(5)
+    odom_from_frame = planar_transform(1.3, -0.4, 2.1)
+    poses = np.column_stack([rng.normal(0.0, 3.0, 25), rng.normal(0.0, 3.0, 25), rng.uniform(-7.0, 7.0, 25)])
+    times = np.cumsum(rng.uniform(0.1, 1.0, 25))
+    msg = timed_path_msg(poses, times, odom_from_frame, 5_000_000_123, "odom")
+    assert msg.header.frame_id == "odom" and stamp_to_ns(msg.header.stamp) == 5_000_000_123
+    for (x, y, yaw), t_s, got in zip(poses, times, msg.poses, strict=True):  # one pose at a time, bit for bit
+        local = np.eye(4)
+        local[:3, :3] = rot_z(float(yaw))
+        local[:2, 3] = (x, y)
+        assert got.pose == matrix_to_pose(odom_from_frame @ local) and got.header.frame_id == "odom"
+        assert stamp_to_ns(got.header.stamp) == 5_000_000_123 + round(t_s * 1e9)
+    assert timed_path_msg(np.zeros((0, 3)), np.zeros(0), odom_from_frame, 7, "odom").poses == []
+    with pytest.raises(ValueError):
+        timed_path_msg(poses, times[:-1], odom_from_frame, 7, "odom")

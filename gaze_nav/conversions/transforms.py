@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Point, Pose, Quaternion, Transform, TransformStamped, Vector3
+from geometry_msgs.msg import Pose, Quaternion, Transform, TransformStamped, Vector3
 
 from gaze_nav.geometry import make_transform, matrix_to_quat, quat_to_matrix
 
@@ -44,8 +44,11 @@ def pose_to_matrix(msg: Pose) -> np.ndarray:
     return make_transform(quat_to_matrix(q.x, q.y, q.z, q.w), position)
 
 
-def matrix_to_pose(matrix: np.ndarray) -> Pose:
-    """A Pose of a 4x4 matrix."""
-    x, y, z = (float(v) for v in matrix[:3, 3])
-    qx, qy, qz, qw = matrix_to_quat(matrix[:3, :3])
-    return Pose(position=Point(x=x, y=y, z=z), orientation=Quaternion(x=qx, y=qy, z=qz, w=qw))
+def matrix_to_pose(matrix: np.ndarray, pose: Pose | None = None) -> Pose:
+    """A Pose of a 4x4 matrix: ``pose`` filled in (its fields set one by one, faster than building the
+    message from keyword arguments), or a new one."""
+    pose = Pose() if pose is None else pose
+    position, orientation = pose.position, pose.orientation
+    position.x, position.y, position.z = (float(v) for v in matrix[:3, 3])
+    orientation.x, orientation.y, orientation.z, orientation.w = matrix_to_quat(matrix[:3, :3])
+    return pose

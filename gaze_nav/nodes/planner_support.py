@@ -346,12 +346,15 @@ def timed_path_msg(poses: np.ndarray, times_s: np.ndarray, odom_from_frame: np.n
     """``poses`` (N, 3) x, y, yaw in a frame at ``odom_from_frame``, reached at ``times_s`` (N,) after
     ``stamp_ns``, as a Path in ``odom`` (``header.stamp`` = ``stamp_ns``)."""
     path = Path(header=Header(stamp=ns_to_stamp(stamp_ns), frame_id=odom))
-    for (x, y, yaw), t_s in zip(poses, times_s, strict=True):
-        local = np.eye(4)
-        local[:3, :3] = rot_z(float(yaw))
-        local[:2, 3] = (x, y)
-        stamped = PoseStamped(header=Header(stamp=ns_to_stamp(stamp_ns + round(t_s * 1e9)), frame_id=odom))
-        stamped.pose = matrix_to_pose(odom_from_frame @ local)
+    poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+    local = np.tile(np.eye(4), (len(poses), 1, 1))
+    for matrix, yaw in zip(local, poses[:, 2]):
+        matrix[:3, :3] = rot_z(float(yaw))
+    local[:, 0, 3], local[:, 1, 3] = poses[:, 0], poses[:, 1]
+    for matrix, t_s in zip(odom_from_frame @ local, times_s, strict=True):  # the poses in odom, all at once
+        stamped = PoseStamped()  # filled in field by field: a third of the time of keyword construction
+        stamped.header.stamp, stamped.header.frame_id = ns_to_stamp(stamp_ns + round(t_s * 1e9)), odom
+        matrix_to_pose(matrix, stamped.pose)
         path.poses.append(stamped)
     return path
 
