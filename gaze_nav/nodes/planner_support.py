@@ -352,7 +352,7 @@ def timed_path_msg(poses: np.ndarray, times_s: np.ndarray, odom_from_frame: np.n
         matrix[:3, :3] = rot_z(float(yaw))
     local[:, 0, 3], local[:, 1, 3] = poses[:, 0], poses[:, 1]
     for matrix, t_s in zip(odom_from_frame @ local, times_s, strict=True):  # the poses in odom, all at once
-        stamped = PoseStamped()  # filled in field by field: a third of the time of keyword construction
+        stamped = PoseStamped()  # filled in field by field: under half the time of keyword construction
         stamped.header.stamp, stamped.header.frame_id = ns_to_stamp(stamp_ns + round(t_s * 1e9)), odom
         matrix_to_pose(matrix, stamped.pose)
         path.poses.append(stamped)
