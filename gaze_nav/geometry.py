@@ -120,6 +120,39 @@ def matrix_to_quat(rotation: np.ndarray) -> tuple[float, float, float, float]:
     return float(q[0]), float(q[1]), float(q[2]), float(q[3])
 
 
+def matrices_to_quats(rotations: np.ndarray) -> np.ndarray:
+    """(N, 4) quaternions ``(qx, qy, qz, qw)`` of (N, 3, 3) rotation matrices: :func:`matrix_to_quat` of each,
+    bit for bit (the same branch and the same operations in the same order per matrix, vectorized)."""
+    m = np.asarray(rotations, dtype=np.float64).reshape(-1, 3, 3)
+    m00, m11, m22 = m[:, 0, 0], m[:, 1, 1], m[:, 2, 2]
+    trace = m00 + m11 + m22
+    first = trace > 0.0
+    second = ~first & (m00 > m11) & (m00 > m22)
+    third = ~first & ~second & (m11 > m22)
+    fourth = ~(first | second | third)
+    q = np.empty((len(m), 4))  # x, y, z, w
+    r = m[first]
+    s = 2.0 * np.sqrt(trace[first] + 1.0)
+    q[first] = np.stack([(r[:, 2, 1] - r[:, 1, 2]) / s, (r[:, 0, 2] - r[:, 2, 0]) / s,
+                         (r[:, 1, 0] - r[:, 0, 1]) / s, 0.25 * s], axis=1)
+    r = m[second]
+    s = 2.0 * np.sqrt(1.0 + r[:, 0, 0] - r[:, 1, 1] - r[:, 2, 2])
+    q[second] = np.stack([0.25 * s, (r[:, 0, 1] + r[:, 1, 0]) / s, (r[:, 0, 2] + r[:, 2, 0]) / s,
+                          (r[:, 2, 1] - r[:, 1, 2]) / s], axis=1)
+    r = m[third]
+    s = 2.0 * np.sqrt(1.0 + r[:, 1, 1] - r[:, 0, 0] - r[:, 2, 2])
+    q[third] = np.stack([(r[:, 0, 1] + r[:, 1, 0]) / s, 0.25 * s, (r[:, 1, 2] + r[:, 2, 1]) / s,
+                         (r[:, 0, 2] - r[:, 2, 0]) / s], axis=1)
+    r = m[fourth]
+    s = 2.0 * np.sqrt(1.0 + r[:, 2, 2] - r[:, 0, 0] - r[:, 1, 1])
+    q[fourth] = np.stack([(r[:, 0, 2] + r[:, 2, 0]) / s, (r[:, 1, 2] + r[:, 2, 1]) / s, 0.25 * s,
+                          (r[:, 1, 0] - r[:, 0, 1]) / s], axis=1)
+    norms = np.sqrt(np.array([row.dot(row) for row in q]))  # ndarray.dot per row, as np.linalg.norm does
+    q /= norms[:, None]
+    q[q[:, 3] < 0.0] *= -1.0
+    return q
+
+
 def slerp(q0, q1, alpha: float) -> np.ndarray:
     """Spherical linear interpolation between unit quaternions ``(x, y, z, w)``, ``alpha`` in [0, 1]."""
     a = np.asarray(q0, dtype=float)

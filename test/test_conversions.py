@@ -254,3 +254,104 @@ def test_transform_malformed():
     pose.position.x = float("inf")
     with pytest.raises(ValueError, match="non-finite"):
         pose_to_matrix(pose)
+
+
+# -- path ---------------------------------------------------------------------------------------
+def _random_path(rng: np.random.Generator, count: int, frame: str, mixed: bool):
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Path
+
+    msg = Path(header=Header(frame_id=frame, stamp=Time(sec=int(rng.integers(0, 2**31)),
+                                                        nanosec=int(rng.integers(0, 10**9)))))
+    for _ in range(count):
+        pose = PoseStamped()
+        pose.header.frame_id = "f" * int(rng.integers(0, 9)) if mixed else frame
+        pose.header.stamp = Time(sec=int(rng.integers(0, 2**31)), nanosec=int(rng.integers(0, 10**9)))
+        p, q = rng.normal(0.0, 100.0, 3), rng.normal(0.0, 1.0, 4)
+        pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = (float(v) for v in p)
+        o = pose.pose.orientation
+        o.x, o.y, o.z, o.w = (float(v) for v in q)
+        msg.poses.append(pose)
+    return msg
+
+
+def test_a_path_serialized_by_hand_is_the_message_rclpy_serializes():
+    """Every frame length (each shifts the alignment of the doubles after it), mixed pose frames, no poses."""
+    from nav_msgs.msg import Path
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    from gaze_nav.conversions.path import path_arrays_from_msg
+
+    rng = np.random.default_rng(3)
+    for frame_length in range(10):
+        for count, mixed in ((0, False), (1, False), (7, False), (30, True)):
+            msg = _random_path(rng, count, "o" * frame_length, mixed)
+            data = path_arrays_from_msg(msg).serialize()
+            assert data[:4] == serialize_message(msg)[:4] == b"\x00\x01\x00\x00"
+            assert len(data) == len(serialize_message(msg))
+            assert deserialize_message(data, Path) == msg
+
+
+def test_a_serialized_path_reads_back_exactly():
+    from rclpy.serialization import serialize_message
+
+    from gaze_nav.conversions.path import deserialize_path, path_arrays_from_msg
+
+    rng = np.random.default_rng(4)
+    for frame_length in range(10):
+        msg = _random_path(rng, 12, "o" * frame_length, mixed=frame_length % 2 == 1)
+        got, want = deserialize_path(serialize_message(msg)), path_arrays_from_msg(msg)
+        assert (got.frame_id, got.stamp_ns, got.pose_frame_ids) == (want.frame_id, want.stamp_ns, want.pose_frame_ids)
+        assert np.array_equal(got.pose_stamps_ns, want.pose_stamps_ns)
+        assert got.positions.tobytes() == want.positions.tobytes()  # bit for bit
+        assert got.orientations.tobytes() == want.orientations.tobytes()
+        assert got.to_msg() == msg
+
+
+def test_a_malformed_serialized_path_raises_value_error():
+    from rclpy.serialization import serialize_message
+
+    from gaze_nav.conversions.path import deserialize_path
+
+    data = serialize_message(_random_path(np.random.default_rng(5), 3, "odom", mixed=False))
+    deserialize_path(data)
+    for end in range(len(data)):  # every truncation
+        with pytest.raises(ValueError):
+            deserialize_path(data[:end])
+    with pytest.raises(ValueError, match="little-endian"):
+        deserialize_path(b"\x00\x00\x00\x00" + data[4:])
+    with pytest.raises(ValueError, match="poses cannot fit"):
+        deserialize_path(data[:24] + struct.pack("<I", 10**6) + data[28:])  # 4 + 20 bytes of header before it
+    with pytest.raises(ValueError, match="NUL"):
+        deserialize_path(data[:20] + b"X" + data[21:])  # "odom" + NUL at bytes 16..20: its NUL overwritten
+
+
+def test_a_path_of_arrays_checks_its_lengths_and_stamps():
+    from gaze_nav.conversions.path import PathArrays
+
+    path = PathArrays.in_frame("odom", 5, np.array([6, 7]), np.zeros((2, 3)), np.tile([0.0, 0.0, 0.0, 1.0], (2, 1)))
+    assert len(path) == 2 and path.pose_frame_ids == ("odom", "odom") and len(path.tail(1)) == 1
+    assert path.with_header("map", 9).tail(1).stamp_ns == 9
+    with pytest.raises(ValueError, match="2 stamps, 1 positions"):
+        PathArrays.in_frame("odom", 5, np.array([6, 7]), np.zeros((1, 3)), np.zeros((2, 4)))
+    with pytest.raises(ValueError, match="negative"):
+        PathArrays.in_frame("odom", 5, np.array([-1]), np.zeros((1, 3)), np.zeros((1, 4)))
+
+
+def test_quaternions_of_many_matrices_are_those_of_each_bit_for_bit():
+    """Each of the four branches (trace > 0, then the largest diagonal entry), and planar rotations."""
+    from gaze_nav.geometry import matrices_to_quats, matrix_to_quat, quat_to_matrix
+
+    rng = np.random.default_rng(6)
+    rotations = [quat_to_matrix(*rng.normal(size=4)) for _ in range(2000)]
+    rotations += [rot_z(a) for a in rng.uniform(-7.0, 7.0, 2000)] + [rot_z(k * math.pi / 12) for k in range(-24, 25)]
+    rotations += [rot_x(math.pi), rot_x(math.pi) @ rot_z(math.pi / 2), rot_z(math.pi)]
+    rotations = np.array(rotations)
+    got = matrices_to_quats(rotations)
+    want = np.array([matrix_to_quat(r) for r in rotations])
+    assert got.tobytes() == want.tobytes()
+    m = rotations
+    trace = m[:, 0, 0] + m[:, 1, 1] + m[:, 2, 2]
+    assert (trace > 0).any() and ((trace <= 0) & (m[:, 0, 0] > m[:, 1, 1]) & (m[:, 0, 0] > m[:, 2, 2])).any()
+    assert ((trace <= 0) & (m[:, 1, 1] > m[:, 2, 2]) & ~((m[:, 0, 0] > m[:, 1, 1]) & (m[:, 0, 0] > m[:, 2, 2]))).any()
+    assert ((trace <= 0) & (m[:, 2, 2] >= m[:, 1, 1]) & (m[:, 2, 2] >= m[:, 0, 0])).any()

@@ -37,6 +37,7 @@ from geometry_msgs.msg import PointStamped, PoseStamped, TransformStamped
 from nav_msgs.msg import OccupancyGrid, Path
 from rcl_interfaces.msg import Log
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2, PointField
 from std_msgs.msg import Header
 
@@ -528,6 +529,13 @@ class Tally:
     reasons: Counter = field(default_factory=Counter)
 
 
+def _as_received(subscription: Any) -> Callable[[Any], None]:
+    """The subscription's callback, given a message as the executor would: serialized for a raw subscription."""
+    if not subscription.raw:
+        return subscription.callback
+    return lambda msg: subscription.callback(serialize_message(msg))
+
+
 class FuzzHarness:
     """One node under fuzz: direct callbacks, DDS publishers, and spies on its outputs and its log."""
 
@@ -541,7 +549,7 @@ class FuzzHarness:
             # a topic taken from publishers of any durability (the goal) has two subscriptions with one
             # handler: the fuzzed messages go through the first
             assert topic not in self.callbacks or topic == "/goal_pose", f"two subscriptions of {topic}"
-            self.callbacks.setdefault(topic, subscription.callback)
+            self.callbacks.setdefault(topic, _as_received(subscription))
         self.outputs: list[tuple[str, Any]] = []
         for publisher in self.node.publishers:
             if publisher.topic_name not in NOT_OUTPUTS:
@@ -553,8 +561,9 @@ class FuzzHarness:
     def _spy_on(self, publisher: Any) -> None:
         original, topic = publisher.publish, publisher.topic_name
 
-        def publish(msg: Any) -> None:
-            self.outputs.append((topic, msg))
+        def publish(msg: Any) -> None:  # a message published serialized is checked as the message
+            kept = deserialize_message(msg, publisher.msg_type) if isinstance(msg, bytes) else msg
+            self.outputs.append((topic, kept))
             original(msg)
         publisher.publish = publish
 

@@ -539,7 +539,7 @@ def test_a_turn_in_place_goes_on_while_the_plans_stay_empty() -> None:
     turning = TurnInPlace()
     assert turning.path(job(0.0), "odom") is None  # nothing asked
     turning.start(Quaternion(x=0.0, y=0.0, z=1.0, w=0.0), goal_seq=1)  # face 180 deg
-    path = turning.path(job(math.radians(90.0)), "odom")
+    path = turning.path(job(math.radians(90.0)), "odom").to_msg()
     yaws = [math.degrees(yaw_of(planar_matrix(q))) for q in path.poses]
     assert yaws == pytest.approx([90.0 + 15.0 * k for k in range(7)])  # 15 deg steps from the robot's heading
     assert {(round(q.pose.position.x, 9), round(q.pose.position.y, 9)) for q in path.poses} == {(0.0, 0.0)}
@@ -556,9 +556,14 @@ def planar_matrix(pose_stamped: PoseStamped) -> np.ndarray:
 
 
 def test_a_timed_path_message_holds_each_pose_mapped_into_odom_exactly() -> None:
+    from rclpy.serialization import deserialize_message
+
     from gaze_nav.conversions.transforms import matrix_to_pose
     from gaze_nav.geometry import rot_z
-    from gaze_nav.nodes.planner_support import timed_path_msg
+    from gaze_nav.nodes.planner_support import timed_path
+
+    def timed_path_msg(*args: Any) -> Path:  # what planner_node publishes: the message's bytes
+        return deserialize_message(timed_path(*args).serialize(), Path)
 
     rng = np.random.default_rng(5)
     odom_from_frame = planar_transform(1.3, -0.4, 2.1)
@@ -574,4 +579,4 @@ def test_a_timed_path_message_holds_each_pose_mapped_into_odom_exactly() -> None
         assert stamp_to_ns(got.header.stamp) == 5_000_000_123 + round(t_s * 1e9)
     assert timed_path_msg(np.zeros((0, 3)), np.zeros(0), odom_from_frame, 7, "odom").poses == []
     with pytest.raises(ValueError):
-        timed_path_msg(poses, times[:-1], odom_from_frame, 7, "odom")
+        timed_path(poses, times[:-1], odom_from_frame, 7, "odom")

@@ -6,8 +6,8 @@ Subscribes:
   grid frame, one per *iteration* (the occupancy node's clock): each accepted message is one iteration,
   numbered 1, 2, ... in arrival order; the grid is rebuilt from the cells' coordinates
   (:func:`gaze_nav.core.gaze.entropy_grid_from_cells`). (``/occupancy/entropy`` is not needed.)
-- ``/planner/path`` (nav_msgs/Path, latched): the timed path, ``t_i = pose stamp - header stamp``; and
-  ``/planner/held_path``: the path the planner's known-space gate holds, along which the recovery looks.
+- ``/planner/path`` (nav_msgs/Path, latched, taken raw: :func:`~gaze_nav.conversions.path.deserialize_path`): the
+  timed path, ``t_i = pose stamp - header stamp``; and ``/planner/held_path``: the path the gate holds.
 - ``/goal_pose`` (PoseStamped, from latched or volatile publishers:
   :class:`~gaze_nav.ros.goal_subscription.GoalSubscription`): the target; kept in ``odom_frame``.
 - ``/occupancy_node/transforms`` and ``/kobian_bridge/transforms``: the frame tree (odom → gaze_grid
@@ -54,6 +54,7 @@ from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Float32, Header
 from visualization_msgs.msg import MarkerArray
 
+from gaze_nav.conversions.path import deserialize_path
 from gaze_nav.conversions.time import ns_to_stamp, stamp_to_ns
 from gaze_nav.conversions.transforms import pose_to_matrix
 from gaze_nav.core.gaze import GazeDecision, GazeSelector, TimedPath, path_entropy_bits
@@ -116,9 +117,8 @@ class GazeNode(Node):
         self.entropy_pub = self.create_publisher(Float32, "/gaze/path_entropy", RELIABLE_QOS)
         self.turn_pub = self.create_publisher(PoseStamped, "/gaze/turn_request", RELIABLE_QOS)
         self.create_subscription(PointCloud2, "/occupancy/voxels", self._on_voxels, LATCHED_QUEUE_QOS)  # queued
-        # the held path first: published before the path of the same plan, taken first when both are ready
-        self.create_subscription(Path, "/planner/held_path", lambda msg: self._on_path(msg, held=True), LATCHED_QOS)
-        self.create_subscription(Path, "/planner/path", self._on_path, LATCHED_QOS)
+        for topic, held in (("/planner/held_path", True), ("/planner/path", False)):  # held first: it is sent first
+            self.create_subscription(Path, topic, lambda data, h=held: self._on_path(data, h), LATCHED_QOS, raw=True)
         self.goal = GoalSubscription(self, self._on_goal)
         self.get_logger().info(f"gaze_node: strategy {self.params['strategy']}, first gaze at iteration "
                                f"{self.params['first_gaze_update']}, then every {self.params['gaze_period']}")
@@ -161,9 +161,9 @@ class GazeNode(Node):
         self.health.reject("map_transform", f"voxels of iteration {iteration.index}: {text}")
         self.health.count("held.frames", int(self.is_decision_iteration(iteration.index)))
 
-    def _on_path(self, msg: Path, held: bool = False) -> None:
+    def _on_path(self, data: bytes, held: bool = False) -> None:
         try:
-            path = messages.timed_path_from_msg(msg)
+            path = messages.timed_path_from_arrays(deserialize_path(data))
         except ValueError as error:
             self.health.reject("held_path" if held else "path", str(error))
             return

@@ -1,24 +1,23 @@
 """planner_node: A* over the robot's motions on the probabilistic map → a timed path (paper Fig. 2).
 
 In: ``/occupancy/grid``, ``/goal_pose`` (any durability), ``/gaze/turn_request``, the transform topics. Out:
-``/planner/path`` (odom, latched), ``/planner/explored`` (closed list, Fig. 2 cyan), ``/planner/costmap``. Per
-grid planned on (each new grid, or at ``replan_rate_hz``; and on a new goal), from the robot's pose at its stamp:
-one Path, ``header.stamp`` = the grid's, pose ``i`` at ``header.stamp + t_i``. The search runs in a latest-only
-worker thread (the compiled kernel releases the GIL): a newer grid or goal cancels it; results come back as an
-executor task (:mod:`gaze_nav.ros.executors`). Budget: ``max_expansions`` and ``max_planning_time_s`` of the
-worker's CPU time. A failed search keeps the previous path to the same goal while its remainder is walkable (pose
-stamps kept), else publishes an empty Path; ``/diagnostics`` ``path_source`` says which (planned / kept_previous /
-stop / turn_in_place). A ``/gaze/turn_request`` (the gaze recovery: what blocks the way is beyond the neck) for the map
-whose path was empty is answered once with a turn-in-place path (``turn_rate_dps``, ``turn_step_deg`` steps),
-continued on the next maps while they get no path (:class:`~gaze_nav.nodes.planner_support.TurnInPlace`).
-Malformed input is rejected (counted, throttled warning). A grid waits up to ``transform_wait_s`` for its
-transform; the robot pose falls back to the newest sample.
+``/planner/path`` (odom, latched), ``/planner/explored`` (closed list, Fig. 2 cyan), ``/planner/costmap``. Per grid
+planned on (each new grid, or at ``replan_rate_hz``; and on a new goal), from the robot's pose at its stamp: one Path,
+``header.stamp`` = the grid's, pose ``i`` at ``header.stamp + t_i``. The search runs in a latest-only worker thread
+(the compiled kernel releases the GIL): a newer grid or goal cancels it; results come back as an executor task
+(:mod:`gaze_nav.ros.executors`). Budget: ``max_expansions`` and ``max_planning_time_s`` of the worker's CPU time. A
+failed search keeps the previous path to the same goal while its remainder is walkable (pose stamps kept), else
+publishes an empty Path; ``/diagnostics`` ``path_source`` says which (planned / kept_previous / stop / turn_in_place).
+A ``/gaze/turn_request`` (the gaze recovery: what blocks the way is beyond the neck) for the map whose path was empty
+is answered once with a turn-in-place path (``turn_rate_dps``, ``turn_step_deg`` steps), continued on the next maps
+while they get no path (:class:`~gaze_nav.nodes.planner_support.TurnInPlace`). Malformed input: rejected (counted,
+throttled warning). A grid waits up to ``transform_wait_s`` for its transform; the robot pose falls back to the newest.
 
-Costmap (:func:`~gaze_nav.nodes.planner_support.plan_costmap`): with ``costmap_in_odom`` on the odom-aligned
-lattice (the plan, costmap and explored cells in ``odom_frame``), so blocked world cells do not turn with the
-head; a goal in or near an obstacle moves to the nearest reachable walkable cell within ``goal_search_radius_m``
-(``goal_moved_to``), else it is approached; the path's first ``known_radius_m`` must be on space seen free,
-else the path found is held (published on ``/planner/held_path``, empty otherwise) and the robot stops to look.
+Costmap (:func:`~gaze_nav.nodes.planner_support.plan_costmap`): with ``costmap_in_odom`` on the odom-aligned lattice
+(the plan, costmap and explored cells in ``odom_frame``), so blocked world cells do not turn with the head; a goal in
+or near an obstacle moves to the nearest reachable walkable cell within ``goal_search_radius_m`` (``goal_moved_to``),
+else it is approached; the path's first ``known_radius_m`` must be on space seen free, else the path is held
+(``/planner/held_path``; empty otherwise) and the robot stops to look.
 """
 
 from __future__ import annotations
@@ -35,6 +34,7 @@ from std_msgs.msg import Header
 
 from gaze_nav.conversions.occupancy_grid import GridInfo, array_to_grid
 from gaze_nav.conversions.occupancy_grid import probability_to_percent as percent
+from gaze_nav.conversions.path import PathArrays
 from gaze_nav.conversions.time import stamp_to_ns
 from gaze_nav.core.planner import Planner, PlanResult, walkable_remainder
 from gaze_nav.core.search import LatestOnlyWorker, warm_up
@@ -72,7 +72,7 @@ class PlannerNode(Node):
         self._goal_odom: np.ndarray | None = None  # (3,) goal position in odom
         self._goal_seq = 0  # counts accepted goals (a kept path must lead to the current goal)
         self.last_result: PlanResult | None = None
-        self._previous: tuple[Path, np.ndarray, int] | None = None  # last planned path, its (N, 2) xy, goal seq
+        self._previous: tuple[PathArrays, int] | None = None  # the last planned path and its goal seq
         self._stop_stamp_ns: int | None = None  # the map whose path was empty (a turn request may answer it)
         self._start: tuple[int, np.ndarray | None] = (0, None)  # goal seq, where the walk to it started (odom)
         self.turning = support.TurnInPlace()  # a recovery's turn in place in progress
@@ -159,8 +159,8 @@ class PlannerNode(Node):
             return self.health.reject("robot_pose", f"no robot pose for the turn in place: {error}")
         self._stop_stamp_ns = None  # answered once
         self.turning.start(msg.pose.orientation, self._goal_seq)
-        self.path_pub.publish(support.turn_path_msg(base, msg.pose.orientation, self.planner.config, stamp_ns,
-                                                    self.params["odom_frame"]))
+        self.path_pub.publish(support.turn_path(base, msg.pose.orientation, self.planner.config, stamp_ns,
+                                                self.params["odom_frame"]).serialize())
         self.health.count("turns_in_place")
         self.health.set("path_source", "turn_in_place")
 
@@ -201,27 +201,29 @@ class PlannerNode(Node):
         self._start = support.walk_start(self._start, self._goal_seq, odom_from_base)
         costmap, info, odom_from_corner = support.plan_costmap(values, info, odom_from_grid @ info.origin,
                                                                self.params, odom_from_base, self._start[1])
-        header = Header(stamp=grid.header.stamp, frame_id=info.frame_id)
+        request = self._request(odom_from_corner, odom_from_base, pose_error)
+        if request is not None:
+            self.worker.submit(support.PlanJob(self.planner, costmap, info, stamp_ns, odom_from_corner, *request,
+                                               self._goal_seq, time.perf_counter()))
+        header = Header(stamp=grid.header.stamp, frame_id=info.frame_id)  # after the submit: not on the path's way
         self.costmap_pub.publish(array_to_grid(percent(costmap.probability), info, header))
+        return request is not None
+
+    def _request(self, odom_from_corner: np.ndarray, odom_from_base: np.ndarray | None, pose_error: str
+                 ) -> tuple[tuple[float, float, float], tuple[float, float]] | None:
+        """The plan's start and goal in the costmap's corner frame; None (counted) without a goal or a pose."""
         if self._goal_msg is None:
-            self.health.count("grids_without_goal")
-            return False
+            return self.health.count("grids_without_goal")
         if self._goal_odom is None:
             try:
                 self._goal_odom = self._resolve_goal(self._goal_msg)
             except TransformLookupError as error:
-                frame = self._goal_msg.header.frame_id
-                self._goal_msg = None  # cannot be resolved now that the transforms are there: dropped
-                self.health.reject("goal_frame", f"goal in {frame!r} cannot be resolved: {error}")
-                return False
+                frame, self._goal_msg = self._goal_msg.header.frame_id, None  # unresolvable with transforms: dropped
+                return self.health.reject("goal_frame", f"goal in {frame!r} cannot be resolved: {error}")
         if odom_from_base is None:
-            self.health.reject("robot_pose", f"no robot pose at the grid stamp: {pose_error}")
-            return False
+            return self.health.reject("robot_pose", f"no robot pose at the grid stamp: {pose_error}")
         base, goal = invert(odom_from_corner) @ odom_from_base, invert(odom_from_corner) @ [*self._goal_odom, 1.0]
-        start = (float(base[0, 3]), float(base[1, 3]), yaw_of(base[:3, :3]))
-        self.worker.submit(support.PlanJob(self.planner, costmap, info, stamp_ns, odom_from_corner, start,
-                                (float(goal[0]), float(goal[1])), self._goal_seq, time.perf_counter()))
-        return True
+        return (float(base[0, 3]), float(base[1, 3]), yaw_of(base[:3, :3])), (float(goal[0]), float(goal[1]))
 
     def _results_ready(self) -> None:
         """Worker thread: the executor takes the results in a task (thread-safe; no guard conditions in the
@@ -249,33 +251,32 @@ class PlannerNode(Node):
 
     def _publish(self, job: support.PlanJob, result: PlanResult) -> None:
         """Path (odom: new, kept remainder or empty), explored cells (grid frame) and the diagnostics."""
-        path = support.path_msg(result, job.odom_from_corner, job.stamp_ns, self.params["odom_frame"])
+        path = support.planned_path(result, job.odom_from_corner, job.stamp_ns, self.params["odom_frame"])
         source = "planned" if result.status.ok else "stop"
         if result.status.ok:  # a held path's turn in place is not kept: once turned, the robot stops to look
-            self._previous = None if result.held_poses is not None else (
-                path, np.array([[q.pose.position.x, q.pose.position.y] for q in path.poses]), job.goal_seq)
-        elif self._previous is not None and self._previous[2] == job.goal_seq:
-            previous, xy, _ = self._previous  # its poses, in the new grid's corner frame:
-            local = (xy.reshape(-1, 2) - job.odom_from_corner[:2, 3]) @ job.odom_from_corner[:2, :2]
+            self._previous = None if result.held_poses is not None else (path, job.goal_seq)
+        elif self._previous is not None and self._previous[1] == job.goal_seq:
+            previous = self._previous[0]  # its poses, in the new grid's corner frame:
+            local = (previous.positions[:, :2] - job.odom_from_corner[:2, 3]) @ job.odom_from_corner[:2, :2]
             first = walkable_remainder(local, job.start[:2], job.costmap, job.planner.config.p_walkable,
                                        job.planner.config.known_radius_m)
             if first is not None:
-                path.poses, source = list(previous.poses[first:]), "kept_previous"
+                path, source = previous.tail(first).with_header(path.frame_id, path.stamp_ns), "kept_previous"
                 self.health.count("kept_previous_path")
         if source == "stop" and (turn := self.turning.path(job, self.params["odom_frame"])) is not None:
             path, source = turn, "turn_in_place"  # the turn goes on; the gaze keeps looking meanwhile
         elif source != "stop":
             self.turning.clear()
         self._stop_stamp_ns = job.stamp_ns if source == "stop" else None
-        self.held_pub.publish(support.held_path_msg(result, job, self.params["odom_frame"]))
-        self.path_pub.publish(path)
+        self.held_pub.publish(support.held_path(result, job, self.params["odom_frame"]).serialize())
+        self.path_pub.publish(path.serialize())  # the message's bytes (gaze_nav.conversions.path)
         if self.explored_pub.get_subscription_count():  # thousands of cells, in Python: only for a subscriber
             self.explored_pub.publish(support.explored_msg(result, job.info, job.stamp_ns))
         reason, moved = support.result_text(result, job, self._goal_msg, self.params["odom_frame"], self.history)
         self.health.set("goal_moved_to", moved or "")
         for key, value in (("last_status", result.status.value), ("last_reason", reason), ("path_source", source),
                            ("goal_adjusted", result.goal_adjusted and result.status.ok),
-                           ("expansions", result.expansions), ("path_poses", len(path.poses))):
+                           ("expansions", result.expansions), ("path_poses", len(path))):
             self.health.set(key, value)
         if result.status.ok:
             self.health.count("plans")
@@ -286,7 +287,7 @@ class PlannerNode(Node):
             return
         self.health.count("plans_failed")
         message = f"no path ({result.status.value}): {reason}"
-        kept = f"; keeping the previous path ({len(path.poses)} poses)" if source == "kept_previous" else ""
+        kept = f"; keeping the previous path ({len(path)} poses)" if source == "kept_previous" else ""
         (self.health.warn if kept else self.health.error)(message + kept)  # going on: WARN; stopped: ERROR
         self.get_logger().warning(message, throttle_duration_sec=2.0)
 

@@ -12,21 +12,21 @@ from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import Point, PoseStamped
-from nav_msgs.msg import GridCells, Path
+from nav_msgs.msg import GridCells
 from std_msgs.msg import Header
 
 from gaze_nav.conversions.occupancy_grid import MAX_COORDINATE_M, GridInfo, grid_to_array
+from gaze_nav.conversions.path import PathArrays
 from gaze_nav.conversions.time import ns_to_stamp, stamp_to_ns
-from gaze_nav.conversions.transforms import matrix_to_pose
 from gaze_nav.core.costmap import Costmap, InflationConfig, KnownSpace, align_to_odom, build_costmap
 from gaze_nav.core.motions import generate_motions
 from gaze_nav.core.planner import Planner, PlannerConfig, PlanResult
-from gaze_nav.geometry import invert, quat_to_matrix, rot_z, yaw_of
+from gaze_nav.geometry import invert, matrices_to_quats, quat_to_matrix, rot_z, yaw_of
 from gaze_nav.ros.params import ParamSpec, check_frame_name
 from gaze_nav.ros.shared_parameters import FOOTPRINT_PARAMETER
 from gaze_nav.transform_history import ExtrapolationError, TransformLookupError
 
-__all__ = ["PARAMETERS", "check_all", "explored_msg", "inflation_from", "path_msg", "planner_config_from"]
+__all__ = ["PARAMETERS", "check_all", "explored_msg", "inflation_from", "planned_path", "planner_config_from"]
 
 
 def _check_turn_step(value: float) -> str | None:
@@ -216,17 +216,17 @@ def goal_text(msg: PoseStamped | None) -> str:
     return f"goal ({p.x:.2f}, {p.y:.2f}) m in {msg.header.frame_id}"
 
 
-def path_msg(result: PlanResult, odom_from_corner: np.ndarray, stamp_ns: int, odom: str) -> Path:
+def planned_path(result: PlanResult, odom_from_corner: np.ndarray, stamp_ns: int, odom: str) -> PathArrays:
     """The timed path in ``odom``: ``header.stamp`` = ``stamp_ns``, pose ``i`` stamped ``stamp_ns + t_i``."""
-    return timed_path_msg(result.poses, result.times_s, odom_from_corner, stamp_ns, odom)
+    return timed_path(result.poses, result.times_s, odom_from_corner, stamp_ns, odom)
 
 
-def held_path_msg(result: PlanResult, job: PlanJob, odom: str) -> Path:
+def held_path(result: PlanResult, job: PlanJob, odom: str) -> PathArrays:
     """``/planner/held_path``: the path the known-space gate holds (:attr:`PlanResult.held_poses`) of ``job``'s
-    plan, timed like :func:`path_msg`; no poses when nothing is held."""
+    plan, timed like :func:`planned_path`; no poses when nothing is held."""
     held = result.held_poses is not None and result.held_times_s is not None
-    return timed_path_msg(result.held_poses if held else np.zeros((0, 3)),
-                          result.held_times_s if held else np.zeros(0), job.odom_from_corner, job.stamp_ns, odom)
+    return timed_path(result.held_poses if held else np.zeros((0, 3)),
+                      result.held_times_s if held else np.zeros(0), job.odom_from_corner, job.stamp_ns, odom)
 
 
 def plan_costmap(values: np.ndarray, info: GridInfo, odom_from_corner: np.ndarray, params: Any,
@@ -281,14 +281,14 @@ def pose_or_error(lookup: Any, stamp_ns: int) -> tuple[np.ndarray | None, str]:
         return None, str(error)
 
 
-def turn_path_msg(odom_from_base: np.ndarray, orientation: Any, config: PlannerConfig, stamp_ns: int,
-                  odom: str) -> Path:
-    """A turn in place from the base's yaw to ``orientation``'s (a quaternion) as a timed Path in ``odom``:
+def turn_path(odom_from_base: np.ndarray, orientation: Any, config: PlannerConfig, stamp_ns: int,
+              odom: str) -> PathArrays:
+    """A turn in place from the base's yaw to ``orientation``'s (a quaternion) as a timed path in ``odom``:
     headings ``config``'s heading step apart at its ``turn_rate_dps`` (:func:`~gaze_nav.core.planner.turn_in_place`)."""
     q = orientation
     poses, times = config.turn_poses(float(odom_from_base[0, 3]), float(odom_from_base[1, 3]),
                                      yaw_of(odom_from_base[:3, :3]), yaw_of(quat_to_matrix(q.x, q.y, q.z, q.w)))
-    return timed_path_msg(poses, times, np.eye(4), stamp_ns, odom)
+    return timed_path(poses, times, np.eye(4), stamp_ns, odom)
 
 
 class TurnInPlace:
@@ -310,8 +310,8 @@ class TurnInPlace:
         """No turn in progress."""
         self.target = None
 
-    def path(self, job: PlanJob, odom: str) -> Path | None:
-        """The rest of the turn for ``job``'s map (a turn-in-place Path in ``odom``), or None (no turn for
+    def path(self, job: PlanJob, odom: str) -> PathArrays | None:
+        """The rest of the turn for ``job``'s map (a turn-in-place path in ``odom``), or None (no turn for
         its goal, or the robot faces the yaw already: then the turn ends)."""
         if self.target is None or self.target[1] != job.goal_seq:
             return None
@@ -319,11 +319,11 @@ class TurnInPlace:
         local = np.eye(4)
         local[:3, :3] = rot_z(float(yaw))
         local[:2, 3] = (x, y)
-        msg = turn_path_msg(job.odom_from_corner @ local, self.target[0], job.planner.config, job.stamp_ns, odom)
-        if len(msg.poses) < 2:
+        path = turn_path(job.odom_from_corner @ local, self.target[0], job.planner.config, job.stamp_ns, odom)
+        if len(path) < 2:
             self.clear()
             return None
-        return msg
+        return path
 
 
 def turn_request_problem(msg: PoseStamped, odom: str, stop_stamp_ns: int | None) -> tuple[str, str] | None:
@@ -341,22 +341,24 @@ def turn_request_problem(msg: PoseStamped, odom: str, stop_stamp_ns: int | None)
     return None
 
 
-def timed_path_msg(poses: np.ndarray, times_s: np.ndarray, odom_from_frame: np.ndarray, stamp_ns: int,
-                   odom: str) -> Path:
+def timed_path(poses: np.ndarray, times_s: np.ndarray, odom_from_frame: np.ndarray, stamp_ns: int,
+               odom: str) -> PathArrays:
     """``poses`` (N, 3) x, y, yaw in a frame at ``odom_from_frame``, reached at ``times_s`` (N,) after
-    ``stamp_ns``, as a Path in ``odom`` (``header.stamp`` = ``stamp_ns``)."""
-    path = Path(header=Header(stamp=ns_to_stamp(stamp_ns), frame_id=odom))
+    ``stamp_ns``, as a path in ``odom`` (``header.stamp`` = ``stamp_ns``; published serialized,
+    :meth:`~gaze_nav.conversions.path.PathArrays.serialize`: a twentieth of the time of building the Path
+    message, the same message bit for bit)."""
     poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+    times_s = np.asarray(times_s, dtype=np.float64).reshape(-1)
+    if len(times_s) != len(poses):
+        raise ValueError(f"{len(poses)} poses but {len(times_s)} times")
     local = np.tile(np.eye(4), (len(poses), 1, 1))
-    for matrix, yaw in zip(local, poses[:, 2]):
-        matrix[:3, :3] = rot_z(float(yaw))
+    for matrix, yaw in zip(local, poses[:, 2].tolist()):
+        matrix[:3, :3] = rot_z(yaw)
     local[:, 0, 3], local[:, 1, 3] = poses[:, 0], poses[:, 1]
-    for matrix, t_s in zip(odom_from_frame @ local, times_s, strict=True):  # the poses in odom, all at once
-        stamped = PoseStamped()  # filled in field by field: under half the time of keyword construction
-        stamped.header.stamp, stamped.header.frame_id = ns_to_stamp(stamp_ns + round(t_s * 1e9)), odom
-        matrix_to_pose(matrix, stamped.pose)
-        path.poses.append(stamped)
-    return path
+    in_odom = odom_from_frame @ local  # the poses in odom, all at once
+    stamps = [stamp_ns + round(t_s * 1e9) for t_s in times_s.tolist()]
+    return PathArrays.in_frame(odom, stamp_ns, np.array(stamps, dtype=np.int64), in_odom[:, :3, 3],
+                               matrices_to_quats(in_odom[:, :3, :3]))
 
 
 def explored_msg(result: PlanResult, info: GridInfo, stamp_ns: int) -> GridCells:

@@ -1,6 +1,6 @@
 """Messages of the gaze loop: timed paths in (``nav_msgs/Path``), gaze candidates out (``MarkerArray``).
 
-:func:`timed_path_from_msg` reads the planner's timed path (``t_i = pose stamp - header stamp``) with
+:func:`timed_path_from_arrays` reads the planner's timed path (``t_i = pose stamp - header stamp``) with
 the checks the gaze core needs; :func:`candidate_markers` draws a :class:`~gaze_nav.core.gaze.GazeDecision`
 for RViz (the window maxima, the chosen one large and green, the others orange above the threshold and
 grey below, plus the target in cyan); :func:`info_gain_markers` draws the scored views of the
@@ -16,13 +16,12 @@ from dataclasses import dataclass
 
 import numpy as np
 from geometry_msgs.msg import Point, PointStamped, PoseStamped
-from nav_msgs.msg import Path
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
+from gaze_nav.conversions.path import PathArrays
 from gaze_nav.conversions.pointcloud import read_fields
-from gaze_nav.conversions.time import stamp_to_ns
 from gaze_nav.core.gaze import EntropyGrid, GazeDecision, TimedPath, entropy_grid_from_cells
 from gaze_nav.core.info_gain import KIND_NAMES, InfoGainDecision
 from gaze_nav.core.recovery import RecoveryAction
@@ -60,24 +59,20 @@ def target_msg(header: Header, odom_from_grid: np.ndarray, point_m: tuple[float,
     return PointStamped(header=header, point=Point(x=float(x), y=float(y), z=float(z)))
 
 
-def timed_path_from_msg(msg: Path) -> StampedPath:
-    """The timed path of a ``nav_msgs/Path``; ``ValueError`` naming the problem (no frame, a pose in another
-    frame, non-finite points, stamps that do not strictly increase)."""
-    plan_ns = stamp_to_ns(msg.header.stamp)
-    if msg.poses and not msg.header.frame_id:
+def timed_path_from_arrays(path: PathArrays) -> StampedPath:
+    """The timed path of a ``nav_msgs/Path`` (its arrays: :func:`~gaze_nav.conversions.path.deserialize_path` of
+    the bytes a raw subscription receives, or :func:`~gaze_nav.conversions.path.path_arrays_from_msg`);
+    ``ValueError`` naming the problem (no frame, a pose in another frame, non-finite points, stamps that do not
+    strictly increase)."""
+    if len(path) and not path.frame_id:
         raise ValueError("empty header.frame_id")
-    points, times = [], []
-    for i, pose in enumerate(msg.poses):
-        frame = pose.header.frame_id
-        if frame and frame != msg.header.frame_id:
-            raise ValueError(f"pose {i} in frame {frame!r}, the path in {msg.header.frame_id!r}")
-        p = pose.pose.position
-        points.append((p.x, p.y, p.z))
-        times.append((stamp_to_ns(pose.header.stamp) - plan_ns) * 1e-9)
-    points_m = np.asarray(points, dtype=float).reshape(-1, 3)
-    t_s = np.asarray(times, dtype=float)
+    for i, frame in enumerate(path.pose_frame_ids):
+        if frame and frame != path.frame_id:
+            raise ValueError(f"pose {i} in frame {frame!r}, the path in {path.frame_id!r}")
+    points_m = np.array(path.positions, dtype=float).reshape(-1, 3)
+    t_s = (path.pose_stamps_ns - path.stamp_ns) * 1e-9
     TimedPath(points_m[:, :2], t_s)  # validates: finite, strictly increasing stamps
-    return StampedPath(msg.header.frame_id, plan_ns, points_m, t_s)
+    return StampedPath(path.frame_id, path.stamp_ns, points_m, t_s)
 
 
 def sphere_marker(header: Header, ns: str, marker_id: int, position: np.ndarray, size_m: float,
@@ -202,4 +197,4 @@ def recovery_messages(header: Header, action: RecoveryAction, odom_from_grid: np
 
 __all__ = ["MAX_RECOVERY_MARKERS", "StampedPath", "candidate_markers", "entropy_grid_from_msg", "info_gain_markers",
            "recovery_markers",
-           "recovery_messages", "sphere_marker", "target_msg", "timed_path_from_msg", "turn_request_msg"]
+           "recovery_messages", "sphere_marker", "target_msg", "timed_path_from_arrays", "turn_request_msg"]
