@@ -17,11 +17,12 @@ Footprint models (``footprint_model``)
     the blocked world cells do not depend on where the head looks. For 0.60 m on 0.15 m cells the disc
     has radius 2 cells (13 cells), so a 1.1 m gap between two obstacles keeps 3 walkable cells (the
     square window keeps 2, fewer at a head yaw of 45 deg, where its corners reach 0.53 m).
-    ``disc_margin_m`` widens the disc (planner_node: 0.075 m, half a cell: radius 0.375 m, 21 cells), a
-    margin for where in its cell an obstacle lies and for the square footprint's corners; the 1.1 m gap
-    keeps its 3 walkable cells. Measured in lockstep walks (active gaze, 2 seeds x 30 iterations): with
-    the bare inscribed radius the robot's square footprint touched an obstacle in 2 of 2 corridor and 2
-    of 2 clutter runs, with the margin in none (as with the square window on the odom-aligned grid).
+    ``disc_margin_m`` widens the disc, a margin for where in its cell an obstacle lies and for the square
+    footprint's corners (planner_node: 0.13 m, radius 0.43 m, the square's circumscribed radius, so a turn
+    in place is safe anywhere: 25 cells); the 1.1 m gap keeps its 3 walkable cells. Measured in lockstep
+    walks (active gaze, 2 seeds x 30 iterations): with the bare inscribed radius the robot's square
+    footprint touched an obstacle in 2 of 2 corridor and 2 of 2 clutter runs, with a margin of half a cell
+    (0.075 m, 21 cells) in none (as with the square window on the odom-aligned grid).
     ``square``: the paper's window, a square of side ``footprint_m`` centred on the cell's centre; the
     cells it overlaps are the offsets ``-r..r`` in x and y with ``r = ceil(footprint_m / (2
     resolution_m) + 1/2) - 1`` (0.60 m on 0.15 m: r = 2, a 5 x 5 window).
