@@ -1,8 +1,8 @@
 """``nav_msgs/Path`` <-> numpy arrays, as a message and in its serialized (CDR) form.
 
 A Path is a header and a sequence of ``PoseStamped``, each with its own header: rclpy builds and reads it
-as one Python object per field (about 1 ms to build 40 poses and 0.3 ms to serialize them, 0.6 ms to
-read them back on an idle core). The planner's path is on the critical path of every iteration, so the
+as one Python object per field (on an idle core 0.7 ms to build 40 poses, 0.3 ms to serialize them and
+0.6–0.8 ms to read them back). The planner's path is on the critical path of every iteration, so the
 planner publishes it serialized (``Publisher.publish`` takes the bytes of a message) and the gaze node
 subscribes to it raw (``create_subscription(..., raw=True)``): :meth:`PathArrays.serialize` and
 :func:`deserialize_path` write and read the bytes directly, a few struct calls per pose.

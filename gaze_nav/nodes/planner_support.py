@@ -345,8 +345,8 @@ def timed_path(poses: np.ndarray, times_s: np.ndarray, odom_from_frame: np.ndarr
                odom: str) -> PathArrays:
     """``poses`` (N, 3) x, y, yaw in a frame at ``odom_from_frame``, reached at ``times_s`` (N,) after
     ``stamp_ns``, as a path in ``odom`` (``header.stamp`` = ``stamp_ns``; published serialized,
-    :meth:`~gaze_nav.conversions.path.PathArrays.serialize`: a twentieth of the time of building the Path
-    message, the same message bit for bit)."""
+    :meth:`~gaze_nav.conversions.path.PathArrays.serialize`: 0.2–0.3 ms for 40 poses where building and
+    serializing the Path message took 1.0 ms, the same message bit for bit)."""
     poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
     times_s = np.asarray(times_s, dtype=np.float64).reshape(-1)
     if len(times_s) != len(poses):
