@@ -26,7 +26,7 @@ from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
 from std_msgs.msg import Header
 
-from gaze_nav.conversions.time import ns_to_stamp, stamp_to_ns
+from gaze_nav.conversions.time import ns_to_sec_nanosec, ns_to_stamp, stamp_to_ns
 
 __all__ = ["PathArrays", "deserialize_path", "path_arrays_from_msg"]
 
@@ -107,7 +107,7 @@ class PathArrays:
             text = frames.get(frame)
             if text is None:
                 text = frames[frame] = _string(frame)
-            sec, nanosec = _sec_nanosec(stamp)
+            sec, nanosec = ns_to_sec_nanosec(stamp)
             parts += (struct.pack("<iI", sec, nanosec), text)
             offset += 8 + len(text)
             pad = -offset % 8
@@ -161,12 +161,6 @@ def deserialize_path(data: bytes) -> PathArrays:
     return PathArrays(frame_id, stamp_ns, tuple(frames), stamps, values[:, :3], values[:, 3:])
 
 
-def _sec_nanosec(stamp_ns: int) -> tuple[int, int]:
-    if stamp_ns < 0:
-        raise ValueError(f"negative time {stamp_ns} ns cannot be a ROS stamp")
-    return stamp_ns // _NS, stamp_ns % _NS
-
-
 def _string(text: str) -> bytes:
     """A CDR string: uint32 length (with the NUL), the UTF-8 bytes, the NUL."""
     raw = text.encode() + b"\x00"
@@ -175,7 +169,7 @@ def _string(text: str) -> bytes:
 
 def _put_header(parts: list[bytes], offset: int, stamp_ns: int, frame_id: str) -> int:
     """Append a ``std_msgs/Header`` at ``offset`` (4-aligned); returns the offset after it, 4-aligned."""
-    sec, nanosec = _sec_nanosec(stamp_ns)
+    sec, nanosec = ns_to_sec_nanosec(stamp_ns)
     text = _string(frame_id)
     offset += 8 + len(text)
     pad = -offset % 4

@@ -10,9 +10,15 @@ def stamp_to_ns(stamp: Time) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
-def ns_to_stamp(ns: int) -> Time:
-    """``builtin_interfaces/Time`` of a non-negative nanosecond count."""
+def ns_to_sec_nanosec(ns: int) -> tuple[int, int]:
+    """``(sec, nanosec)`` of a non-negative nanosecond count (a ROS stamp's fields)."""
     ns = int(ns)
     if ns < 0:
         raise ValueError(f"negative time {ns} ns cannot be a ROS stamp")
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+    return ns // 1_000_000_000, ns % 1_000_000_000
+
+
+def ns_to_stamp(ns: int) -> Time:
+    """``builtin_interfaces/Time`` of a non-negative nanosecond count."""
+    sec, nanosec = ns_to_sec_nanosec(ns)
+    return Time(sec=sec, nanosec=nanosec)
