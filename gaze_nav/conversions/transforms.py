@@ -44,10 +44,9 @@ def pose_to_matrix(msg: Pose) -> np.ndarray:
     return make_transform(quat_to_matrix(q.x, q.y, q.z, q.w), position)
 
 
-def matrix_to_pose(matrix: np.ndarray, pose: Pose | None = None) -> Pose:
-    """A Pose of a 4x4 matrix: ``pose`` filled in (its fields set one by one, faster than building the
-    message from keyword arguments), or a new one."""
-    pose = Pose() if pose is None else pose
+def matrix_to_pose(matrix: np.ndarray) -> Pose:
+    """A Pose of a 4x4 matrix (its fields set one by one: faster than building it from keyword arguments)."""
+    pose = Pose()
     position, orientation = pose.position, pose.orientation
     position.x, position.y, position.z = (float(v) for v in matrix[:3, 3])
     orientation.x, orientation.y, orientation.z, orientation.w = matrix_to_quat(matrix[:3, :3])
