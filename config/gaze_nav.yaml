@@ -68,8 +68,8 @@ occupancy_node:
 planner_node:
   ros__parameters:
     # footprint_m: shared (/**), the gaze weighs the swept footprint with it
-    footprint_model: disc     # disc (inscribed radius footprint_m / 2) | square (the paper's window)
-    disc_margin_m: 0.13       # disc radius = footprint_m / 2 + this = the square footprint's circumscribed radius
+    footprint_model: oriented # oriented (the square at each step's heading) | disc (radius footprint_m / 2 + margin) | square (the paper's window)
+    footprint_margin_m: 0.075 # the oriented square's half-side = footprint_m / 2 + this (half a cell)
     costmap_in_odom: true     # costmap on the odom-aligned lattice: head yaw does not change the blocked cells
     inflation_cost_scale: 1.0 # extra cost per metre just beyond the inscribed radius (0: the paper's cost)
     inflation_radius_m: 0.6   # no inflation cost farther than this from a lethal cell

@@ -276,10 +276,10 @@ def test_a_never_seen_chair_in_front_of_the_robot_is_not_walked_into():
     values[17:24, 23:25] = -1
     robot, goal = (20.5 * RES, 20.5 * RES, 0.0), (38.5 * RES, 20.5 * RES)
     known = KnownSpace((robot[0], robot[1]), 1.0, free_p=0.5, lethal_p=0.65)
-    costmap = build_costmap(values, RES, 0.60, disc_margin_m=0.13, known=known)
+    costmap = build_costmap(values, RES, 0.60, footprint_margin_m=0.13, known=known)
     # unseen: the cells whose 0.43 m disc holds a never-seen cell beyond the robot's own reach
     assert not costmap.unseen[20, 20] and costmap.unseen[20, 21] and costmap.unseen[20, 23]
-    assert np.array_equal(costmap.probability, build_costmap(values, RES, 0.60, disc_margin_m=0.13).probability)
+    assert np.array_equal(costmap.probability, build_costmap(values, RES, 0.60, footprint_margin_m=0.13).probability)
     # the paper's planner (known_radius_m = 0) walks straight into the patch
     blind = make_planner(max_planning_time_s=10.0, known_radius_m=0.0).plan(costmap, robot, goal)
     assert blind.status is PlanStatus.REACHED
@@ -297,7 +297,7 @@ def test_a_never_seen_chair_in_front_of_the_robot_is_not_walked_into():
     back = (robot[0], robot[1], math.pi)
     walled = values.copy()  # the corridor between walls, too narrow for a U-turn of the motions
     walled[:17, :], walled[24:, :], walled[17:24, 23:25] = 100, 100, -1
-    narrow = build_costmap(walled, RES, 0.60, disc_margin_m=0.13, known=known)
+    narrow = build_costmap(walled, RES, 0.60, footprint_margin_m=0.13, known=known)
     blind_back = make_planner(max_planning_time_s=10.0, known_radius_m=0.0).plan(narrow, back, goal)
     assert "turns in place at the start" in blind_back.reason and blind_back.times_s[1] > 5.0
     turn = planner.plan(narrow, back, goal)
@@ -308,10 +308,125 @@ def test_a_never_seen_chair_in_front_of_the_robot_is_not_walked_into():
     assert np.allclose(np.diff(turn.times_s), 0.5) and np.array_equal(turn.held_poses, blind_back.poses)
     # once seen (here: free), the same path
     values[17:24, 23:25] = 0
-    seen = planner.plan(build_costmap(values, RES, 0.60, disc_margin_m=0.13, known=known), robot, goal)
+    seen = planner.plan(build_costmap(values, RES, 0.60, footprint_margin_m=0.13, known=known), robot, goal)
     assert seen.status is PlanStatus.REACHED and np.allclose(seen.poses[:, 1], robot[1])
     # a kept previous path is held to the same rule
     from gaze_nav.core.planner import walkable_remainder
 
     assert walkable_remainder(blind.poses[:, :2], robot[:2], costmap, 0.65, 0.3) is None
     assert walkable_remainder(blind.poses[:, :2], robot[:2], costmap, 0.65) == 0
+
+
+# ---------------------------------------------------------------------------------------------- oriented square
+def test_the_oriented_dilation_is_the_max_over_the_square_turned_to_each_heading():
+    from scipy import ndimage
+
+    from gaze_nav.core.costmap import dilate_oriented, heading_period, square_offsets
+
+    assert (heading_period(24), heading_period(8), heading_period(10)) == (6, 2, 10)
+    # Half-side 0.30 m on 0.15 m cells: the cells whose centre lies in the square at 0, 15, ..., 75 deg.
+    assert [int(square_offsets(0.30, math.radians(15.0 * h), RES).sum()) for h in range(6)] == [25, 17, 17, 13, 17, 17]
+    assert [int(square_offsets(0.375, math.radians(15.0 * h), RES).sum()) for h in range(6)] == [25] * 6
+    o = np.arange(-2, 3)
+    diamond = np.abs(o[None, :]) + np.abs(o[:, None]) <= 2  # at 45 deg: the offsets |dx| + |dy| <= 2 cells
+    np.testing.assert_array_equal(square_offsets(0.30, math.radians(45.0), RES), diamond)
+    rng = np.random.default_rng(3)
+    p = rng.random((23, 29))
+    out = dilate_oriented(p, 0.375, RES, 24, outside_p=0.5)
+    assert out.shape == (6, 23, 29)
+    for h in range(6):
+        footprint = square_offsets(0.375, 2.0 * math.pi * h / 24, RES)
+        np.testing.assert_array_equal(out[h], ndimage.maximum_filter(p, footprint=footprint, mode="constant", cval=0.5))
+    cm = build_costmap((p * 100).astype(np.int16), RES, 0.60, footprint_model="oriented", footprint_margin_m=0.075)
+    np.testing.assert_array_equal(cm.probability, cm.headings.min(axis=0))
+    assert cm.num_headings == 24
+    assert cm.orientations(np.radians([0.0, 14.0, 90.0, -15.0, 181.0])).tolist() == [0, 1, 0, 5, 0]
+
+
+@pytest.mark.parametrize("yaw_deg", [0.0, 45.0])
+def test_the_oriented_square_passes_the_1_1_m_gap_straight_through(yaw_deg):
+    world = boxes((-1.5, -0.55, 0.9, 1.2), (0.55, 1.5, 0.9, 1.2))
+    costmap, odom_from_corner = world_costmap(world, math.radians(yaw_deg), footprint_model="oriented",
+                                              footprint_margin_m=0.075)
+    start = (*to_corner(odom_from_corner, (0.0, 0.0)), math.pi / 2)
+    result = make_planner().plan(costmap, start, to_corner(odom_from_corner, (0.0, 2.2)))
+    assert result.status is PlanStatus.REACHED
+    assert result.length_m <= 2.2 - 0.3 + RES + 1e-9
+
+
+def test_the_oriented_blocked_world_cells_do_not_depend_on_the_head_yaw():
+    world = boxes((-1.5, -0.55, 0.9, 1.2), (0.55, 1.5, 0.9, 1.2), (1.0, 1.6, -1.7, -0.9), (-2.3, -1.9, -0.4, 0.5))
+    kwargs = dict(footprint_model="oriented", footprint_margin_m=0.075)
+
+    def blocked_per_heading(yaw_deg: float) -> list[set[tuple[int, int]]]:
+        costmap, odom_from_corner = world_costmap(world, math.radians(yaw_deg), **kwargs)
+        return [blocked_world_cells(Costmap(probability=costmap.headings[h], resolution_m=RES,
+                                            footprint_radius_cells=0), odom_from_corner, radius_m=3.5)
+                for h in range(6)]
+
+    reference = blocked_per_heading(0.0)
+    assert reference[0] != reference[3]  # the square at 0 and at 45 deg blocks different cells
+    for deg in (90.0, 180.0, -90.0):
+        assert blocked_per_heading(deg) == reference
+    for deg in (30.0, 45.0):  # the lattice cells no egocentric cell sampled: up to 9.8 % of an orientation's cells
+        for cells, ref in zip(blocked_per_heading(deg), reference, strict=True):
+            assert len(cells ^ ref) <= 0.10 * len(ref)
+
+
+def test_the_oriented_square_walks_a_diagonal_corridor_the_circumscribed_disc_closes():
+    # A corridor along the diagonal, two cells wide: obstacles where iy - ix >= 4 or <= -5. From the cells on its
+    # two middle diagonals the nearest obstacle cell centres are 2.83 cells (0.42 m) away across it: the square
+    # at 45 deg fits (its sides 0.375 m from its centre), the 0.43 m disc does not.
+    iy, ix = np.mgrid[0:40, 0:40]
+    values = np.where((iy - ix >= 4) | (iy - ix <= -5), 100, 0).astype(np.int16)
+    start, goal = (5.5 * RES, 5.5 * RES, math.pi / 4), (33.5 * RES, 33.5 * RES)
+    oriented = build_costmap(values, RES, 0.60, footprint_model="oriented", footprint_margin_m=0.075)
+    result = make_planner().plan(oriented, start, goal)
+    assert result.status is PlanStatus.REACHED, result.reason
+    np.testing.assert_allclose(result.poses[:, 2], math.pi / 4)  # straight along it
+    disc = build_costmap(values, RES, 0.60, footprint_model="disc", footprint_margin_m=0.13)
+    assert not make_planner().plan(disc, start, goal).status.ok
+
+
+def test_the_square_turns_on_the_spot_only_where_its_corners_clear():
+    # An obstacle cell 3 cells (0.45 m) to the robot's left: the square at 0 or 15 deg clears it (its side
+    # 0.375 m away), at 45 deg its corner reaches it.
+    values = np.zeros((31, 31), dtype=np.int16)
+    values[18, 15] = 100
+    costmap = build_costmap(values, RES, 0.60, footprint_model="oriented", footprint_margin_m=0.075)
+    planner = make_planner()
+    here = (15.5 * RES, 15.5 * RES)
+    assert planner.turn_safe(costmap, here, 0.0, math.radians(15.0))
+    assert not planner.turn_safe(costmap, here, 0.0, math.radians(45.0))
+    # 20 -> -20 deg sweeps the headings -30 .. 30 (the bracketing ones included): each square clears the cell.
+    assert planner.turn_safe(costmap, here, math.radians(20.0), math.radians(-20.0))
+    assert not planner.turn_safe(costmap, here, math.radians(20.0), math.radians(40.0))  # 15 .. 45: not at 45
+    assert planner.turn_safe(costmap, (15.5 * RES, 12.5 * RES), 0.0, math.pi)  # ... here 6 cells away: all round
+    assert not planner.turn_safe(costmap, (-1.0, 0.0), 0.0, 0.1)  # outside the grid
+    disc = build_costmap(values, RES, 0.60, footprint_model="disc", footprint_margin_m=0.13)
+    # The 0.43 m disc is the square's circumscribed radius: a turn is safe wherever the robot may stand.
+    assert planner.turn_safe(disc, here, 0.0, math.pi)
+    assert not planner.turn_safe(disc, (15.5 * RES, 16.5 * RES), 0.0, 0.0)
+
+
+def test_a_robot_boxed_in_where_it_cannot_turn_steps_aside_keeping_its_heading():
+    # Facing +x with a wall one step ahead and an obstacle 0.45 m to the left: no motion leaves (the wall),
+    # no turn on the spot is safe (the obstacle), the goal is behind. One step to the right, keeping the
+    # heading, the robot can turn all round; the path steps there, then turns and goes.
+    values = np.zeros((41, 41), dtype=np.int16)
+    values[:, 19:] = 100  # the wall: cells from x = 19 on
+    values[23, 15] = 100  # 3 cells to the left of the robot's cell (15, 20)
+    costmap = build_costmap(values, RES, 0.60, footprint_model="oriented", footprint_margin_m=0.075)
+    planner = make_planner()
+    start = (15.5 * RES, 20.5 * RES, 0.0)
+    assert not planner.turn_safe(costmap, start[:2], 0.0, math.pi)
+    result = planner.plan(costmap, start, (3.5 * RES, 20.5 * RES))
+    assert result.status is PlanStatus.REACHED, result.reason
+    assert "aside" in result.reason
+    step = result.poses[1] - result.poses[0]
+    assert step[2] == 0.0 and step[0] == pytest.approx(0.0, abs=1e-9) and -2 * RES - 1e-9 <= step[1] < 0.0
+    assert planner.turn_safe(costmap, result.poses[1, :2], 0.0, math.pi)
+    assert result.times_s[1] == pytest.approx(abs(step[1]) / planner.config.velocity_mps)
+    # The disc model needs no step aside: a turn on the spot is safe wherever the robot may stand.
+    disc = build_costmap(values, RES, 0.60, footprint_model="disc", footprint_margin_m=0.13)
+    assert "aside" not in planner.plan(disc, (15.5 * RES, 18.5 * RES, 0.0), (3.5 * RES, 18.5 * RES)).reason

@@ -478,7 +478,8 @@ def planner_case() -> NodeCase:
                        stamp_to_ns(p.header.stamp) - plan_ns) for p in path.poses))
 
     def state(node: Any) -> Any:
-        return (node._grid, node._grid_arrays, node.grids.pending, node._goal_msg, node._goal_odom, node._stop_stamp_ns,
+        stop_ns = None if node._stop_job is None else node._stop_job.stamp_ns  # the map a turn request may answer
+        return (node._grid, node._grid_arrays, node.grids.pending, node._goal_msg, node._goal_odom, stop_ns,
                 node.last_result, node.history)
 
     return NodeCase(

@@ -25,6 +25,7 @@ from std_msgs.msg import Header
 from gaze_nav.conversions.occupancy_grid import GridInfo, array_to_grid, grid_to_array
 from gaze_nav.conversions.time import ns_to_stamp, stamp_to_ns
 from gaze_nav.conversions.transforms import matrix_to_pose, matrix_to_transform
+from gaze_nav.core.costmap import build_costmap
 from gaze_nav.core.planner import PlannerConfig
 from gaze_nav.geometry import planar_transform
 from gaze_nav.nodes.planner_node import PARAMETERS, PlannerNode
@@ -351,7 +352,7 @@ def _maze() -> np.ndarray:
 
 def _slow_harness(ros: Any) -> Harness:
     # No dilation (a 0.1 m footprint without the disc's margin: the corridor stays open), 5 deg headings (72).
-    return Harness(ros, footprint_m=0.1, disc_margin_m=0.0, turn_step_deg=5.0, max_expansions=100_000_000,
+    return Harness(ros, footprint_m=0.1, footprint_margin_m=0.0, turn_step_deg=5.0, max_expansions=100_000_000,
                    max_planning_time_s=10.0)
 
 
@@ -532,9 +533,10 @@ def test_a_turn_in_place_goes_on_while_the_plans_stay_empty() -> None:
 
     planner = Planner(PlannerConfig(motions=generate_motions(30.0, 15.0, RES)))
     corner = planar_transform(-1.0, -2.0, 0.0)  # the map's corner in odom
+    free = build_costmap(np.zeros((40, 40), dtype=np.int16), RES, 0.60, footprint_model="oriented")
 
     def job(yaw: float, goal_seq: int = 1) -> PlanJob:
-        return PlanJob(planner, None, None, 5_000_000_000, corner, (1.0, 2.0, yaw), (0.0, 0.0), goal_seq, 0.0)
+        return PlanJob(planner, free, None, 5_000_000_000, corner, (1.0, 2.0, yaw), (0.0, 0.0), goal_seq, 0.0)
 
     turning = TurnInPlace()
     assert turning.path(job(0.0), "odom") is None  # nothing asked

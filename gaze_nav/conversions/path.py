@@ -72,6 +72,11 @@ class PathArrays:
     def __len__(self) -> int:
         return len(self.pose_stamps_ns)
 
+    def yaws(self) -> np.ndarray:
+        """(N,) each pose's yaw about z [rad] (from its quaternion)."""
+        x, y, z, w = self.orientations.T
+        return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
     def tail(self, first: int) -> PathArrays:
         """The same path from pose ``first`` on (its header kept)."""
         return PathArrays(self.frame_id, self.stamp_ns, self.pose_frame_ids[first:], self.pose_stamps_ns[first:],

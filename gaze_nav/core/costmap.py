@@ -9,7 +9,22 @@ probability in the robot's area around that cell", so that the robot is a point 
 - Outside the grid nothing is known, so cells there count as ``unknown_p`` too.
 
 Footprint models (``footprint_model``)
-    ``disc`` (default): probabilistic dilation by distance. The dilated value of a cell is the highest
+    ``oriented`` (planner_node's default): the square footprint at the heading of each step, as Smac's
+    oriented footprint check does, on the cells. Among the planner's evenly spaced headings a quarter turn
+    maps the square onto itself, so 24 headings give 6 orientations (:func:`heading_period`); per
+    orientation the dilated value of a cell is the highest probability among the cells whose centre lies in
+    the square of half-side ``footprint_m / 2 + footprint_margin_m`` turned to it about the cell's centre
+    (:func:`dilate_oriented`, ``cv2.dilate``: the same values as ``ndimage.maximum_filter``, six times
+    faster), kept in :attr:`Costmap.headings`. The planner checks a step on the orientations it passes
+    through and a turn on the spot on every heading it sweeps (:mod:`gaze_nav.core.planner`);
+    :attr:`Costmap.probability` is the lower envelope, the least over the orientations (what the
+    cell-graph bounds, the reachability check and ``/planner/costmap`` use: a cell no heading can take is
+    blocked in it). With 0.60 m and a margin of half a cell (0.075 m) the square has 25 cells at every
+    orientation: along the axes the 5 x 5 window, so the robot's side may pass 0.375 m from a cell centre
+    where the disc below keeps 0.43 m all round (on the generated rooms' perfect maps the planner's path
+    is 1.15 x the ground-truth route instead of 1.21). Turning the head changes nothing: the orientations
+    are the planner's headings on the odom-aligned lattice (:func:`align_to_odom`).
+    ``disc``: probabilistic dilation by distance. The dilated value of a cell is the highest
     probability among the cells whose centre lies within the footprint's inscribed radius
     ``footprint_m / 2`` of its centre (a disc max filter: ``ndimage.maximum_filter`` with a disc
     footprint), so a cell is blocked (``p >= p_walkable``) when a likely-occupied cell lies within the
@@ -17,9 +32,9 @@ Footprint models (``footprint_model``)
     the blocked world cells do not depend on where the head looks. For 0.60 m on 0.15 m cells the disc
     has radius 2 cells (13 cells), so a 1.1 m gap between two obstacles keeps 3 walkable cells (the
     square window keeps 2, fewer at a head yaw of 45 deg, where its corners reach 0.53 m).
-    ``disc_margin_m`` widens the disc, a margin for where in its cell an obstacle lies and for the square
-    footprint's corners (planner_node: 0.13 m, radius 0.43 m, the square's circumscribed radius, so a turn
-    in place is safe anywhere: 25 cells); the 1.1 m gap keeps its 3 walkable cells. Measured in lockstep
+    ``footprint_margin_m`` widens the disc, a margin for where in its cell an obstacle lies and for the square
+    footprint's corners (0.13 m gives radius 0.43 m, the square's circumscribed radius, so a turn in place
+    is safe anywhere: 25 cells); the 1.1 m gap keeps its 3 walkable cells. Measured in lockstep
     walks (active gaze, 2 seeds x 30 iterations): with the bare inscribed radius the robot's square
     footprint touched an obstacle in 2 of 2 corridor and 2 of 2 clutter runs, with a margin of half a cell
     (0.075 m, 21 cells) in none (as with the square window on the odom-aligned grid).
@@ -57,8 +72,9 @@ World alignment
     store's, bit for bit. The few lattice cells inside the grid that no egocentric cell sampled (at a
     yaw of 45 deg about 17 % of them) take the value of the egocentric cell that covers their centre;
     the message has no value for them, so at such yaws the blocked world cells can differ from those at
-    0 deg by a few percent (7.7 % of the blocked cells at 45 deg in the test's scene; at multiples of
-    90 deg they are the same). The lattice cells of the bounding box outside the turned grid are
+    0 deg by a few percent (7.7 % of the blocked cells at 45 deg in the test's scene, up to 9.8 % of an
+    oriented square's; at multiples of 90 deg they are the same). The lattice cells of the bounding box
+    outside the turned grid are
     outside the map (:attr:`Costmap.inside`: never walkable, as beyond the egocentric grid's border).
     Exact world-fixed values everywhere would need the store's own top view (the occupancy node
     publishing an odom-aligned grid); this alignment keeps ``/occupancy/grid`` the only map topic.
@@ -72,6 +88,7 @@ import functools
 import math
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 from scipy import ndimage
 
@@ -84,10 +101,14 @@ __all__ = [
     "build_costmap",
     "dilate",
     "dilate_disc",
+    "dilate_oriented",
     "disc_offsets",
     "footprint_radius_cells",
+    "footprint_reach_m",
+    "heading_period",
     "inflation_cost",
     "require_known",
+    "square_offsets",
     "unseen_cells",
     "values_to_probability",
 ]
@@ -95,7 +116,7 @@ __all__ = [
 #: Prior occupancy probability of a never-observed cell (paper: p(O) = 0.5).
 UNKNOWN_P = 0.5
 #: The selectable footprint models (see the module docstring).
-FOOTPRINT_MODELS = ("disc", "square")
+FOOTPRINT_MODELS = ("oriented", "disc", "square")
 
 
 def values_to_probability(values: np.ndarray, unknown_p: float = UNKNOWN_P) -> np.ndarray:
@@ -136,6 +157,52 @@ def disc_offsets(radius_m: float, resolution_m: float) -> np.ndarray:
     reach = int(math.floor(radius_m / resolution_m + 1e-9))
     o = np.arange(-reach, reach + 1, dtype=np.float64)
     return np.hypot(o[None, :], o[:, None]) * resolution_m <= radius_m + 1e-9
+
+
+def square_offsets(half_side_m: float, yaw_rad: float, resolution_m: float) -> np.ndarray:
+    """(2R+1, 2R+1) bool: the offsets whose centre lies in the square of half-side ``half_side_m`` turned by
+    ``yaw_rad`` about the centre cell's centre (its sides along the heading and across it)."""
+    reach = int(math.floor(half_side_m * math.sqrt(2.0) / resolution_m + 1e-9))
+    o = np.arange(-reach, reach + 1, dtype=np.float64) * resolution_m
+    ox, oy = o[None, :], o[:, None]
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    along, across = ox * c + oy * s, -ox * s + oy * c
+    return (np.abs(along) <= half_side_m + 1e-9) & (np.abs(across) <= half_side_m + 1e-9)
+
+
+def footprint_reach_m(footprint_model: str, footprint_m: float, footprint_margin_m: float) -> float:
+    """How far from a cell's centre [m] the dilation of ``footprint_model`` reaches: the disc's radius, the
+    square window's half diagonal, or the oriented square's (any heading)."""
+    if footprint_model == "disc":
+        return footprint_m / 2.0 + footprint_margin_m
+    if footprint_model == "oriented":
+        return (footprint_m / 2.0 + footprint_margin_m) * math.sqrt(2.0)
+    return footprint_m / math.sqrt(2.0)
+
+
+def heading_period(num_headings: int) -> int:
+    """Distinct orientations of a square among ``num_headings`` evenly spaced headings (a quarter turn maps a
+    square onto itself: ``num_headings / 4`` when 4 divides it)."""
+    return num_headings // 4 if num_headings % 4 == 0 else num_headings
+
+
+def dilate_oriented(probability: np.ndarray, half_side_m: float, resolution_m: float, num_headings: int,
+                    outside_p: float = UNKNOWN_P) -> np.ndarray:
+    """(P, height, width): per heading ``h < P`` (:func:`heading_period`, yaw ``2 pi h / num_headings``) the max
+    of ``probability`` over the cells whose centre lies in the square turned to that heading."""
+    p = np.ascontiguousarray(probability, dtype=np.float64)
+    out = np.empty((heading_period(num_headings), *p.shape))
+    for h, kernel in enumerate(_square_kernels(float(half_side_m), float(resolution_m), int(num_headings))):
+        # cv2's grey dilation: the same values as ndimage.maximum_filter (the kernel is point-symmetric), 6x faster
+        cv2.dilate(p, kernel, dst=out[h], borderType=cv2.BORDER_CONSTANT, borderValue=float(outside_p))
+    return out
+
+
+@functools.lru_cache(maxsize=8)
+def _square_kernels(half_side_m: float, resolution_m: float, num_headings: int) -> tuple[np.ndarray, ...]:
+    """The uint8 kernels of :func:`dilate_oriented`, one per heading class (cached per size)."""
+    return tuple(square_offsets(half_side_m, 2.0 * math.pi * h / num_headings, resolution_m).astype(np.uint8)
+                 for h in range(heading_period(num_headings)))
 
 
 def dilate(probability: np.ndarray, radius_cells: int, outside_p: float = UNKNOWN_P) -> np.ndarray:
@@ -288,17 +355,23 @@ class Costmap:
             ``[iy, ix]``; cell ``(ix, iy)`` covers ``[ix, ix+1) x [iy, iy+1)`` cells (times
             ``resolution_m``) of the grid's corner frame (origin at cell (0, 0)'s corner).
         resolution_m: cell side [m].
-        footprint_radius_cells: the dilation's reach [cells] (half-width of the square, or the disc's
-            radius rounded down).
+        footprint_radius_cells: the dilation's reach [cells] (half-width of the square window, the disc's
+            radius or the oriented square's half diagonal, rounded down).
         extra_cost_per_m: (height, width) float64 inflation cost added to ``exp(cost_gain p)`` per metre
             (:func:`inflation_cost`), or None (none).
-        footprint_model: ``"disc"`` or ``"square"``.
+        footprint_model: ``"disc"``, ``"oriented"`` or ``"square"``.
         inside: (height, width) bool, the cells that belong to the map (:func:`align_to_odom`: the
             turned grid's cells inside its bounding box), or None (all); the others count as outside the
             grid: never walkable.
         unseen: (height, width) bool, the cells whose footprint reach holds an :func:`unseen_cells` cell
             (a robot there could touch space not seen free), or None (no known-space rule); the planner
             does not start walking through them (:attr:`gaze_nav.core.planner.PlannerConfig.known_radius_m`).
+        headings: ``oriented``: (P, height, width) float64, per orientation ``h`` (heading ``k`` with ``k mod
+            P = h`` of ``num_headings``) the dilated probability of the square at that heading
+            (:func:`dilate_oriented`); ``probability`` is their minimum. None for the other models.
+        num_headings: the planner headings ``headings`` was built for (0 without it).
+        unseen_headings: ``oriented`` with ``known``: (P, height, width) bool, :attr:`unseen` per orientation (the
+            square at that heading could touch space not seen free); ``unseen`` is their union. Else None.
     """
 
     probability: np.ndarray
@@ -308,6 +381,20 @@ class Costmap:
     footprint_model: str = "square"
     inside: np.ndarray | None = None
     unseen: np.ndarray | None = None
+    headings: np.ndarray | None = None
+    num_headings: int = 0
+    unseen_headings: np.ndarray | None = None
+
+    def orientations(self, yaws_rad: np.ndarray) -> np.ndarray:
+        """(N,) int: the :attr:`headings` index of each yaw [rad] (its nearest planner heading's orientation).
+
+        Raises:
+            ValueError: without :attr:`headings` (not the oriented model).
+        """
+        if self.headings is None:
+            raise ValueError(f"the {self.footprint_model!r} footprint model has no orientations")
+        step = 2.0 * math.pi / self.num_headings
+        return np.rint(np.asarray(yaws_rad, dtype=np.float64) / step).astype(np.int64) % self.headings.shape[0]
 
     def walkable(self, p_walkable: float) -> np.ndarray:
         """(height, width) bool: ``probability < p_walkable`` and inside the map."""
@@ -338,18 +425,20 @@ class Costmap:
 
 def build_costmap(
     values: np.ndarray, resolution_m: float, footprint_m: float, unknown_p: float = UNKNOWN_P,
-    footprint_model: str = "disc", inflation: InflationConfig | None = None, disc_margin_m: float = 0.0,
-    inside: np.ndarray | None = None, known: KnownSpace | None = None,
+    footprint_model: str = "disc", inflation: InflationConfig | None = None, footprint_margin_m: float = 0.0,
+    inside: np.ndarray | None = None, known: KnownSpace | None = None, num_headings: int = 24,
 ) -> Costmap:
     """OccupancyGrid values (height, width) → :class:`Costmap` (unknown → prior, dilation, inflation).
 
-    ``footprint_model``: ``"disc"`` (by distance, within the inscribed radius ``footprint_m / 2``;
-    the default, as planner_node's) or ``"square"`` (the paper's window). ``inflation``: the decaying
-    extra cost (None: none). ``disc_margin_m``: the disc's radius is ``footprint_m / 2 + disc_margin_m``
-    [m] (a margin for where in its cell an obstacle lies; 0: the inscribed radius). ``inside``: the
-    cells that belong to the map (:attr:`Costmap.inside`). ``known``: near the robot, the cells whose
-    footprint reach (the dilation's) holds a cell not seen free (:func:`unseen_cells`; the robot's own
-    reach, the dilation's radius, exempt) are marked :attr:`Costmap.unseen`; None: none (the paper's).
+    ``footprint_model``: ``"disc"`` (by distance, within the inscribed radius ``footprint_m / 2``; the
+    default), ``"oriented"`` (the square at each of ``num_headings`` headings; planner_node's) or
+    ``"square"`` (the paper's window). ``inflation``: the decaying extra cost (None: none).
+    ``footprint_margin_m`` [m]: the disc's radius, or the oriented square's half-side, is ``footprint_m / 2 +
+    footprint_margin_m`` (a margin for where in its cell an obstacle lies; 0: the inscribed radius).
+    ``inside``: the cells that belong to the map (:attr:`Costmap.inside`). ``known``: near the robot, the
+    cells whose footprint reach holds a cell not seen free (:func:`unseen_cells`; the robot's own reach
+    exempt) are marked :attr:`Costmap.unseen`; None: none (the paper's). The reach is the disc's radius,
+    else the square footprint's circumscribed radius ``footprint_m / sqrt 2`` (any heading).
 
     Raises:
         ValueError: for a non-2-D or empty array, values outside -1..100, a bad size/resolution or an
@@ -362,19 +451,25 @@ def build_costmap(
         raise ValueError(f"footprint_model must be one of {FOOTPRINT_MODELS}, got {footprint_model!r}")
     _check_sizes(footprint_m, resolution_m)
     p = values_to_probability(values, unknown_p)
-    if not (math.isfinite(disc_margin_m) and disc_margin_m >= 0.0):
-        raise ValueError(f"disc_margin_m must be finite and >= 0, got {disc_margin_m}")
+    if not (math.isfinite(footprint_margin_m) and footprint_margin_m >= 0.0):
+        raise ValueError(f"footprint_margin_m must be finite and >= 0, got {footprint_margin_m}")
     inscribed = footprint_m / 2.0
+    headings = None
     if footprint_model == "square":
         radius = footprint_radius_cells(footprint_m, resolution_m)
         dilated = dilate(p, radius, outside_p=unknown_p)
+    elif footprint_model == "oriented":
+        headings = dilate_oriented(p, inscribed + footprint_margin_m, resolution_m, num_headings, outside_p=unknown_p)
+        headings.setflags(write=False)
+        dilated = headings.min(axis=0)
+        radius = int(math.floor((inscribed + footprint_margin_m) * math.sqrt(2.0) / resolution_m + 1e-9))
     else:
-        radius = int(math.floor((inscribed + disc_margin_m) / resolution_m + 1e-9))
-        dilated = dilate_disc(p, inscribed + disc_margin_m, resolution_m, outside_p=unknown_p)
+        radius = int(math.floor((inscribed + footprint_margin_m) / resolution_m + 1e-9))
+        dilated = dilate_disc(p, inscribed + footprint_margin_m, resolution_m, outside_p=unknown_p)
     dilated.setflags(write=False)
     extra = None
     if inflation is not None and inflation.cost_scale > 0.0:
-        lethal_m = inscribed if footprint_model == "square" else inscribed + disc_margin_m
+        lethal_m = inscribed if footprint_model != "disc" else inscribed + footprint_margin_m
         extra = inflation_cost(p, resolution_m, lethal_m, inflation)
         extra.setflags(write=False)
     if inside is not None:
@@ -382,15 +477,23 @@ def build_costmap(
         if inside.shape != values.shape:
             raise ValueError(f"inside must have the values' shape {values.shape}, got {inside.shape}")
         inside = None if inside.all() else inside
-    unseen = None
+    unseen = unseen_headings = None
     if known is not None:  # the robot's own reach: the dilation's (disc radius, or the square's half diagonal)
-        reach_m = footprint_m / math.sqrt(2.0) if footprint_model == "square" else inscribed + disc_margin_m
+        reach_m = footprint_reach_m(footprint_model, footprint_m, footprint_margin_m)
         raw = unseen_cells(p, resolution_m, known, reach_m).astype(np.float64)
-        unseen = (dilate(raw, radius, outside_p=0.0) if footprint_model == "square"
-                  else dilate_disc(raw, inscribed + disc_margin_m, resolution_m, outside_p=0.0)) > 0.5
+        if footprint_model == "oriented":  # per orientation, the square at that heading
+            unseen_headings = dilate_oriented(raw, inscribed + footprint_margin_m, resolution_m, num_headings,
+                                              outside_p=0.0) > 0.5
+            unseen_headings.setflags(write=False)
+            unseen = unseen_headings.any(axis=0)
+        else:
+            unseen = (dilate(raw, radius, outside_p=0.0) if footprint_model == "square"
+                      else dilate_disc(raw, reach_m, resolution_m, outside_p=0.0)) > 0.5
         unseen.setflags(write=False)
     return Costmap(probability=dilated, resolution_m=float(resolution_m), footprint_radius_cells=radius,
-                   extra_cost_per_m=extra, footprint_model=footprint_model, inside=inside, unseen=unseen)
+                   extra_cost_per_m=extra, footprint_model=footprint_model, inside=inside, unseen=unseen,
+                   headings=headings, num_headings=num_headings if headings is not None else 0,
+                   unseen_headings=unseen_headings)
 
 
 @functools.lru_cache(maxsize=8)

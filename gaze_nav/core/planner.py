@@ -21,17 +21,33 @@ Walkability (one motion model)
     :func:`gaze_nav.core.search.segment_cost`, the same for the first step, every later one and
     :meth:`Planner.step_cost`); a cell only touched at an edge or a corner is not crossed. So no path
     segment crosses a cell with ``p >= p_walkable``, and a one-cell gap is passable by a straight step
-    along it. The reachability pre-check and the cell lower bound use the cell graph
+    along it. With the oriented footprint (:attr:`~gaze_nav.core.costmap.Costmap.headings`) "dilated" is
+    per motion: the square at every heading the motion passes through (a motion from heading k that turns to
+    k' is checked on the maximum over the orientations from k to k': the robot turns as it steps), so the
+    robot's side may pass closer to an obstacle than its corners could; the first step from the start at
+    its own heading (the robot already stands there). The reachability pre-check and the cell lower bound
+    use the cell graph
     (:meth:`Planner.cell_graph`), which has an edge for every step the search can take (its weight a
     lower bound of the step's cost), so the three agree on which steps exist. (Before, a step was
     allowed only if every cell it could cross from *anywhere* in its cell was walkable: no step fitted
     through a one-cell gap that the 8-connected pre-check passed.)
 
+Turns on the spot (oriented footprint)
+    A square's corners reach farther than its sides, so a turn on the spot is allowed only where the
+    robot's cell is walkable for the square at every heading the turn sweeps (:meth:`Planner.turn_safe`):
+    the turn-in-place fallback's first motion, the known-space gate's turn to face a held path and
+    planner_node's answer to a recovery's turn request. A robot boxed in where no motion leaves and no turn
+    is safe (an obstacle seen late beside it) steps aside, keeping its heading (a humanoid steps sideways or
+    back), to the nearest cell within two steps where it can turn all round, and the path goes on from
+    there; a blocked start cell is stepped out of the same way. (Without the step aside, 5 of the 50
+    generated rooms, walked with active gaze, ended with the robot boxed in for good.)
+
 Cost (documented formula)
     ``cost(motion) = sum over the cells i crossed by the step of  l_i * (exp(cost_gain * p_i) + e_i)
     + turn_cost_per_rad * |turn|``
     where ``l_i`` [m] is the length of the step inside cell i (from the state's exact position, so
-    ``sum l_i = step_m``), ``p_i`` the dilated probability and ``e_i`` the costmap's inflation cost
+    ``sum l_i = step_m``), ``p_i`` the dilated probability (the motion's, with the oriented footprint)
+    and ``e_i`` the costmap's inflation cost
     (:func:`gaze_nav.core.costmap.inflation_cost`, 0 without it). The
     turn's small cost (default 0.05 per radian, about 1 % of a step on free
     space per 15 deg) only breaks ties between paths of equal length in favour of fewer and smaller
@@ -59,6 +75,9 @@ Heuristic (admissible for that cost)
       cells allow but straight steps do not pass make it optimistic there (more expansions, never a
       wrong path); so does a cell's extent (a state near a cell's far side pays up to one step more
       than the cell's value says), most where steps are dear (unknown space, ~1.8 per step).
+
+    With the oriented footprint both use the lower envelope (:attr:`~gaze_nav.core.costmap.Costmap.probability`,
+    the least over the orientations), which no motion's own map undercuts, so they stay admissible.
 
     Both are implemented once, in :mod:`gaze_nav.core.search` (:func:`~gaze_nav.core.search.radial_bound`,
     :func:`~gaze_nav.core.search.turn_bound`), and used by the search kernel and from Python alike.
@@ -384,6 +403,7 @@ class Planner:
         self._headings = np.array([motions.heading_rad(k) for k in range(motions.num_headings)])
         self._turn_dk = np.array([m.turn_steps for m in motions.motions], dtype=np.int64)
         self._turn_cost = np.array([config.turn_cost_per_rad * abs(m.turn_rad) for m in motions.motions])
+        self._max_dk = int(np.max(np.abs(self._turn_dk)))
 
     # ------------------------------------------------------------------ precomputation
     def heading_geometry(self, resolution_m: float) -> tuple[_HeadingGeometry, ...]:
@@ -483,14 +503,15 @@ class Planner:
         """Cost of one step from (x_m, y_m) [corner frame] along discrete ``heading`` (no turn cost).
 
         ``sum_i l_i (exp(cost_gain p_i) + extra_i)`` over the cells the step crosses from exactly that
-        position (``l_i`` [m]); ``inf`` if it crosses a blocked cell or leaves the grid. The search's own
-        rule (:func:`gaze_nav.core.search.segment_cost`).
+        position (``l_i`` [m]; ``p_i`` of the square at ``heading`` with the oriented footprint); ``inf`` if it
+        crosses a blocked cell or leaves the grid. The search's own rule (:func:`gaze_nav.core.search.segment_cost`).
         """
         tables = self._tables(costmap)
         res = costmap.resolution_m
         geo = self.heading_geometry(res)[heading]
         x, y = x_m / res, y_m / res
-        return float(search.segment_cost(tables.walk, tables.cost, costmap.width, costmap.height, x, y,
+        c = self._heading_class(costmap, heading)
+        return float(search.segment_cost(tables.walk_cls[c], tables.cost_cls[c], costmap.width, costmap.height, x, y,
                                          x + geo.dx_cells, y + geo.dy_cells, self.config.motions.step_m))
 
     def cell_graph(self, costmap: Costmap, table: np.ndarray) -> sparse.csr_matrix:
@@ -586,14 +607,14 @@ class Planner:
         """
         result = self._plan(costmap, start, goal, cancel, time.perf_counter(),
                             time.thread_time() + self.config.max_planning_time_s)
-        first = unseen_ahead(result.poses[:, :2], start[:2], costmap, self.config.known_radius_m)
+        first = unseen_ahead(result.poses[:, :2], start[:2], costmap, self.config.known_radius_m, result.poses[:, 2])
         if not result.status.ok or first is None:
             return result
         x, y = result.poses[first, :2]
         why = (f"the path's pose {first} ({x:.2f}, {y:.2f}) m, within known_radius_m = {self.config.known_radius_m} m, "
                f"could touch space not seen free yet")
         found = f"found: {result.status.value}{'; ' + result.reason if result.reason else ''}"
-        turn = self._turn_first(result, start)
+        turn = self._turn_first(costmap, result, start)
         if turn is not None:  # turning on the spot moves no footprint cell and faces the cameras the path's way
             return replace(result, status=PlanStatus.APPROACHED, poses=turn[0], times_s=turn[1], moved_goal_m=None,
                            held_poses=result.poses, held_times_s=result.times_s,
@@ -602,7 +623,29 @@ class Planner:
                        moved_goal_m=None, held_poses=result.poses,
                        held_times_s=result.times_s, reason=f"{why}: stopping to look ({found})")
 
-    def _turn_first(self, result: PlanResult, start: tuple[float, float, float]
+    def turn_safe(self, costmap: Costmap, xy_m: Sequence[float], yaw_from_rad: float, yaw_to_rad: float) -> bool:
+        """Whether the robot can turn on the spot at ``xy_m`` [m, corner frame] from ``yaw_from_rad`` to
+        ``yaw_to_rad`` (the shorter way): its cell walkable for the square at every discrete heading the turn
+        sweeps, the two bracketing each end included (a disc or square window: the cell walkable). Outside the
+        grid: False."""
+        res = costmap.resolution_m
+        ix, iy = math.floor(float(xy_m[0]) / res), math.floor(float(xy_m[1]) / res)
+        if not (0 <= ix < costmap.width and 0 <= iy < costmap.height):
+            return False
+        tables = self._tables(costmap)
+        cell = iy * costmap.width + ix
+        if costmap.headings is None:
+            return bool(tables.walk[cell])
+        period = costmap.headings.shape[0]
+        step = 2.0 * math.pi / self.config.motions.num_headings
+        k_from = yaw_from_rad / step
+        k_to = k_from + math.remainder(yaw_to_rad - yaw_from_rad, 2.0 * math.pi) / step
+        low, high = math.floor(min(k_from, k_to) + _EPS), math.ceil(max(k_from, k_to) - _EPS)
+        classes = range(period) if high - low + 1 >= period else [k % period for k in range(low, high + 1)]
+        spans = self._max_dk + 1
+        return all(tables.walk_cls[h * spans, cell] for h in classes)
+
+    def _turn_first(self, costmap: Costmap, result: PlanResult, start: tuple[float, float, float]
                     ) -> tuple[np.ndarray, np.ndarray] | None:
         """The turn in place a held path asks for, as ``(poses (N, 3), times_s (N,))`` from ``start``
         (:func:`turn_in_place`), or None: a path that starts with a turn in place (its pose 1 is reached later
@@ -621,12 +664,15 @@ class Planner:
             heading = math.atan2(y - start[1], x - start[0])
             if abs(math.remainder(heading - start[2], 2.0 * math.pi)) <= self.config.motions.max_turn_rad + _EPS:
                 return None
+        if not self.turn_safe(costmap, start[:2], start[2], heading):
+            return None  # the square's corners could sweep into an obstacle: no turn on the spot here
         turn = self.config.turn_poses(start[0], start[1], start[2], heading)
         return turn if len(turn[0]) >= 2 else None
 
     def _plan(self, costmap: Costmap, start: tuple[float, float, float], goal: tuple[float, float],
-              cancel: Callable[[], bool] | None, t0: float, cpu_deadline: float) -> PlanResult:
-        """:meth:`plan` with its start time ``t0`` [s, perf_counter] and CPU deadline [s, thread_time]."""
+              cancel: Callable[[], bool] | None, t0: float, cpu_deadline: float, step_aside: bool = True) -> PlanResult:
+        """:meth:`plan` with its start time ``t0`` [s, perf_counter] and CPU deadline [s, thread_time];
+        ``step_aside``: with no path, try one from a turning spot nearby (:meth:`_turning_spot`)."""
         values = [float(v) for v in (*start, *goal)]
         if len(values) != 5 or not all(math.isfinite(v) for v in values):
             return _no_path(
@@ -650,7 +696,46 @@ class Planner:
                                   turn_in_place=True)
             if turned.status is PlanStatus.REACHED or (turned.status.ok and not result.status.ok):
                 return _standing_still(replace(turned, reason=f"turns in place at the start; {turned.reason}"))
+        if result.status is PlanStatus.NO_PATH and step_aside:
+            spot = self._turning_spot(costmap, (values[0], values[1], values[2]))
+            if spot is not None:  # boxed in at a heading it cannot turn from: a step aside, then turn there
+                aside = self._plan_from_escape(costmap, (values[0], values[1], values[2]), spot,
+                                               (values[3], values[4]), cancel, t0, cpu_deadline, aside=True)
+                if aside.status.ok:
+                    return aside
         return _standing_still(result)
+
+    def _turning_spot(self, costmap: Costmap, start: tuple[float, float, float]) -> tuple[float, float] | None:
+        """With the oriented footprint, where the robot stands cannot always be turned on (the square's corners
+        reach farther than its sides): the centre [m] of the nearest cell within two steps where it can
+        (:meth:`turn_safe` all round), reached by one straight step that keeps the heading (a humanoid steps
+        sideways or back) and that the square at that heading can take; None: none, or another model (a turn
+        in place is safe wherever the robot stands)."""
+        if costmap.headings is None:
+            return None
+        res = costmap.resolution_m
+        six, siy = math.floor(start[0] / res), math.floor(start[1] / res)
+        if not (0 <= six < costmap.width and 0 <= siy < costmap.height):
+            return None
+        tables = self._tables(costmap)
+        spans = self._max_dk + 1
+        n = self.config.motions.num_headings
+        spin = np.all(tables.walk_cls[::spans], axis=0).reshape(costmap.height, costmap.width)
+        reach = max(1, round(2.0 * self.config.motions.step_m / res))
+        x0, y0 = max(0, six - reach), max(0, siy - reach)
+        iy, ix = np.nonzero(spin[y0:siy + reach + 1, x0:six + reach + 1])
+        centres = np.stack([(ix + x0 + 0.5) * res, (iy + y0 + 0.5) * res], axis=1)
+        dist = np.hypot(centres[:, 0] - start[0], centres[:, 1] - start[1])
+        walk = tables.walk_cls[self._heading_class(costmap, round(start[2] / (2.0 * math.pi / n)))].copy()
+        walk[siy * costmap.width + six] = True  # the robot stands there already
+        for j in np.argsort(dist, kind="stable"):
+            if dist[j] > reach * res + _EPS or (ix[j] + x0 == six and iy[j] + y0 == siy):
+                continue
+            x, y = (float(v) for v in centres[j])
+            if math.isfinite(search.segment_cost(walk, tables.cost, costmap.width, costmap.height, start[0] / res,
+                                                 start[1] / res, x / res, y / res, float(dist[j]))):
+                return x, y
+        return None
 
     def _escape(self, costmap: Costmap, start: tuple[float, float, float]) -> tuple[float, float] | None:
         """The centre [m] of the nearest walkable cell when the robot stands in a blocked cell, else None.
@@ -682,17 +767,25 @@ class Planner:
 
     def _plan_from_escape(self, costmap: Costmap, start: tuple[float, float, float],
                           escape: tuple[float, float], goal: tuple[float, float],
-                          cancel: Callable[[], bool] | None, t0: float, cpu_deadline: float) -> PlanResult:
-        """Plan from the escape cell and prepend the start: one straight step out of the blocked cell.
+                          cancel: Callable[[], bool] | None, t0: float, cpu_deadline: float,
+                          aside: bool = False) -> PlanResult:
+        """Plan from the escape cell (or, ``aside``, the turning spot) and prepend the start: one straight step.
 
-        The robot first turns on the spot towards the escape cell (``turn_time_s``), then steps.
+        The robot first turns on the spot towards the escape cell (``turn_time_s``), then steps; with the
+        oriented footprint it keeps its heading (no turn where the square may not turn) and steps sideways or
+        back, as it does to a turning spot.
         """
-        heading = math.atan2(escape[1] - start[1], escape[0] - start[0])
-        rest = self._plan(costmap, (escape[0], escape[1], heading), goal, cancel, t0, cpu_deadline)
+        keep = costmap.headings is not None
+        heading = start[2] if keep else math.atan2(escape[1] - start[1], escape[0] - start[0])
+        rest = self._plan(costmap, (escape[0], escape[1], heading), goal, cancel, t0, cpu_deadline,
+                          step_aside=not aside)
         res = costmap.resolution_m
         p_start = float(costmap.probability[math.floor(start[1] / res), math.floor(start[0] / res)])
-        note = (f"start cell is blocked (p = {p_start:.2f} >= {self.config.p_walkable}): stepped out to the "
-                f"nearest walkable cell, {math.hypot(escape[0] - start[0], escape[1] - start[1]):.2f} m away")
+        away = math.hypot(escape[0] - start[0], escape[1] - start[1])
+        note = (f"no path from here, nor a turn on the spot: stepped {away:.2f} m aside, keeping the heading, to "
+                f"where the robot can turn" if aside else
+                f"start cell is blocked (p = {p_start:.2f} >= {self.config.p_walkable}): stepped out to the "
+                f"nearest walkable cell, {away:.2f} m away")
         if not rest.status.ok:
             return replace(rest, reason=f"{note}; {rest.reason}", planning_time_s=time.perf_counter() - t0)
         step_m = math.hypot(escape[0] - start[0], escape[1] - start[1])
@@ -806,10 +899,52 @@ class Planner:
         walk = np.ascontiguousarray(costmap.walkable(self.config.p_walkable).ravel())
         cost = np.ascontiguousarray(costmap.cost_per_m(self.config.cost_gain).ravel())
         least = self._swept_least(costmap, walk, cost)
+        walk_cls, cost_cls = self._classes(costmap, walk, cost)
         tables = _Tables(weights=self._weights(costmap, walk, least), end_xy=self._lattice(costmap.resolution_m).end_xy,
-                         width=costmap.width, height=costmap.height, walk=walk, cost=cost)
+                         width=costmap.width, height=costmap.height, walk=walk, cost=cost, walk_cls=walk_cls,
+                         cost_cls=cost_cls)
         self._tables_cache = (costmap, tables)
         return tables
+
+    def _classes(self, costmap: Costmap, walk: np.ndarray, cost: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray]:
+        """Per footprint class (the headings a step's square takes, from its lower heading on), the walkable
+        cells and costs per metre; one class for the disc and the square window."""
+        if costmap.headings is None:
+            return walk.reshape(1, -1), cost.reshape(1, -1)
+        cfg = self.config
+        heads = costmap.headings.reshape(costmap.headings.shape[0], -1)
+        period = heads.shape[0]
+        spans = self._max_dk + 1
+        inside = np.ones(heads.shape[1], dtype=bool) if costmap.inside is None else costmap.inside.ravel()
+        extra = 0.0 if costmap.extra_cost_per_m is None else costmap.extra_cost_per_m.ravel()
+        walk_one = (heads < cfg.p_walkable) & inside
+        exp_one = np.exp(cfg.cost_gain * heads)  # exp is monotonic: the max over a span is exp(gain * max p)
+        walk_cls = np.empty((period * spans, heads.shape[1]), dtype=bool)
+        cost_cls = np.empty((period * spans, heads.shape[1]))
+        for lo in range(period):
+            walk, cost = walk_one[lo], exp_one[lo]
+            for dk in range(spans):
+                if dk:
+                    walk, cost = walk & walk_one[(lo + dk) % period], np.maximum(cost, exp_one[(lo + dk) % period])
+                walk_cls[lo * spans + dk] = walk
+                cost_cls[lo * spans + dk] = cost + extra
+        return walk_cls, cost_cls
+
+    def _heading_class(self, costmap: Costmap, k: int) -> int:
+        """The footprint class of the square held at heading ``k`` (0 unless the footprint is oriented)."""
+        return 0 if costmap.headings is None else (k % costmap.headings.shape[0]) * (self._max_dk + 1)
+
+    def _motion_cls(self, costmap: Costmap) -> np.ndarray:
+        """(headings, motions) the footprint class of each motion from each heading."""
+        n = self.config.motions.num_headings
+        if costmap.headings is None:
+            return np.zeros((n, len(self._turn_dk)), dtype=np.int64)
+        period = costmap.headings.shape[0]
+        spans = self._max_dk + 1
+        k = np.arange(n)[:, None]
+        k2 = k + self._turn_dk[None, :]
+        return (np.minimum(k, k2) % period) * spans + np.abs(self._turn_dk)[None, :]
 
     def _heuristics(self, costmap: Costmap, tables: _Tables, req: _Request) -> tuple[_Request, _Heuristics]:
         """Both lower bounds of the request's target (radial, per cell)."""
@@ -853,12 +988,16 @@ class Planner:
 
         if math.hypot(sx - tx, sy - ty) <= ttol:
             return finish(PlanStatus.REACHED, "", -1)
-        first_k = np.array(range(n) if turn_in_place else motions.headings_within_turn(syaw), dtype=np.int64)
+        within = motions.headings_within_turn(syaw)
+        first_k = np.array([k for k in range(n) if k in within or self.turn_safe(
+            costmap, (sx * res, sy * res), syaw, motions.heading_rad(k))] if turn_in_place else within, dtype=np.int64)
+        motion_cls = self._motion_cls(costmap)
         first = np.empty((3, len(first_k)))
         for j, k in enumerate(first_k.tolist()):
             # Like every step: costed on exactly the cells it crosses from the robot's position.
             x2, y2 = sx + geometry[k].dx_cells, sy + geometry[k].dy_cells
-            total = float(search.segment_cost(tables.walk, tables.cost, width, height, sx, sy, x2, y2,
+            c = self._heading_class(costmap, k)
+            total = float(search.segment_cost(tables.walk_cls[c], tables.cost_cls[c], width, height, sx, sy, x2, y2,
                                               motions.step_m))
             turn = abs(math.remainder(motions.heading_rad(k) - syaw, 2.0 * math.pi))
             first[:, j] = (total + cfg.turn_cost_per_rad * turn, x2, y2)
@@ -876,8 +1015,9 @@ class Planner:
         stop_at = _FIRST_CHUNK
         while True:
             code = search.astar_run(
-                tables.cost, cfg.motions.step_m, tables.walk, heur.cell, radial.base, radial.slope, heur.params,
-                self._headings, self._step_dx(res), self._step_dy(res), self._turn_dk, self._turn_cost, width, height,
+                tables.cost_cls, cfg.motions.step_m, tables.walk, tables.walk_cls, motion_cls, heur.cell, radial.base,
+                radial.slope, heur.params, self._headings, self._step_dx(res), self._step_dy(res), self._turn_dk,
+                self._turn_cost, width, height,
                 _BIN_SUBDIVISION, tx, ty, ttol, gx, gy, True, cfg.max_expansions, stop_at,
                 state.bin_state, state.bins, state.cell_expanded, state.heap, state.ints, state.floats)
             count = int(state.ints[search.I_COUNT])
@@ -1009,6 +1149,8 @@ class _Tables:
     height: int
     walk: np.ndarray  # (cells,) bool, p < p_walkable
     cost: np.ndarray  # (cells,) cost per metre, exp(cost_gain p) + inflation
+    walk_cls: np.ndarray  # (classes, cells) bool: walkable for a step of that footprint class
+    cost_cls: np.ndarray  # (classes, cells) cost per metre for a step of that class
 
     @property
     def graph(self) -> sparse.csr_matrix:
@@ -1089,11 +1231,13 @@ def turn_in_place(yaw_from_rad: float, yaw_to_rad: float, step_rad: float,
     return yaws, np.abs(yaws - yaw_from_rad) / turn_rate_rad_s
 
 
-def unseen_ahead(path_xy_m: np.ndarray, robot_xy_m: Sequence[float], costmap: Costmap, known_radius_m: float
-                 ) -> int | None:
+def unseen_ahead(path_xy_m: np.ndarray, robot_xy_m: Sequence[float], costmap: Costmap, known_radius_m: float,
+                 yaws_rad: np.ndarray | None = None) -> int | None:
     """Index of the first pose within ``known_radius_m`` [m] of the robot whose cell is
     :attr:`~gaze_nav.core.costmap.Costmap.unseen`, or None (none; no unseen map; ``known_radius_m`` 0).
-    Poses in the corner frame [m]; poses outside the grid are not checked (they are never that near)."""
+    Poses in the corner frame [m]; poses outside the grid are not checked (they are never that near). With the
+    poses' ``yaws_rad`` (N,) and an oriented costmap, a pose is checked for the square at its heading
+    (:attr:`~gaze_nav.core.costmap.Costmap.unseen_headings`)."""
     xy = np.asarray(path_xy_m, dtype=np.float64).reshape(-1, 2)
     if costmap.unseen is None or known_radius_m <= 0.0 or not len(xy):
         return None
@@ -1101,13 +1245,18 @@ def unseen_ahead(path_xy_m: np.ndarray, robot_xy_m: Sequence[float], costmap: Co
     cells = np.floor(xy / costmap.resolution_m).astype(np.int64)
     inside = (cells[:, 0] >= 0) & (cells[:, 0] < costmap.width) & (cells[:, 1] >= 0) & (cells[:, 1] < costmap.height)
     hit = np.zeros(len(xy), dtype=bool)
-    hit[inside] = costmap.unseen[cells[inside, 1], cells[inside, 0]]
+    if costmap.unseen_headings is not None and yaws_rad is not None:
+        h = costmap.orientations(np.asarray(yaws_rad, dtype=np.float64).reshape(-1)[inside])
+        hit[inside] = costmap.unseen_headings[h, cells[inside, 1], cells[inside, 0]]
+    else:
+        hit[inside] = costmap.unseen[cells[inside, 1], cells[inside, 0]]
     found = np.nonzero(near & hit)[0]
     return int(found[0]) if len(found) else None
 
 
 def walkable_remainder(path_xy_m: np.ndarray, robot_xy_m: tuple[float, float], costmap: Costmap,
-                       p_walkable: float, known_radius_m: float = 0.0) -> int | None:
+                       p_walkable: float, known_radius_m: float = 0.0, yaws_rad: np.ndarray | None = None
+                       ) -> int | None:
     """Index of the path pose nearest the robot if every pose from it on is walkable and at least one
     more pose follows it (the remainder still moves the robot), else None.
 
@@ -1124,9 +1273,14 @@ def walkable_remainder(path_xy_m: np.ndarray, robot_xy_m: tuple[float, float], c
         return None
     cells = np.floor(xy[first:] / costmap.resolution_m).astype(np.int64)
     inside = (cells[:, 0] >= 0) & (cells[:, 0] < costmap.width) & (cells[:, 1] >= 0) & (cells[:, 1] < costmap.height)
-    if np.any(costmap.probability[cells[inside, 1], cells[inside, 0]] >= p_walkable):
+    yaws = None if yaws_rad is None else np.asarray(yaws_rad, dtype=np.float64).reshape(-1)[first:]
+    if costmap.headings is not None and yaws is not None:
+        p = costmap.headings[costmap.orientations(yaws[inside]), cells[inside, 1], cells[inside, 0]]
+    else:
+        p = costmap.probability[cells[inside, 1], cells[inside, 0]]
+    if np.any(p >= p_walkable):
         return None
-    if unseen_ahead(xy[first:], robot_xy_m, costmap, known_radius_m) is not None:
+    if unseen_ahead(xy[first:], robot_xy_m, costmap, known_radius_m, yaws) is not None:
         return None
     return first
 

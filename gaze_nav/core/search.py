@@ -16,7 +16,7 @@ returns when the open list's arrays are full; the caller doubles them and goes o
 
 Semantics are those documented in :mod:`gaze_nav.core.planner` (bins of half a cell and one heading,
 the exact position kept per bin, a step checked and costed on exactly the cells it crosses from that
-position (:func:`segment_cost`) plus its ``turn_cost``, f = g + h with
+position (:func:`segment_cost`, on its footprint class's map) plus its ``turn_cost``, f = g + h with
 ``h = max(radial bound, cell bound) + turn bound``). The open list is a 4-ary heap ordered by
 ``(f, h, bin)`` lexicographically, a total order, so the expansion order is a pure function of the inputs
 (not of the heap's shape): the same inputs always give the same path. A successor is rejected on its end
@@ -351,7 +351,8 @@ def astar_init(first_k: np.ndarray, first_c: np.ndarray, first_x: np.ndarray, fi
 
 
 @numba.njit(cache=True, nogil=True)
-def astar_run(cost: np.ndarray, step_m: float, walk: np.ndarray, hcell: np.ndarray, h_base: np.ndarray,
+def astar_run(cost_cls: np.ndarray, step_m: float, walk: np.ndarray, walk_cls: np.ndarray, motion_cls: np.ndarray,
+              hcell: np.ndarray, h_base: np.ndarray,
               h_slope: np.ndarray, h_params: np.ndarray, headings: np.ndarray, step_dx: np.ndarray,
               step_dy: np.ndarray, turn_dk: np.ndarray, turn_cost: np.ndarray, width: int, height: int, sub: int,
               tx: float, ty: float, ttol: float, gx: float, gy: float, partial: bool, max_expansions: int, stop_at: int,
@@ -360,9 +361,13 @@ def astar_run(cost: np.ndarray, step_m: float, walk: np.ndarray, hcell: np.ndarr
     """Expand states until one reaches the target disc (tx, ty, ttol), the open list empties, the count
     reaches ``max_expansions`` (BUDGET) or ``stop_at`` (RUNNING), or the open list is full (HEAP_FULL).
 
-    ``cost``: (cells,) cost per metre; ``step_m``: the step length [m]; a step is costed and checked
-    on exactly the cells it crosses from the state's position (:func:`segment_cost`); ``walk``: (cells,)
-    bool; ``hcell``: (cells,) the cell bound; ``turn_dk`` / ``turn_cost``: heading change and turning cost per motion.
+    A step is costed and checked on exactly the cells it crosses from the state's position
+    (:func:`segment_cost`), on its footprint class's map: ``motion_cls[k, j]`` (headings, motions) is the class
+    of motion ``j`` from heading ``k``, ``walk_cls`` / ``cost_cls`` (classes, cells) each class's walkable
+    cells and cost per metre (one class unless the footprint is oriented). ``step_m``: the step length [m];
+    ``walk``: (cells,) bool, the cells some class can walk (a successor ending elsewhere is rejected before
+    its step is traversed); ``hcell``: (cells,) the cell bound; ``turn_dk`` / ``turn_cost``: heading change
+    and turning cost per motion.
     ``partial``: track the expanded state closest to the goal (gx, gy). Returns the code.
     """
     n = headings.shape[0]
@@ -430,7 +435,8 @@ def astar_run(cost: np.ndarray, step_m: float, walk: np.ndarray, hcell: np.ndarr
             state = bin_state[b2]
             if state == 2:
                 continue
-            c = segment_cost(walk, cost, width, height, x, y, x2, y2, step_m)
+            mc = motion_cls[k, j]
+            c = segment_cost(walk_cls[mc], cost_cls[mc], width, height, x, y, x2, y2, step_m)
             if c == np.inf:
                 continue
             c += turn_cost[j]
@@ -717,7 +723,8 @@ def warm_up() -> None:
                base, slope, h_params, headings, 3, 3, 2, 2.5, 2.5, state.bin_state, state.bins, state.heap,
                state.ints)
     segment_cost(walk, np.ones(9), 3, 3, 0.5, 0.5, 1.5, 1.5, 0.15)
-    astar_run(np.ones(9), 0.15, walk, hcell, base, slope, h_params, headings, np.cos(headings), np.sin(headings),
+    astar_run(np.ones((1, 9)), 0.15, walk, walk.reshape(1, 9), np.zeros((n, 3), dtype=np.int64), hcell, base, slope,
+              h_params, headings, np.cos(headings), np.sin(headings),
               np.array([-1, 0, 1], dtype=np.int64), np.zeros(3), 3, 3, 2, 2.5, 2.5, 0.5, 2.5, 2.5, True, 100,
               100, state.bin_state, state.bins, state.cell_expanded, state.heap, state.ints, state.floats)
 

@@ -73,7 +73,7 @@ class PlannerNode(Node):
         self._goal_seq = 0  # counts accepted goals (a kept path must lead to the current goal)
         self.last_result: PlanResult | None = None
         self._previous: tuple[PathArrays, int] | None = None  # the last planned path and its goal seq
-        self._stop_stamp_ns: int | None = None  # the map whose path was empty (a turn request may answer it)
+        self._stop_job: support.PlanJob | None = None  # the map whose path was empty (a turn request may answer it)
         self._start: tuple[int, np.ndarray | None] = (0, None)  # goal seq, where the walk to it started (odom)
         self.turning = support.TurnInPlace()  # a recovery's turn in place in progress
 
@@ -151,15 +151,20 @@ class PlannerNode(Node):
     def on_turn_request(self, msg: PoseStamped) -> None:
         """The gaze recovery asks for a turn in place (module docstring): a timed path of headings, once."""
         self.health.count("turn_requests")
-        if (problem := support.turn_request_problem(msg, self.params["odom_frame"], self._stop_stamp_ns)) is not None:
+        job = self._stop_job
+        stamp_ns = None if job is None else job.stamp_ns
+        if (problem := support.turn_request_problem(msg, self.params["odom_frame"], stamp_ns)) is not None:
             return self.health.reject(*problem)
         try:
-            base = self._robot_pose(stamp_ns := self._stop_stamp_ns)
+            base = self._robot_pose(job.stamp_ns)
         except TransformLookupError as error:
             return self.health.reject("robot_pose", f"no robot pose for the turn in place: {error}")
-        self._stop_stamp_ns = None  # answered once
+        self._stop_job = None  # answered once
+        if not support.turn_safe(job, base, msg.pose.orientation):
+            return self.health.reject("turn_blocked", "no turn in place here: the footprint's corners could touch "
+                                      "an obstacle")
         self.turning.start(msg.pose.orientation, self._goal_seq)
-        self.path_pub.publish(support.turn_path(base, msg.pose.orientation, self.planner.config, stamp_ns,
+        self.path_pub.publish(support.turn_path(base, msg.pose.orientation, self.planner.config, job.stamp_ns,
                                                 self.params["odom_frame"]).serialize())
         self.health.count("turns_in_place")
         self.health.set("path_source", "turn_in_place")
@@ -258,8 +263,9 @@ class PlannerNode(Node):
         elif self._previous is not None and self._previous[1] == job.goal_seq:
             previous = self._previous[0]  # its poses, in the new grid's corner frame:
             local = (previous.positions[:, :2] - job.odom_from_corner[:2, 3]) @ job.odom_from_corner[:2, :2]
+            yaws = previous.yaws() - yaw_of(job.odom_from_corner[:3, :3])
             first = walkable_remainder(local, job.start[:2], job.costmap, job.planner.config.p_walkable,
-                                       job.planner.config.known_radius_m)
+                                       job.planner.config.known_radius_m, yaws)
             if first is not None:
                 path, source = previous.tail(first).with_header(path.frame_id, path.stamp_ns), "kept_previous"
                 self.health.count("kept_previous_path")
@@ -267,7 +273,7 @@ class PlannerNode(Node):
             path, source = turn, "turn_in_place"  # the turn goes on; the gaze keeps looking meanwhile
         elif source != "stop":
             self.turning.clear()
-        self._stop_stamp_ns = job.stamp_ns if source == "stop" else None
+        self._stop_job = job if source == "stop" else None
         self.held_pub.publish(support.held_path(result, job, self.params["odom_frame"]).serialize())
         self.path_pub.publish(path.serialize())  # the message's bytes (gaze_nav.conversions.path)
         if self.explored_pub.get_subscription_count():  # thousands of cells, in Python: only for a subscriber

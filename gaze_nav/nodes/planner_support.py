@@ -18,7 +18,7 @@ from std_msgs.msg import Header
 from gaze_nav.conversions.occupancy_grid import MAX_COORDINATE_M, GridInfo, grid_to_array
 from gaze_nav.conversions.path import PathArrays
 from gaze_nav.conversions.time import ns_to_stamp, stamp_to_ns
-from gaze_nav.core.costmap import Costmap, InflationConfig, KnownSpace, align_to_odom, build_costmap
+from gaze_nav.core.costmap import Costmap, InflationConfig, KnownSpace, align_to_odom, build_costmap, footprint_reach_m
 from gaze_nav.core.motions import generate_motions
 from gaze_nav.core.planner import Planner, PlannerConfig, PlanResult
 from gaze_nav.geometry import invert, matrices_to_quats, quat_to_matrix, rot_z, yaw_of
@@ -43,13 +43,15 @@ PARAMETERS = (
     ParamSpec("grid_frame", "gaze_grid", "Egocentric grid frame expected on /occupancy/grid.",
               validate=check_frame_name),
     FOOTPRINT_PARAMETER,
-    ParamSpec("footprint_model", "disc", "How the map is dilated: 'disc' = max over the cells within the "
-              "inscribed radius footprint_m / 2 (rotation-invariant), 'square' = the paper's footprint_m square "
-              "window along the grid's axes.", choices=("disc", "square")),
-    ParamSpec("disc_margin_m", 0.13, "The disc's radius is footprint_m / 2 + this [m]: 0.13 makes it the square "
-              "footprint's circumscribed radius (0.43 m for 0.6 m), so the robot's corners clear at any heading "
-              "(at half a cell, 0.075, a live walk brushed the footstool with a corner); 0: the inscribed "
-              "radius.", minimum=0.0, maximum=1.0),
+    ParamSpec("footprint_model", "oriented", "How the map is dilated: 'oriented' = per step the max over the cells "
+              "in the footprint_m square at the step's heading (turns on the spot checked at every heading they "
+              "sweep), 'disc' = max over the cells within footprint_m / 2 + footprint_margin_m (rotation-invariant), "
+              "'square' = the paper's footprint_m square window along the grid's axes.",
+              choices=("oriented", "disc", "square")),
+    ParamSpec("footprint_margin_m", 0.075, "Added to the oriented square's half-side, or the disc's radius [m]: a "
+              "margin for where in its cell an obstacle lies (0.075 = half a cell). For the disc, 0.13 makes it the "
+              "square footprint's circumscribed radius (0.43 m for 0.6 m), so the robot's corners clear at any "
+              "heading; 0: the inscribed radius.", minimum=0.0, maximum=1.0),
     ParamSpec("costmap_in_odom", True, "Build the costmap on a grid aligned with odom (the occupancy store's "
               "lattice), so that the head's yaw does not change which world cells are blocked; false: on the "
               "egocentric grid as received (the paper's)."),
@@ -251,12 +253,14 @@ def plan_costmap(values: np.ndarray, info: GridInfo, odom_from_corner: np.ndarra
             start = (float(start_local[0]), float(start_local[1]))
         start_radius = float(params["known_start_radius_m"])
         # the unseen cells that the discs of the poses within known_radius_m can touch
-        near_m = float(params["known_radius_m"]) + float(params["footprint_m"]) / 2.0 + float(params["disc_margin_m"])
+        near_m = float(params["known_radius_m"]) + footprint_reach_m(
+            str(params["footprint_model"]), float(params["footprint_m"]), float(params["footprint_margin_m"]))
         known = KnownSpace((float(local[0]), float(local[1])), near_m + float(info.resolution_m),
                            float(params["known_free_p"]), float(params["p_walkable"]), start, start_radius)
     costmap = build_costmap(values, info.resolution_m, float(params["footprint_m"]),
                             footprint_model=str(params["footprint_model"]), inflation=inflation_from(params),
-                            disc_margin_m=float(params["disc_margin_m"]), inside=inside, known=known)
+                            footprint_margin_m=float(params["footprint_margin_m"]), inside=inside, known=known,
+                            num_headings=int(round(360.0 / float(params["turn_step_deg"]))))
     return costmap, info, odom_from_corner
 
 
@@ -291,6 +295,16 @@ def turn_path(odom_from_base: np.ndarray, orientation: Any, config: PlannerConfi
     return timed_path(poses, times, np.eye(4), stamp_ns, odom)
 
 
+def turn_safe(job: PlanJob, odom_from_base: np.ndarray, orientation: Any) -> bool:
+    """Whether the robot at ``odom_from_base`` (4 x 4, odom) can turn on the spot to ``orientation`` (a quaternion
+    in odom) on ``job``'s costmap (:meth:`~gaze_nav.core.planner.Planner.turn_safe`)."""
+    q = orientation
+    corner_yaw = yaw_of(job.odom_from_corner[:3, :3])
+    local = invert(job.odom_from_corner) @ odom_from_base[:, 3]
+    return job.planner.turn_safe(job.costmap, local[:2], yaw_of(odom_from_base[:3, :3]) - corner_yaw,
+                                 yaw_of(quat_to_matrix(q.x, q.y, q.z, q.w)) - corner_yaw)
+
+
 class TurnInPlace:
     """The turn in place answered to a ``/gaze/turn_request``, continued while the plans stay empty.
 
@@ -319,8 +333,9 @@ class TurnInPlace:
         local = np.eye(4)
         local[:3, :3] = rot_z(float(yaw))
         local[:2, 3] = (x, y)
-        path = turn_path(job.odom_from_corner @ local, self.target[0], job.planner.config, job.stamp_ns, odom)
-        if len(path) < 2:
+        base = job.odom_from_corner @ local
+        path = turn_path(base, self.target[0], job.planner.config, job.stamp_ns, odom)
+        if len(path) < 2 or not turn_safe(job, base, self.target[0]):  # done, or the new map blocks the rest
             self.clear()
             return None
         return path

@@ -24,6 +24,6 @@ SENSOR_MODEL_PARAMETERS: tuple[ParamSpec, ...] = (
 
 #: The robot's footprint: the planner dilates the map by it, the info_gain gaze weighs its swept cells.
 FOOTPRINT_PARAMETER = ParamSpec(
-    "footprint_m", 0.60, "Side of the robot's square footprint [m] (paper: about 60 x 60 cm); the map is dilated "
-    "by the max over its inscribed disc or over the square (footprint_model), and the info_gain gaze weighs the "
-    "cells it sweeps along the path.", minimum=0.01, maximum=5.0)
+    "footprint_m", 0.60, "Side of the robot's square footprint [m] (paper: about 60 x 60 cm); the planner dilates "
+    "the map by it (the square at each step's heading, or a disc or the paper's window: footprint_model), and the "
+    "info_gain gaze weighs the cells it sweeps along the path.", minimum=0.01, maximum=5.0)

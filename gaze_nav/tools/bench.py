@@ -438,8 +438,9 @@ def figure_plan(bench: Bench) -> dict[str, Any]:
             goal = (float(g[0]), float(g[1]))
         t1 = time.perf_counter()
         costmap = costmap_mod.build_costmap(values, case.resolution_m, p.get("footprint_m", 0.60),
-                                            footprint_model=p.get("footprint_model", "disc"), inflation=inflation,
-                                            disc_margin_m=p.get("disc_margin_m", 0.0), inside=inside)
+                                            footprint_model=p.get("footprint_model", "oriented"), inflation=inflation,
+                                            footprint_margin_m=p.get("footprint_margin_m", 0.0), inside=inside,
+                                            num_headings=round(360.0 / p.get("turn_step_deg", 15.0)))
         t2 = time.perf_counter()
         result = planner.plan(costmap, start, goal)
         for name, seconds in zip(stages, (t1 - t0, t2 - t1, time.perf_counter() - t2), strict=True):

@@ -3,14 +3,15 @@
 A walking run's time to the goal is compared with the ground-truth shortest route
 (:func:`gaze_nav.sim.rooms.ground_truth_route`: any-angle, hugging obstacles at the footprint's inscribed
 radius). Part of the difference is the planner's own: its lattice (``step_m`` steps, ``max_turn_deg`` per
-step, headings every ``turn_step_deg``), its lethal disc (``footprint_m / 2 + disc_margin_m``) and its
-inflation cost keep it longer than that route even on a perfect map. This module measures that part, so
-the rest can be put down to perception: the stops to look, the detours around space not yet seen.
+step, headings every ``turn_step_deg``), its footprint (the square at each step's heading, half-side
+``footprint_m / 2 + footprint_margin_m``) and its inflation cost keep it longer than that route even on a
+perfect map. This module measures that part, so the rest can be put down to perception: the stops to look,
+the detours around space not yet seen.
 
 The perfect map: the room on the odom lattice (cell centres at multiples of the planner's ``step_m``, the
 occupancy store's lattice), a cell occupied (100) when the ground truth's clearance
 (:func:`gaze_nav.sim.rooms.clearance_m`: obstacles on the floor and the walls) at its centre is at most half
-a cell, else seen free (0). planner_node's costmap (its ``footprint_model``, ``disc_margin_m`` and
+a cell, else seen free (0). planner_node's costmap (its ``footprint_model``, ``footprint_margin_m`` and
 inflation) and planner (``known_radius_m`` off: everything is seen) plan from the robot's start to the
 goal; the path's duration is its last pose's time (turns in place timed at ``turn_rate_dps``).
 """
