@@ -430,3 +430,30 @@ def test_a_robot_boxed_in_where_it_cannot_turn_steps_aside_keeping_its_heading()
     # The disc model needs no step aside: a turn on the spot is safe wherever the robot may stand.
     disc = build_costmap(values, RES, 0.60, footprint_model="disc", footprint_margin_m=0.13)
     assert "aside" not in planner.plan(disc, (15.5 * RES, 18.5 * RES, 0.0), (3.5 * RES, 18.5 * RES)).reason
+
+
+def test_a_kept_path_and_the_known_space_gate_check_the_square_at_each_pose_heading():
+    from gaze_nav.core.planner import unseen_ahead, walkable_remainder
+
+    # An obstacle cell 3 cells (0.45 m) beside a straight row of poses: the square along the row clears it, the
+    # square turned 45 deg does not.
+    values = np.zeros((31, 31), dtype=np.int16)
+    values[18, 18] = 100
+    costmap = build_costmap(values, RES, 0.60, footprint_model="oriented", footprint_margin_m=0.075)
+    xy = np.array([[(10.5 + k) * RES, 15.5 * RES] for k in range(12)])
+    along, turned = np.zeros(len(xy)), np.full(len(xy), math.pi / 4)
+    assert walkable_remainder(xy, tuple(xy[0]), costmap, 0.65, yaws_rad=along) == 0
+    assert walkable_remainder(xy, tuple(xy[0]), costmap, 0.65, yaws_rad=turned) is None
+    assert walkable_remainder(xy, tuple(xy[0]), costmap, 0.65) == 0  # no headings: the lower envelope
+    # The same cell never seen, the robot at the row's start: the gate's unseen space, per heading too.
+    values[18, 18] = -1
+    robot = tuple(xy[5])
+    known = KnownSpace(robot, radius_m=1.0)
+    gated = build_costmap(values, RES, 0.60, footprint_model="oriented", footprint_margin_m=0.075, known=known)
+    ahead = xy[5:9]  # poses 0, 0.15, 0.30, 0.45 m ahead; the cell is 0.54-0.67 m from the robot's cell centre
+    assert unseen_ahead(ahead, robot, gated, 0.5, np.zeros(4)) is None
+    # At 45 deg the square first reaches it from the pose beside it (offset (0, 3) cells), at 30 deg from the
+    # pose before (offset (1, 3)); without headings, any heading's square counts.
+    assert unseen_ahead(ahead, robot, gated, 0.5, np.full(4, math.pi / 4)) == 3
+    assert unseen_ahead(ahead, robot, gated, 0.5, np.full(4, math.pi / 6)) == 2
+    assert unseen_ahead(ahead, robot, gated, 0.5) == 2

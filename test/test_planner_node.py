@@ -522,6 +522,42 @@ def test_a_turn_request_for_an_empty_path_is_answered_once_with_a_timed_turn_in_
     assert len(harness.paths) == paths_before + 1 and node.health.snapshot()["turns_in_place"] == 1
 
 
+def test_a_turn_request_whose_sweep_would_touch_an_obstacle_is_refused(harness: Harness) -> None:
+    """The oriented square's corners sweep farther than its sides: with an obstacle cell 0.45 m beside the
+    robot, the robot may stand (its side clears it) but not turn 90 deg on the spot; the request is rejected
+    (``turn_blocked``) and no turn path is published. A turn of 15 deg, which the square's corners clear, is
+    answered."""
+    from rclpy.parameter import Parameter
+
+    from gaze_nav.geometry import yaw_of
+
+    node = harness.node
+    turn_pub = harness.ros.publisher("/gaze/turn_request", PoseStamped, RELIABLE_QOS)
+    assert harness.ros.spin_until(lambda: turn_pub.get_subscription_count() >= 1)
+    harness.send_goal(goal_msg(grid_point(3.0, 0.0)), expect_path=False)
+    assert node.set_parameters([Parameter("max_expansions", value=1)])[0].successful  # every search fails
+    values = np.zeros((N, N), dtype=np.int8)
+    robot = np.linalg.inv(ODOM_FROM_GRID) @ ODOM_FROM_BASE
+    beside = robot @ np.array([0.0, 0.45, 0.0, 1.0])  # 0.45 m to the robot's left, in gaze_grid
+    values[cell(float(beside[0]), float(beside[1]))] = 100
+    harness.send_grid(values, STAMP_NS)
+
+    def request(stamp_ns: int, turn_deg: float) -> PoseStamped:
+        msg = PoseStamped(header=Header(stamp=ns_to_stamp(stamp_ns), frame_id="odom"))
+        msg.pose = matrix_to_pose(planar_transform(float(ODOM_FROM_BASE[0, 3]), float(ODOM_FROM_BASE[1, 3]),
+                                                   yaw_of(ODOM_FROM_BASE[:3, :3]) + math.radians(turn_deg)))
+        return msg
+
+    paths_before = len(harness.paths)
+    turn_pub.publish(request(STAMP_NS, 90.0))
+    assert harness.ros.spin_until(lambda: node.health.snapshot().get("rejected.turn_blocked", 0) == 1)
+    harness.ros.spin_for(0.2)
+    assert len(harness.paths) == paths_before and node.health.snapshot().get("turns_in_place", 0) == 0
+    harness.send_grid(values, STAMP_NS + 1_000_000_000)  # the next empty path: a request for it may be answered
+    turn_pub.publish(request(STAMP_NS + 1_000_000_000, 15.0))
+    assert harness.ros.spin_until(lambda: node.health.snapshot().get("turns_in_place", 0) == 1)
+
+
 def test_a_turn_in_place_goes_on_while_the_plans_stay_empty() -> None:
     """:class:`TurnInPlace`: the rest of the turn from the robot's heading at each map, until it faces the yaw."""
     from geometry_msgs.msg import Quaternion
