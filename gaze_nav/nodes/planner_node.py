@@ -9,8 +9,9 @@ planned on (each new grid, or at ``replan_rate_hz``; and on a new goal), from th
 failed search keeps the previous path to the same goal while its remainder is walkable (pose stamps kept), else
 publishes an empty Path; ``/diagnostics`` ``path_source`` says which (planned / kept_previous / stop / turn_in_place).
 A ``/gaze/turn_request`` (the gaze recovery: what blocks the way is beyond the neck) for the map whose path was empty
-is answered once with a turn-in-place path (``turn_rate_dps``, ``turn_step_deg`` steps), continued on the next maps
-while they get no path (:class:`~gaze_nav.nodes.planner_support.TurnInPlace`). Malformed input: rejected (counted,
+is answered once with a turn-in-place path (``turn_rate_dps``, ``turn_step_deg`` steps) if the footprint's sweep clears
+that map (else rejected: ``turn_blocked``), continued on the next maps while they get no path and the rest of the
+turn stays clear (:class:`~gaze_nav.nodes.planner_support.TurnInPlace`). Malformed input: rejected (counted,
 throttled warning). A grid waits up to ``transform_wait_s`` for its transform; the robot pose falls back to the newest.
 
 Costmap (:func:`~gaze_nav.nodes.planner_support.plan_costmap`): with ``costmap_in_odom`` on the odom-aligned lattice
@@ -36,7 +37,7 @@ from gaze_nav.conversions.occupancy_grid import GridInfo, array_to_grid
 from gaze_nav.conversions.occupancy_grid import probability_to_percent as percent
 from gaze_nav.conversions.path import PathArrays
 from gaze_nav.conversions.time import stamp_to_ns
-from gaze_nav.core.planner import Planner, PlanResult, walkable_remainder
+from gaze_nav.core.planner import Planner, PlanResult
 from gaze_nav.core.search import LatestOnlyWorker, warm_up
 from gaze_nav.geometry import invert, yaw_of
 from gaze_nav.nodes import planner_support as support
@@ -151,21 +152,18 @@ class PlannerNode(Node):
     def on_turn_request(self, msg: PoseStamped) -> None:
         """The gaze recovery asks for a turn in place (module docstring): a timed path of headings, once."""
         self.health.count("turn_requests")
-        job = self._stop_job
-        stamp_ns = None if job is None else job.stamp_ns
-        if (problem := support.turn_request_problem(msg, self.params["odom_frame"], stamp_ns)) is not None:
+        job, odom = self._stop_job, self.params["odom_frame"]
+        if (problem := support.turn_request_problem(msg, odom, None if job is None else job.stamp_ns)) is not None:
             return self.health.reject(*problem)
         try:
             base = self._robot_pose(job.stamp_ns)
         except TransformLookupError as error:
             return self.health.reject("robot_pose", f"no robot pose for the turn in place: {error}")
         self._stop_job = None  # answered once
-        if not support.turn_safe(job, base, msg.pose.orientation):
+        if (turn := self.turning.answer(job, base, msg.pose.orientation, self._goal_seq, odom)) is None:
             return self.health.reject("turn_blocked", "no turn in place here: the footprint's corners could touch "
                                       "an obstacle")
-        self.turning.start(msg.pose.orientation, self._goal_seq)
-        self.path_pub.publish(support.turn_path(base, msg.pose.orientation, self.planner.config, job.stamp_ns,
-                                                self.params["odom_frame"]).serialize())
+        self.path_pub.publish(turn.serialize())
         self.health.count("turns_in_place")
         self.health.set("path_source", "turn_in_place")
 
@@ -261,12 +259,7 @@ class PlannerNode(Node):
         if result.status.ok:  # a held path's turn in place is not kept: once turned, the robot stops to look
             self._previous = None if result.held_poses is not None else (path, job.goal_seq)
         elif self._previous is not None and self._previous[1] == job.goal_seq:
-            previous = self._previous[0]  # its poses, in the new grid's corner frame:
-            local = (previous.positions[:, :2] - job.odom_from_corner[:2, 3]) @ job.odom_from_corner[:2, :2]
-            yaws = previous.yaws() - yaw_of(job.odom_from_corner[:3, :3])
-            first = walkable_remainder(local, job.start[:2], job.costmap, job.planner.config.p_walkable,
-                                       job.planner.config.known_radius_m, yaws)
-            if first is not None:
+            if (first := support.kept_remainder(previous := self._previous[0], job)) is not None:
                 path, source = previous.tail(first).with_header(path.frame_id, path.stamp_ns), "kept_previous"
                 self.health.count("kept_previous_path")
         if source == "stop" and (turn := self.turning.path(job, self.params["odom_frame"])) is not None:

@@ -20,7 +20,7 @@ from gaze_nav.conversions.path import PathArrays
 from gaze_nav.conversions.time import ns_to_stamp, stamp_to_ns
 from gaze_nav.core.costmap import Costmap, InflationConfig, KnownSpace, align_to_odom, build_costmap, footprint_reach_m
 from gaze_nav.core.motions import generate_motions
-from gaze_nav.core.planner import Planner, PlannerConfig, PlanResult
+from gaze_nav.core.planner import Planner, PlannerConfig, PlanResult, walkable_remainder
 from gaze_nav.geometry import invert, matrices_to_quats, quat_to_matrix, rot_z, yaw_of
 from gaze_nav.ros.params import ParamSpec, check_frame_name
 from gaze_nav.ros.shared_parameters import FOOTPRINT_PARAMETER
@@ -295,6 +295,15 @@ def turn_path(odom_from_base: np.ndarray, orientation: Any, config: PlannerConfi
     return timed_path(poses, times, np.eye(4), stamp_ns, odom)
 
 
+def kept_remainder(previous: PathArrays, job: PlanJob) -> int | None:
+    """The index from which ``previous`` (a path in odom to ``job``'s goal) may be kept on ``job``'s map
+    (:func:`~gaze_nav.core.planner.walkable_remainder`, each pose checked at its heading), or None."""
+    local = (previous.positions[:, :2] - job.odom_from_corner[:2, 3]) @ job.odom_from_corner[:2, :2]
+    yaws = previous.yaws() - yaw_of(job.odom_from_corner[:3, :3])
+    config = job.planner.config
+    return walkable_remainder(local, job.start[:2], job.costmap, config.p_walkable, config.known_radius_m, yaws)
+
+
 def turn_safe(job: PlanJob, odom_from_base: np.ndarray, orientation: Any) -> bool:
     """Whether the robot at ``odom_from_base`` (4 x 4, odom) can turn on the spot to ``orientation`` (a quaternion
     in odom) on ``job``'s costmap (:meth:`~gaze_nav.core.planner.Planner.turn_safe`)."""
@@ -323,6 +332,15 @@ class TurnInPlace:
     def clear(self) -> None:
         """No turn in progress."""
         self.target = None
+
+    def answer(self, job: PlanJob, odom_from_base: np.ndarray, orientation: Any, goal_seq: int, odom: str
+               ) -> PathArrays | None:
+        """A turn request for ``job``'s map (the robot at ``odom_from_base``): the turn-in-place path to
+        ``orientation``, started, or None where its sweep could touch an obstacle (:func:`turn_safe`)."""
+        if not turn_safe(job, odom_from_base, orientation):
+            return None
+        self.start(orientation, goal_seq)
+        return turn_path(odom_from_base, orientation, job.planner.config, job.stamp_ns, odom)
 
     def path(self, job: PlanJob, odom: str) -> PathArrays | None:
         """The rest of the turn for ``job``'s map (a turn-in-place path in ``odom``), or None (no turn for
