@@ -63,14 +63,15 @@ PARAMETERS = (
     ParamSpec("inflation_decay_m", 0.1, "E-folding distance of the inflation cost [m].", minimum=0.001,
               maximum=5.0),
     ParamSpec("known_radius_m", 0.3, "Walk only on space seen free: the path's poses within this distance [m] of "
-              "the robot must keep their footprint (the disc) off cells whose top-view probability is >= "
+              "the robot must keep their footprint (at each pose's heading) off cells whose top-view probability is >= "
               "known_free_p (beyond the robot's own reach and the start's surroundings), else the path is held "
               "(/planner/held_path; a held path leaving sideways turns the robot in place first), the robot stops "
               "and the gaze recovery looks; 0: off (never-observed space is walkable, the paper's; the standing "
               "experiment's).", minimum=0.0, maximum=5.0),
     ParamSpec("known_start_radius_m", 0.58, "Around where the walk to the goal started, space not seen free within "
               "this distance [m] is taken as free (the head cannot see the floor near its feet, nor low obstacles "
-              "below its level view; 0.58 = one step_m plus the disc reach, the start taken as clear that far).",
+              "below its level view; 0.58 = one step_m plus the footprint's circumscribed radius, the start taken as "
+              "clear that far).",
               minimum=0.0, maximum=5.0),
     ParamSpec("known_free_p", 0.5, "Top-view probability below which a cell counts as seen free (known_radius_m; "
               "0.5 = the prior of never-observed space is not).", minimum=0.01, maximum=1.0),
