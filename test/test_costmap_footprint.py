@@ -389,8 +389,8 @@ def test_the_oriented_square_walks_a_diagonal_corridor_the_circumscribed_disc_cl
 
 
 def test_the_square_turns_on_the_spot_only_where_its_corners_clear():
-    # An obstacle cell 3 cells (0.45 m) to the robot's left: the square at 0 or 15 deg clears it (its side
-    # 0.375 m away), at 45 deg its corner reaches it.
+    # An obstacle cell 3 cells to the robot's left, its near side 0.375 m away: the square at 0 or 15 deg clears
+    # it (its corners reach 0.37 m sideways at 15 deg), at 30 deg a corner reaches 0.41 m, at 45 deg 0.42 m.
     values = np.zeros((31, 31), dtype=np.int16)
     values[18, 15] = 100
     costmap = build_costmap(values, RES, 0.60, footprint_model="oriented", footprint_margin_m=0.075)
@@ -398,9 +398,10 @@ def test_the_square_turns_on_the_spot_only_where_its_corners_clear():
     here = (15.5 * RES, 15.5 * RES)
     assert planner.turn_safe(costmap, here, 0.0, math.radians(15.0))
     assert not planner.turn_safe(costmap, here, 0.0, math.radians(45.0))
-    # 20 -> -20 deg sweeps the headings -30 .. 30 (the bracketing ones included): each square clears the cell.
-    assert planner.turn_safe(costmap, here, math.radians(20.0), math.radians(-20.0))
-    assert not planner.turn_safe(costmap, here, math.radians(20.0), math.radians(40.0))  # 15 .. 45: not at 45
+    # The headings swept, the bracketing ones included: -10 -> 10 deg sweeps -15 .. 15 (clear), 20 -> -20 deg
+    # -30 .. 30 (not at +-30).
+    assert planner.turn_safe(costmap, here, math.radians(-10.0), math.radians(10.0))
+    assert not planner.turn_safe(costmap, here, math.radians(20.0), math.radians(-20.0))
     assert planner.turn_safe(costmap, (15.5 * RES, 12.5 * RES), 0.0, math.pi)  # ... here 6 cells away: all round
     assert not planner.turn_safe(costmap, (-1.0, 0.0), 0.0, 0.1)  # outside the grid
     disc = build_costmap(values, RES, 0.60, footprint_model="disc", footprint_margin_m=0.13)
@@ -457,3 +458,35 @@ def test_a_kept_path_and_the_known_space_gate_check_the_square_at_each_pose_head
     assert unseen_ahead(ahead, robot, gated, 0.5, np.full(4, math.pi / 4)) == 3
     assert unseen_ahead(ahead, robot, gated, 0.5, np.full(4, math.pi / 6)) == 2
     assert unseen_ahead(ahead, robot, gated, 0.5) == 2
+
+
+def test_the_exact_square_check_takes_the_robot_at_its_exact_pose_and_every_cell_whole():
+    from gaze_nav.core.search import square_hits
+
+    lethal = np.zeros(9 * 9, dtype=bool)
+    lethal[4 * 9 + 7] = True  # cell (7, 4): x in [7, 8), y in [4, 5)
+    # Half-side 2 cells, heading 0, centre at y = 4.5: the square reaches x = cx + 2; the cell starts at x = 7.
+    assert not square_hits(lethal, 9, 9, 4.5, 4.5, 0.0, 2.0)
+    assert not square_hits(lethal, 9, 9, 5.0, 4.5, 0.0, 2.0)  # touching its edge only
+    assert square_hits(lethal, 9, 9, 5.01, 4.5, 0.0, 2.0)
+    # Turned 45 deg the corner reaches 2.83 cells: from x = 4.5 it overlaps the cell.
+    assert square_hits(lethal, 9, 9, 4.5, 4.5, math.pi / 4, 2.0)
+    # Beside it: 2.5 cells to the cell's near side across the heading clear at 0 deg, not at 30 deg.
+    assert not square_hits(lethal, 9, 9, 7.5, 1.5, 0.0, 2.0)
+    assert square_hits(lethal, 9, 9, 7.5, 1.5, math.radians(30.0), 2.0)
+
+
+def test_no_pose_of_a_planned_path_puts_the_exact_square_on_a_lethal_cell():
+    from gaze_nav.core.search import square_hits
+
+    rng = np.random.default_rng(7)
+    planner = make_planner()
+    for _ in range(6):
+        values = np.where(rng.random((40, 40)) < 0.04, 100, 0).astype(np.int16)
+        values[3:8, 3:8] = 0
+        values[32:37, 32:37] = 0
+        costmap = build_costmap(values, RES, 0.60, footprint_model="oriented", footprint_margin_m=0.075)
+        result = planner.plan(costmap, (5.5 * RES, 5.5 * RES, 0.7), (34.5 * RES, 34.5 * RES))
+        lethal = (values >= 65).ravel()
+        for x, y, yaw in result.poses[1:]:
+            assert not square_hits(lethal, 40, 40, x / RES, y / RES, yaw, 0.30 / RES)

@@ -16,7 +16,8 @@ Footprint models (``footprint_model``)
     the square of half-side ``footprint_m / 2 + footprint_margin_m`` turned to it about the cell's centre
     (:func:`dilate_oriented`, ``cv2.dilate``: the same values as ``ndimage.maximum_filter``, six times
     faster), kept in :attr:`Costmap.headings`. The planner checks a step on the orientations it passes
-    through and a turn on the spot on every heading it sweeps (:mod:`gaze_nav.core.planner`);
+    through and a turn on the spot on every heading it sweeps, and near obstacles the square at the exact
+    pose against the raw lethal cells (:attr:`Costmap.raw`; :mod:`gaze_nav.core.planner`);
     :attr:`Costmap.probability` is the lower envelope, the least over the orientations (what the
     cell-graph bounds, the reachability check and ``/planner/costmap`` use: a cell no heading can take is
     blocked in it). With 0.60 m and a margin of half a cell (0.075 m) the square has 25 cells at every
@@ -372,6 +373,9 @@ class Costmap:
         num_headings: the planner headings ``headings`` was built for (0 without it).
         unseen_headings: ``oriented`` with ``known``: (P, height, width) bool, :attr:`unseen` per orientation (the
             square at that heading could touch space not seen free); ``unseen`` is their union. Else None.
+        raw: (height, width) float64, the probabilities before dilation (unknown as the prior), or None; the
+            planner checks the oriented square at each step's exact pose against its lethal cells.
+        footprint_m: the square footprint's side [m] (0: not given).
     """
 
     probability: np.ndarray
@@ -384,6 +388,8 @@ class Costmap:
     headings: np.ndarray | None = None
     num_headings: int = 0
     unseen_headings: np.ndarray | None = None
+    raw: np.ndarray | None = None
+    footprint_m: float = 0.0
 
     def orientations(self, yaws_rad: np.ndarray) -> np.ndarray:
         """(N,) int: the :attr:`headings` index of each yaw [rad] (its nearest planner heading's orientation).
@@ -451,6 +457,7 @@ def build_costmap(
         raise ValueError(f"footprint_model must be one of {FOOTPRINT_MODELS}, got {footprint_model!r}")
     _check_sizes(footprint_m, resolution_m)
     p = values_to_probability(values, unknown_p)
+    p.setflags(write=False)
     if not (math.isfinite(footprint_margin_m) and footprint_margin_m >= 0.0):
         raise ValueError(f"footprint_margin_m must be finite and >= 0, got {footprint_margin_m}")
     inscribed = footprint_m / 2.0
@@ -493,7 +500,7 @@ def build_costmap(
     return Costmap(probability=dilated, resolution_m=float(resolution_m), footprint_radius_cells=radius,
                    extra_cost_per_m=extra, footprint_model=footprint_model, inside=inside, unseen=unseen,
                    headings=headings, num_headings=num_headings if headings is not None else 0,
-                   unseen_headings=unseen_headings)
+                   unseen_headings=unseen_headings, raw=p, footprint_m=float(footprint_m))
 
 
 @functools.lru_cache(maxsize=8)

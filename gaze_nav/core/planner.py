@@ -25,16 +25,21 @@ Walkability (one motion model)
     per motion: the square at every heading the motion passes through (a motion from heading k that turns to
     k' is checked on the maximum over the orientations from k to k': the robot turns as it steps), so the
     robot's side may pass closer to an obstacle than its corners could; the first step from the start at
-    its own heading (the robot already stands there). The reachability pre-check and the cell lower bound
-    use the cell graph
-    (:meth:`Planner.cell_graph`), which has an edge for every step the search can take (its weight a
+    its own heading (the robot already stands there). Those maps take each cell's centre for the robot's
+    position; near a lethal cell (raw ``p >= p_walkable``) a step is also checked with the 0.6 m square at its
+    exact end pose against every lethal cell taken whole (:func:`gaze_nav.core.search.square_hits`, separating
+    axes), so where in its cell the robot stands cannot bring a corner onto an obstacle. (Without it, a
+    realistic-texture walk grazed the paper room's footstool with a corner, 1 of 5 runs.) The reachability
+    pre-check and the cell lower bound use the cell graph (:meth:`Planner.cell_graph`), which has an edge for
+    every step the search can take (its weight a
     lower bound of the step's cost), so the three agree on which steps exist. (Before, a step was
     allowed only if every cell it could cross from *anywhere* in its cell was walkable: no step fitted
     through a one-cell gap that the 8-connected pre-check passed.)
 
 Turns on the spot (oriented footprint)
     A square's corners reach farther than its sides, so a turn on the spot is allowed only where the
-    robot's cell is walkable for the square at every heading the turn sweeps (:meth:`Planner.turn_safe`):
+    robot's cell is walkable for the square at every heading the turn sweeps, and the square at the exact
+    position clears the lethal cells at each of them (:meth:`Planner.turn_safe`):
     the turn-in-place fallback's first motion, the known-space gate's turn to face a held path and
     planner_node's answer to a recovery's turn request. A robot boxed in where no motion leaves and no turn
     is safe (an obstacle seen late beside it) steps aside, keeping its heading (a humanoid steps sideways or
@@ -134,7 +139,7 @@ Speed and budget
     is a pure function of the inputs (the open list is ordered by ``(f, h, bin)``): the same request
     always gives the same path.
 
-Pure numpy/scipy/numba/stdlib, no ROS.
+Pure numpy/scipy/cv2/numba/stdlib, no ROS.
 """
 
 from __future__ import annotations
@@ -145,6 +150,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 
+import cv2
 import numpy as np
 from scipy import sparse
 
@@ -643,7 +649,14 @@ class Planner:
         low, high = math.floor(min(k_from, k_to) + _EPS), math.ceil(max(k_from, k_to) - _EPS)
         classes = range(period) if high - low + 1 >= period else [k % period for k in range(low, high + 1)]
         spans = self._max_dk + 1
-        return all(tables.walk_cls[h * spans, cell] for h in classes)
+        if not all(tables.walk_cls[h * spans, cell] for h in classes):
+            return False
+        if tables.half_side <= 0.0 or not tables.near[cell]:
+            return True
+        x, y = float(xy_m[0]) / res, float(xy_m[1]) / res  # the square at the exact position, every heading swept
+        yaws = [yaw_from_rad, yaw_to_rad] + [k * step for k in range(low, min(high, low + len(self._headings) - 1) + 1)]
+        return not any(search.square_hits(tables.lethal, costmap.width, costmap.height, x, y, yaw, tables.half_side)
+                       for yaw in yaws)
 
     def _turn_first(self, costmap: Costmap, result: PlanResult, start: tuple[float, float, float]
                     ) -> tuple[np.ndarray, np.ndarray] | None:
@@ -733,7 +746,8 @@ class Planner:
                 continue
             x, y = (float(v) for v in centres[j])
             if math.isfinite(search.segment_cost(walk, tables.cost, costmap.width, costmap.height, start[0] / res,
-                                                 start[1] / res, x / res, y / res, float(dist[j]))):
+                                                 start[1] / res, x / res, y / res, float(dist[j]))) \
+                    and self.turn_safe(costmap, (x, y), start[2], start[2] + math.pi):
                 return x, y
         return None
 
@@ -900,11 +914,37 @@ class Planner:
         cost = np.ascontiguousarray(costmap.cost_per_m(self.config.cost_gain).ravel())
         least = self._swept_least(costmap, walk, cost)
         walk_cls, cost_cls = self._classes(costmap, walk, cost)
+        lethal, near, half_side = self._exact_square(costmap)
         tables = _Tables(weights=self._weights(costmap, walk, least), end_xy=self._lattice(costmap.resolution_m).end_xy,
                          width=costmap.width, height=costmap.height, walk=walk, cost=cost, walk_cls=walk_cls,
-                         cost_cls=cost_cls)
+                         cost_cls=cost_cls, lethal=lethal, near=near, half_side=half_side)
         self._tables_cache = (costmap, tables)
         return tables
+
+    @staticmethod
+    def _square_hits(tables: _Tables, x: float, y: float, heading_rad: float) -> bool:
+        """The exact check of the oriented square at (x, y) [cells], where it is needed."""
+        if tables.half_side <= 0.0 or not (0 <= x < tables.width and 0 <= y < tables.height):
+            return False
+        if not tables.near[math.floor(y) * tables.width + math.floor(x)]:
+            return False
+        return bool(search.square_hits(tables.lethal, tables.width, tables.height, x, y, heading_rad,
+                                       tables.half_side))
+
+    def _exact_square(self, costmap: Costmap) -> tuple[np.ndarray, np.ndarray, float]:
+        """The oriented footprint's exact check (:func:`gaze_nav.core.search.square_hits`): the lethal raw cells
+        (``p >= p_walkable``), the cells near enough to one for the robot's square to reach it, and the square's
+        half-side [cells]; for the other models, nothing (half-side 0)."""
+        cells = costmap.width * costmap.height
+        if costmap.headings is None or costmap.raw is None or costmap.footprint_m <= 0.0:
+            return np.zeros(cells, dtype=bool), np.zeros(cells, dtype=bool), 0.0
+        half_side = costmap.footprint_m / 2.0 / costmap.resolution_m
+        lethal = costmap.raw >= self.config.p_walkable
+        reach = int(math.ceil((half_side + 0.5) * math.sqrt(2.0)))  # a corner of the square to a cell's far corner
+        o = np.arange(-reach, reach + 1)
+        kernel = (np.hypot(o[None, :], o[:, None]) <= reach + 1e-9).astype(np.uint8)
+        near = cv2.dilate(lethal.astype(np.uint8), kernel, borderType=cv2.BORDER_CONSTANT, borderValue=0) > 0
+        return np.ascontiguousarray(lethal.ravel()), np.ascontiguousarray(near.ravel()), half_side
 
     def _classes(self, costmap: Costmap, walk: np.ndarray, cost: np.ndarray
                  ) -> tuple[np.ndarray, np.ndarray]:
@@ -999,6 +1039,8 @@ class Planner:
             c = self._heading_class(costmap, k)
             total = float(search.segment_cost(tables.walk_cls[c], tables.cost_cls[c], width, height, sx, sy, x2, y2,
                                               motions.step_m))
+            if self._square_hits(tables, x2, y2, motions.heading_rad(k)):
+                total = math.inf
             turn = abs(math.remainder(motions.heading_rad(k) - syaw, 2.0 * math.pi))
             first[:, j] = (total + cfg.turn_cost_per_rad * turn, x2, y2)
         radial = heur.radial
@@ -1015,7 +1057,8 @@ class Planner:
         stop_at = _FIRST_CHUNK
         while True:
             code = search.astar_run(
-                tables.cost_cls, cfg.motions.step_m, tables.walk, tables.walk_cls, motion_cls, heur.cell, radial.base,
+                tables.cost_cls, cfg.motions.step_m, tables.walk, tables.walk_cls, motion_cls, tables.lethal,
+                tables.near, tables.half_side, heur.cell, radial.base,
                 radial.slope, heur.params, self._headings, self._step_dx(res), self._step_dy(res), self._turn_dk,
                 self._turn_cost, width, height,
                 _BIN_SUBDIVISION, tx, ty, ttol, gx, gy, True, cfg.max_expansions, stop_at,
@@ -1151,6 +1194,9 @@ class _Tables:
     cost: np.ndarray  # (cells,) cost per metre, exp(cost_gain p) + inflation
     walk_cls: np.ndarray  # (classes, cells) bool: walkable for a step of that footprint class
     cost_cls: np.ndarray  # (classes, cells) cost per metre for a step of that class
+    lethal: np.ndarray  # (cells,) bool, raw p >= p_walkable (the exact square check; oriented footprint)
+    near: np.ndarray  # (cells,) bool: the exact check is needed at an end pose in these cells
+    half_side: float  # the exact check's square half-side [cells]; 0: none
 
     @property
     def graph(self) -> sparse.csr_matrix:

@@ -64,6 +64,7 @@ __all__ = [
     "radial_bound",
     "remainder_2pi",
     "segment_cost",
+    "square_hits",
     "turn_bound",
     "warm_up",
 ]
@@ -199,6 +200,37 @@ def segment_cost(walk: np.ndarray, cost: np.ndarray, width: int, height: int, x:
         else:
             iy += sy
             tmy += tdy
+
+
+@numba.njit(cache=True, nogil=True)
+def square_hits(lethal: np.ndarray, width: int, height: int, x: float, y: float, heading_rad: float,
+                half_side: float) -> bool:
+    """Whether the square of half-side ``half_side`` [cells] centred at the exact position (x, y) [cells] and
+    turned to ``heading_rad`` overlaps a ``lethal`` cell (flat (cells,) bool), each taken as its whole unit
+    square (separating axes: the cell's two and the square's two). Cells outside the grid are not lethal."""
+    c = math.cos(heading_rad)
+    s = math.sin(heading_rad)
+    extent = half_side * (abs(c) + abs(s))  # the square's half-extent along x and along y
+    cell_extent = 0.5 * (abs(c) + abs(s))  # a cell's half-extent along the square's axes
+    reach = extent + 0.5
+    ix0 = max(0, int(math.floor(x - reach)))
+    ix1 = min(width - 1, int(math.floor(x + reach)))
+    iy0 = max(0, int(math.floor(y - reach)))
+    iy1 = min(height - 1, int(math.floor(y + reach)))
+    for iy in range(iy0, iy1 + 1):
+        dy = iy + 0.5 - y
+        if abs(dy) >= reach:
+            continue
+        row = iy * width
+        for ix in range(ix0, ix1 + 1):
+            if not lethal[row + ix]:
+                continue
+            dx = ix + 0.5 - x
+            if abs(dx) >= reach:
+                continue
+            if abs(dx * c + dy * s) < half_side + cell_extent and abs(dy * c - dx * s) < half_side + cell_extent:
+                return True
+    return False
 
 
 @dataclass(eq=False)
@@ -352,7 +384,7 @@ def astar_init(first_k: np.ndarray, first_c: np.ndarray, first_x: np.ndarray, fi
 
 @numba.njit(cache=True, nogil=True)
 def astar_run(cost_cls: np.ndarray, step_m: float, walk: np.ndarray, walk_cls: np.ndarray, motion_cls: np.ndarray,
-              hcell: np.ndarray, h_base: np.ndarray,
+              lethal: np.ndarray, near: np.ndarray, half_side: float, hcell: np.ndarray, h_base: np.ndarray,
               h_slope: np.ndarray, h_params: np.ndarray, headings: np.ndarray, step_dx: np.ndarray,
               step_dy: np.ndarray, turn_dk: np.ndarray, turn_cost: np.ndarray, width: int, height: int, sub: int,
               tx: float, ty: float, ttol: float, gx: float, gy: float, partial: bool, max_expansions: int, stop_at: int,
@@ -367,7 +399,8 @@ def astar_run(cost_cls: np.ndarray, step_m: float, walk: np.ndarray, walk_cls: n
     cells and cost per metre (one class unless the footprint is oriented). ``step_m``: the step length [m];
     ``walk``: (cells,) bool, the cells some class can walk (a successor ending elsewhere is rejected before
     its step is traversed); ``hcell``: (cells,) the cell bound; ``turn_dk`` / ``turn_cost``: heading change
-    and turning cost per motion.
+    and turning cost per motion. ``half_side`` > 0: a successor whose end cell is ``near`` (cells,) is also
+    rejected when the square at its exact end pose overlaps a ``lethal`` (cells,) cell (:func:`square_hits`).
     ``partial``: track the expanded state closest to the goal (gx, gy). Returns the code.
     """
     n = headings.shape[0]
@@ -439,6 +472,8 @@ def astar_run(cost_cls: np.ndarray, step_m: float, walk: np.ndarray, walk_cls: n
             c = segment_cost(walk_cls[mc], cost_cls[mc], width, height, x, y, x2, y2, step_m)
             if c == np.inf:
                 continue
+            if near[cell2] and square_hits(lethal, width, height, x2, y2, headings[k2], half_side):
+                continue  # the square at its exact end pose overlaps a lethal cell
             c += turn_cost[j]
             g2 = g + c
             if state == 0 or g2 < bins[b2, 0]:
@@ -723,7 +758,9 @@ def warm_up() -> None:
                base, slope, h_params, headings, 3, 3, 2, 2.5, 2.5, state.bin_state, state.bins, state.heap,
                state.ints)
     segment_cost(walk, np.ones(9), 3, 3, 0.5, 0.5, 1.5, 1.5, 0.15)
-    astar_run(np.ones((1, 9)), 0.15, walk, walk.reshape(1, 9), np.zeros((n, 3), dtype=np.int64), hcell, base, slope,
+    square_hits(walk, 3, 3, 1.5, 1.5, 0.3, 1.0)
+    astar_run(np.ones((1, 9)), 0.15, walk, walk.reshape(1, 9), np.zeros((n, 3), dtype=np.int64), ~walk, ~walk, 1.0,
+              hcell, base, slope,
               h_params, headings, np.cos(headings), np.sin(headings),
               np.array([-1, 0, 1], dtype=np.int64), np.zeros(3), 3, 3, 2, 2.5, 2.5, 0.5, 2.5, 2.5, True, 100,
               100, state.bin_state, state.bins, state.cell_expanded, state.heap, state.ints, state.floats)
