@@ -651,12 +651,9 @@ class Planner:
         spans = self._max_dk + 1
         if not all(tables.walk_cls[h * spans, cell] for h in classes):
             return False
-        if tables.half_side <= 0.0 or not tables.near[cell]:
-            return True
         x, y = float(xy_m[0]) / res, float(xy_m[1]) / res  # the square at the exact position, every heading swept
         yaws = [yaw_from_rad, yaw_to_rad] + [k * step for k in range(low, min(high, low + len(self._headings) - 1) + 1)]
-        return not any(search.square_hits(tables.lethal, costmap.width, costmap.height, x, y, yaw, tables.half_side)
-                       for yaw in yaws)
+        return not any(self._square_hits(tables, x, y, yaw) for yaw in yaws)
 
     def _turn_first(self, costmap: Costmap, result: PlanResult, start: tuple[float, float, float]
                     ) -> tuple[np.ndarray, np.ndarray] | None:
