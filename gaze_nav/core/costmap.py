@@ -443,8 +443,8 @@ def build_costmap(
     footprint_margin_m`` (a margin for where in its cell an obstacle lies; 0: the inscribed radius).
     ``inside``: the cells that belong to the map (:attr:`Costmap.inside`). ``known``: near the robot, the
     cells whose footprint reach holds a cell not seen free (:func:`unseen_cells`; the robot's own reach
-    exempt) are marked :attr:`Costmap.unseen`; None: none (the paper's). The reach is the disc's radius,
-    else the square footprint's circumscribed radius ``footprint_m / sqrt 2`` (any heading).
+    exempt) are marked :attr:`Costmap.unseen`; None: none (the paper's). The reach is
+    :func:`footprint_reach_m` (the disc's radius, the window's or the oriented square's half diagonal).
 
     Raises:
         ValueError: for a non-2-D or empty array, values outside -1..100, a bad size/resolution or an

@@ -937,7 +937,9 @@ class Planner:
             return np.zeros(cells, dtype=bool), np.zeros(cells, dtype=bool), 0.0
         half_side = costmap.footprint_m / 2.0 / costmap.resolution_m
         lethal = costmap.raw >= self.config.p_walkable
-        reach = int(math.ceil((half_side + 0.5) * math.sqrt(2.0)))  # a corner of the square to a cell's far corner
+        # From the robot's cell centre: its exact position (half a cell diagonal off), the square's corner, a
+        # lethal cell's nearest corner (half a cell diagonal more).
+        reach = int(math.ceil((half_side + 1.0) * math.sqrt(2.0)))
         o = np.arange(-reach, reach + 1)
         kernel = (np.hypot(o[None, :], o[:, None]) <= reach + 1e-9).astype(np.uint8)
         near = cv2.dilate(lethal.astype(np.uint8), kernel, borderType=cv2.BORDER_CONSTANT, borderValue=0) > 0
