@@ -111,7 +111,7 @@ gaze_node:
     recovery_spacing_m: 0.6   # skip blocking cells this close to a point already looked at: the gaze sweeps
     recovery_occupied_p: 0.65 # top view at or above this blocks (the planner's p_walkable)
     # info_gain (beyond the paper): the view of largest expected entropy reduction along the swept path
-    camera_hfov_deg: 60.0     # the mock camera's field of view (320 x 240 px, 60 deg across)
+    camera_hfov_deg: 60.0     # the mock camera's field of view (320 x 240 px, 60 deg across); also the recovery's
     camera_vfov_deg: 46.83
     info_gain_ray_spacing_deg: 2.0  # predicted rays 12 cm apart at 3.5 m (a cell is 15 cm)
     info_gain_scans: 5        # scans a held view integrates (one iteration at 5 Hz)

@@ -20,6 +20,8 @@ from gaze_nav.core.recovery import (
     blocking_cells,
     is_turn_in_place,
     recovery_action,
+    unseen_voxels,
+    views_cover,
     within_clamped_view,
     within_reach,
 )
@@ -246,6 +248,9 @@ def test_observe_names_each_iteration_and_status_follows_the_episode() -> None:
     assert recovery.observe(turn) == "turning" and recovery.exhausted
     assert recovery.observe(walk) == "recovered" and recovery.snapshot() == (0, ())
     assert recovery.status() == ("ok", "ok")
+    # a turn in place that faces a path the planner holds: looks while it turns, no episode, no try
+    assert recovery.observe(turn, held=True) == "turning" and recovery.tries == 0
+    assert recovery.observe(walk) == "idle"
 
 
 def test_with_a_held_path_the_unseen_cells_its_footprint_touches_rank_first_in_the_order_it_reaches_them() -> None:
@@ -265,13 +270,39 @@ def test_with_a_held_path_the_unseen_cells_its_footprint_touches_rank_first_in_t
     # distances from the path: to the middle of its diagonal step, and to that step's end (0.6, 0.15)
     assert cells[0].lateral_m == pytest.approx(0.15 / math.sqrt(2.0))
     assert cells[1].lateral_m == pytest.approx(math.hypot(0.3, 0.15))
+    # what the gate needs seen: the 5 layers of each of the two columns; the look holding the most of them
+    voxels = unseen_voxels(g, cells, CONFIG.known_free_p)
+    np.testing.assert_allclose(voxels, [[x, 0.0, z] for x in (0.6, 0.9) for z in Z_CENTRES], atol=1e-9)
+    counts = views_cover(CONFIG, np.eye(4), voxels, voxels)
+    assert counts.tolist() == [5, 5, 5, 3, 2, 5, 6, 5, 4, 3]
     action = recovery_action(g, np.eye(4), goal, np.zeros((0, 2)), CONFIG, held)
-    assert action.kind == "look" and action.point_m[:2] == pytest.approx((0.6, 0.0))
+    assert action.kind == "look" and action.point_m == pytest.approx((0.9, 0.0, 0.5))
+    assert action.reason == "6 of 10 cells the gate needs seen in view"
     # the same decision through the episode object, the path given in the grid frame
-    assert Recovery(CONFIG).decide(g, np.eye(4), goal, np.eye(4), held).point_m[:2] == pytest.approx((0.6, 0.0))
+    assert Recovery(CONFIG).decide(g, np.eye(4), goal, np.eye(4), held).point_m == pytest.approx((0.9, 0.0, 0.5))
+    # looked at before: the next look is the best fresh one (more than spacing / 2 lower or higher, or away)
+    again = recovery_action(g, np.eye(4), goal, np.array([[0.9, 0.0, 0.5]]), CONFIG, held)
+    assert again.point_m == pytest.approx((0.6, 0.0, 0.2)) and again.reason.startswith("5 of 10")
     # without it, the unseen cell on the line to the goal, 90 deg to the left, beyond the neck: a turn
     plain_action = Recovery(CONFIG).decide(g, np.eye(4), goal, np.eye(4))
     assert plain_action.kind == "turn" and plain_action.yaw_rad == pytest.approx(math.pi / 2)
+
+
+def test_views_cover_counts_the_cells_inside_the_left_cameras_frustum() -> None:
+    config = RecoveryConfig(max_range_m=3.5)  # 60 x 46.8 deg; the left camera 8 cm ahead of the neck, level
+    eye = np.array([0.08, 0.0325, 1.25])
+    inside = [eye + [2.0, 0.0, 0.0], eye + [2.0, 2.0 * math.tan(math.radians(25.0)), 0.0],
+              eye + [2.0, 0.0, -2.0 * math.tan(math.radians(20.0))]]
+    outside = [eye + [2.0, 2.0 * math.tan(math.radians(35.0)), 0.0],  # beyond 30 deg, 23.4 deg, max range; behind
+               eye + [2.0, 0.0, 2.0 * math.tan(math.radians(27.0))], eye + [3.6, 0.0, 0.0], eye + [-1.0, 0.0, 0.0]]
+    voxels = np.array(inside + outside)
+    assert views_cover(config, np.eye(4), np.array([eye + [2.0, 0.0, 0.0]]), voxels).tolist() == [3]
+    # the same scene with the robot turned 90 deg left and the points turned with it
+    turned = planar_transform(0.0, 0.0, math.pi / 2.0)
+    assert views_cover(config, turned, transform_points(turned, voxels[:1]), transform_points(turned, voxels)
+                       ).tolist() == [3]
+    # looking straight back is beyond the neck's yaw: clamped to 60 deg, the point ahead is out of view
+    assert views_cover(config, np.eye(4), np.array([[-2.0, 0.0, 1.25]]), voxels[:1]).tolist() == [0]
 
 
 def test_a_column_looked_at_is_fresh_again_at_another_height() -> None:

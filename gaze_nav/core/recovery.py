@@ -43,12 +43,21 @@ decision is reproducible. The gaze point of a column is its centre at the Fig. 5
 robot's current base pose gives angles within the joint limits (no clamping), i.e. the head can put it on
 the left camera's optical axis without the base moving.
 
-**Decision** (:func:`recovery_action`). A blocking cell is *fresh* when its gaze point is farther than
-``spacing_m`` (horizontally) from every point looked at in the previous tries of this episode, or differs
-in height from each nearby one by more than ``spacing_m / 2`` (so the gaze sweeps the blocking region instead
-of repeating, and a column whose lower layers the last look showed free but whose upper ones it did not
-gets a second look at its new Fig. 5 height). The best-ranked fresh cell that the robot can do
-something about decides:
+**Decision** (:func:`recovery_action`). A gaze point is *fresh* when it is farther than ``spacing_m``
+(horizontally) from every point looked at in the previous tries of this episode, or differs in height
+from each nearby one by more than ``spacing_m / 2`` (so the gaze sweeps the blocking region instead of
+repeating, and a column whose lower layers the last look showed free but whose upper ones it did not gets
+a second look at its new Fig. 5 height).
+
+With a held path, the look comes first: the cells of its unseen near columns that are not seen free
+(:func:`unseen_voxels`: probability at or above ``known_free_p``, at their layer centres) that are fresh
+and within the neck's reach (or in view with the pitch at its limit, below) are the candidate gaze
+points; the one whose view holds the most of those cells (:func:`views_cover`: the left camera's
+``hfov_rad`` x ``vfov_rad`` frustum up to ``max_range_m``, the neck angles clamped, occlusion not
+modelled) is looked at, the first in the ranking on a tie. A column near the robot spans more height than
+one view does (its floor 60 deg below the cameras, its top layer above them), so the gaze point's height
+matters as much as its column. Otherwise the best-ranked cell with a fresh gaze point that the robot can
+do something about decides:
 
 1. ``look`` at it when it is within the neck's reach;
 2. ``turn`` the base in place to face it (``yaw_rad`` = its bearing from the robot) when its bearing lies
@@ -67,7 +76,9 @@ needed) when the goal's bearing is within the neck's yaw range, else ``turn`` to
 finds the tries exhausted: the goal is reported unreachable (until the episode ends). A path that moves
 the robot ends the episode (:meth:`Recovery.reset`, also on a new goal); a turn in place (a path whose
 poses all stay at its first position, :func:`is_turn_in_place`) neither ends it nor counts as a try
-(:meth:`Recovery.observe` does this bookkeeping per iteration).
+(:meth:`Recovery.observe` does this bookkeeping per iteration). A turn in place that faces a path the
+planner holds gets recovery looks too, outside an episode: the head looks along the held path while the
+base turns, so the stretch the gate needs is seen by the time the robot faces it.
 """
 
 from __future__ import annotations
@@ -79,7 +90,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gaze_nav.core.gaze import EntropyGrid, gaze_height
-from gaze_nav.core.kobian import HeadGeometry, gaze_angles
+from gaze_nav.core.info_gain import DEFAULT_HFOV_RAD, DEFAULT_VFOV_RAD
+from gaze_nav.core.kobian import HeadGeometry, camera_poses, clamp_angles, gaze_angles
 
 #: Decisions of :func:`recovery_action`.
 RECOVERY_KINDS = ("look", "turn", "goal")
@@ -106,6 +118,9 @@ class RecoveryConfig:
     known_reach_m: float = 0.43
     known_free_p: float = 0.5
     pitch_margin_rad: float = math.radians(20.0)
+    hfov_rad: float = DEFAULT_HFOV_RAD
+    vfov_rad: float = DEFAULT_VFOV_RAD
+    max_range_m: float = 3.5
 
     def __post_init__(self) -> None:
         if self.max_tries < 0:
@@ -118,6 +133,8 @@ class RecoveryConfig:
                 and 0.0 <= self.pitch_margin_rad < math.pi / 2.0):
             raise ValueError("known_radius_m, known_reach_m must be >= 0, known_free_p in (0, 1], "
                              "pitch_margin_rad in [0, pi/2)")
+        if not (0.0 < self.hfov_rad < math.pi and 0.0 < self.vfov_rad < math.pi and self.max_range_m > 0.0):
+            raise ValueError("hfov_rad, vfov_rad must be in (0, pi), max_range_m positive")
 
 
 @dataclass(frozen=True)
@@ -251,6 +268,44 @@ def blocking_cells(
     return cells
 
 
+def unseen_voxels(grid: EntropyGrid, cells: Sequence[BlockingCell], known_free_p: float) -> np.ndarray:
+    """Centres (M, 3) [m, grid frame] of the cells not seen free (probability >= ``known_free_p``) in the
+    ``unseen_near`` columns of ``cells``: what the planner's known-space gate still needs seen."""
+    if grid.probability is None:
+        return np.zeros((0, 3))
+    points = []
+    for cell in cells:
+        if cell.unseen_near:
+            ix, iy = cell.column
+            cx, cy = grid.column_centre_m(ix, iy)
+            points += [(cx, cy, float(z)) for z in grid.z_centres_m[grid.probability[iy, ix] >= known_free_p]]
+    return np.asarray(points, dtype=float).reshape(-1, 3)
+
+
+def views_cover(config: RecoveryConfig, grid_from_base: np.ndarray, gaze_points_m: np.ndarray,
+                voxels_m: np.ndarray) -> np.ndarray:
+    """How many of ``voxels_m`` (M, 3) [m, grid frame] the left camera's frustum (``hfov_rad`` x ``vfov_rad``,
+    up to ``max_range_m``) holds when the neck looks at each of ``gaze_points_m`` (K, 3) [m, grid frame], its
+    angles clamped to the joint limits; occlusion is not modelled. (K,) int; 0 for a point the head cannot
+    look at."""
+    base_from_grid = np.linalg.inv(grid_from_base)
+    counts = np.zeros(len(gaze_points_m), dtype=int)
+    tan_h, tan_v = math.tan(config.hfov_rad / 2.0), math.tan(config.vfov_rad / 2.0)
+    for k, point in enumerate(np.asarray(gaze_points_m, dtype=float).reshape(-1, 3)):
+        try:
+            yaw, pitch = gaze_angles(config.head, (base_from_grid @ np.array([*point, 1.0]))[:3])
+        except ValueError:
+            continue
+        yaw, pitch, _ = clamp_angles(config.head, yaw, pitch)
+        camera = grid_from_base @ camera_poses(config.head, yaw, pitch)[0]
+        local = (np.asarray(voxels_m, dtype=float).reshape(-1, 3) - camera[:3, 3]) @ camera[:3, :3]
+        depth = local[:, 2]
+        inside = ((depth > 1e-6) & (np.abs(local[:, 0]) <= tan_h * depth) & (np.abs(local[:, 1]) <= tan_v * depth)
+                  & (np.linalg.norm(local, axis=1) <= config.max_range_m))
+        counts[k] = int(np.count_nonzero(inside))
+    return counts
+
+
 def _bearing(grid_from_base: np.ndarray, xy: Sequence[float]) -> float:
     return math.atan2(xy[1] - grid_from_base[1, 3], xy[0] - grid_from_base[0, 3])
 
@@ -296,6 +351,19 @@ def recovery_action(
         cells.append(BlockingCell(cell.column, cell.point_m, cell.column_bits, cell.occupied, cell.lateral_m,
                                   reach(cell.point_m), looked, cell.unseen_near))
     cells_t = tuple(cells)
+    if held:  # the look that holds the most of what the gate still needs, among the fresh ones in view
+        voxels = unseen_voxels(grid, cells, config.known_free_p)
+        fresh = [(i, point) for i, cell in enumerate(cells) if cell.unseen_near
+                 for point in voxels[np.hypot(*(voxels[:, :2] - cell.point_m[:2]).T) < 1e-6]
+                 if not (looked_xy.size and was_looked_at(point)) and (reach(point) or within_clamped_view(
+                     config.head, (base_from_grid @ np.array([*point, 1.0]))[:3], config.pitch_margin_rad))]
+        if fresh:
+            counts = views_cover(config, grid_from_base, np.array([point for _, point in fresh]), voxels)
+            best = int(np.argmax(counts))  # the first of the most: the held path's order breaks ties
+            if counts[best] > 0:
+                i, point = fresh[best]
+                return RecoveryAction("look", tuple(float(v) for v in point), None, cells_t, i,
+                                      f"{counts[best]} of {len(voxels)} cells the gate needs seen in view")
     for i, cell in enumerate(cells):
         if cell.looked:
             continue
@@ -345,17 +413,19 @@ class Recovery:
         self.tries += 1
         return not self.exhausted
 
-    def observe(self, path_xy_m: np.ndarray | None) -> str:
+    def observe(self, path_xy_m: np.ndarray | None, held: bool = False) -> str:
         """Update the episode with an iteration's path (N, 2) [m] (None: no path received yet) and name the
         iteration: ``"idle"`` (no path yet, or a path while not recovering), ``"recovered"`` (a path that
-        moves the robot ended the episode), ``"turning"`` (a turn in place: nothing changes), ``"try"`` (an
-        empty path, a try left) or ``"unreachable"`` (an empty path, the tries exhausted)."""
+        moves the robot ended the episode), ``"turning"`` (a turn in place during an episode, or one that
+        faces a path the planner holds (``held``): nothing changes, the head looks along the held path while
+        the base turns), ``"try"`` (an empty path, a try left) or ``"unreachable"`` (an empty path, the tries
+        exhausted)."""
         if path_xy_m is None:
             return "idle"
         path = np.asarray(path_xy_m, dtype=float).reshape(-1, 2)
         if path.shape[0] == 0:
             return "try" if self.record_empty() else "unreachable"
-        if is_turn_in_place(path) and self.tries:
+        if is_turn_in_place(path) and (self.tries or held):
             return "turning"
         recovered = self.tries > 0
         self.reset()

@@ -4,8 +4,7 @@ Subscribes:
 
 - ``/occupancy/voxels`` (PointCloud2, latched): per-cell x, y, z, entropy (and probability, if there) in the
   grid frame, one per *iteration* (the occupancy node's clock): each accepted message is one iteration,
-  numbered 1, 2, ... in arrival order; the grid is rebuilt from the cells' coordinates
-  (:func:`gaze_nav.core.gaze.entropy_grid_from_cells`). (``/occupancy/entropy`` is not needed.)
+  numbered 1, 2, ... in arrival order; the grid is rebuilt from the cells' coordinates (``entropy_grid_from_cells``).
 - ``/planner/path`` (nav_msgs/Path, latched, taken raw: :func:`~gaze_nav.conversions.path.deserialize_path`): the
   timed path, ``t_i = pose stamp - header stamp``; and ``/planner/held_path``: the path the gate holds.
 - ``/goal_pose`` (PoseStamped, from latched or volatile publishers:
@@ -32,7 +31,8 @@ differ in where they look while walking): gaze at the best blocking cell within 
 ``recovery``) or, if none, publish ``/gaze/turn_request`` (PoseStamped in ``odom_frame``, map stamp: the
 robot's x, y and the yaw to turn to).
 ``recovery_max_tries`` tries, then ``goal unreachable`` (ERROR), but while the planner holds a path (its gate)
-a new episode of looks; a path that moves the robot or a new goal ends it; a turn in place does not.
+a new episode of looks; a path that moves the robot or a new goal ends it; a turn in place does not (one that
+faces a held path gets recovery looks along it).
 
 Bad input (malformed voxels, a path with non-finite points or stamps that do not strictly increase, a
 non-finite goal or one in a frame not related to odom) is rejected (throttled warning, ``rejected.<reason>``
@@ -230,7 +230,7 @@ class GazeNode(Node):
         held = support.held_xy(self._held, self._path, grid_from_odom, self.params["odom_frame"])
         if held is not None and self.recovery.exhausted:  # a held path is no unreachable goal: look again
             self.recovery.reset()
-        state = self.recovery.observe(None if self._path is None else self._path.points_m[:, :2])  # any strategy
+        state = self.recovery.observe(None if self._path is None else self._path.points_m[:, :2], held is not None)
         if state in ("recovered", "unreachable", "try"):  # /diagnostics OK, ERROR or WARN
             level, text = self.recovery.status()
             self.health.set("recovery_state", text)

@@ -63,10 +63,11 @@ PARAMETERS = (
               "at in a previous try is skipped, so the gaze sweeps.", minimum=0.0, maximum=5.0),
     ParamSpec("recovery_occupied_p", 0.65, "Recovery: a column whose top view (max_z P) is at least this "
               "blocks the way (the planner's p_walkable).", minimum=0.5, maximum=1.0),
-    ParamSpec("camera_hfov_deg", round(math.degrees(DEFAULT_HFOV_RAD), 2), "info_gain: the camera's horizontal "
-              "field of view [deg] (the mock's 320 x 240 px camera: 60).", minimum=1.0, maximum=179.0),
-    ParamSpec("camera_vfov_deg", round(math.degrees(DEFAULT_VFOV_RAD), 2), "info_gain: the camera's vertical "
-              "field of view [deg] (the mock's: 46.83).", minimum=1.0, maximum=179.0),
+    ParamSpec("camera_hfov_deg", round(math.degrees(DEFAULT_HFOV_RAD), 2), "info_gain and the recovery's looks: the "
+              "camera's horizontal field of view [deg] (the mock's 320 x 240 px camera: 60).", minimum=1.0,
+              maximum=179.0),
+    ParamSpec("camera_vfov_deg", round(math.degrees(DEFAULT_VFOV_RAD), 2), "info_gain and the recovery's looks: the "
+              "camera's vertical field of view [deg] (the mock's: 46.83).", minimum=1.0, maximum=179.0),
     ParamSpec("info_gain_ray_spacing_deg", 2.0, "info_gain: angle between the predicted view's rays [deg] "
               "(2: 12 cm apart at 3.5 m, less than a cell).", minimum=0.1, maximum=30.0),
     ParamSpec("info_gain_scans", 5, "info_gain: scans a held view integrates in the prediction (one "
@@ -155,6 +156,9 @@ def recovery_config_from_params(values: Any) -> RecoveryConfig:
         region_level=gaze.region_level,
         target_height_m=gaze.target_height_m,
         head=head_from_params(values),
+        hfov_rad=math.radians(float(values["camera_hfov_deg"])),
+        vfov_rad=math.radians(float(values["camera_vfov_deg"])),
+        max_range_m=float(values["max_range_m"]),
     )
 
 
