@@ -436,6 +436,38 @@ def test_no_path_with_the_goal_behind_requests_a_turn_towards_it(ros: Any) -> No
     assert harness.node.recovery.tries == 0
 
 
+def test_a_turn_in_place_facing_a_held_path_looks_along_it_while_the_base_turns(ros: Any) -> None:
+    """The planner turns the robot to face a path its gate holds (a turn-in-place /planner/path, the held path
+    on /planner/held_path with the same stamp): the recovery looks at what the gate needs seen on the held
+    path during the turn, without an episode's try; the same turn without a held path is the paper's
+    schedule (no gaze before iteration 3)."""
+    harness = Harness(ros)
+    held_pub = ros.publisher("/planner/held_path", Path, LATCHED_QOS)
+    assert ros.spin_until(lambda: held_pub.get_subscription_count() >= 1)
+    harness.goal(*grid_to_odom(1.5, 0.0, 0.0)[:2])
+    h, p = np.full((NY, NX, NZ), BACKGROUND), np.full((NY, NX, NZ), 0.2)
+    h[4, 14], p[4, 14] = 1.0, 0.5  # the column 0.6 m ahead on the held path never seen
+    first, second = START_NS + ITERATION_NS, START_NS + 2 * ITERATION_NS
+    harness.transform(harness.bridge_tf_pub, ROBOT_IN_ODOM, "odom", "base_footprint", first)
+    harness.publish_iteration(h, first, p=p)
+    held_pub.publish(path_msg(first))
+    assert ros.spin_until(lambda: harness.counter("held_paths") == 1)
+    harness.plan(turn_path(first))
+    assert ros.spin_until(lambda: len(harness.targets) == 1)
+    target = harness.targets[0]
+    assert stamp_to_ns(target.header.stamp) == first and harness.node.last_decision.source == "recovery"
+    np.testing.assert_allclose([target.point.x, target.point.y], grid_to_odom(0.6, 0.0, 0.0)[:2], atol=1e-5)
+    assert any(abs(target.point.z - z) < 1e-5 for z in Z_MIN + (np.arange(NZ) + 0.5) * RES_Z)  # a layer's centre
+    assert harness.counter("recovery.look") == 1 and harness.node.recovery.tries == 0  # no try: a turn
+    # the next turn comes with no held path (the one held belongs to the previous plan): no look
+    harness.transform(harness.bridge_tf_pub, ROBOT_IN_ODOM, "odom", "base_footprint", second)
+    harness.publish_iteration(h, second, p=p)
+    harness.plan(turn_path(second))
+    assert ros.spin_until(lambda: harness.counter("evaluations") == 2)
+    ros.spin_for(0.1)
+    assert len(harness.targets) == 1 and harness.counter("recovery.look") == 1
+
+
 def test_lockstep_walk_recovers_from_no_path_the_gaze_moves_and_the_path_returns() -> None:
     """The graph in lockstep, walking the corridor scenario with active gaze: every iteration without a
     path gets a recovery decision, and a recovery gaze moves the head and brings a path back. (The
