@@ -168,15 +168,26 @@ class RecoveryAction:
     reason: str
 
 
+def _head_angles(head: HeadGeometry, point_base_m: Sequence[float]) -> tuple[float, float] | None:
+    """:func:`gaze_angles` of ``point_base_m`` (3,) [m, base frame], or None for a point the head cannot look at."""
+    try:
+        return gaze_angles(head, np.asarray(point_base_m, dtype=float))
+    except ValueError:
+        return None
+
+
+def _pitch_within_yaw(head: HeadGeometry, angles: tuple[float, float] | None) -> float | None:
+    """The pitch [rad] of neck ``angles`` when their yaw is within the limits (to :data:`_REACH_TOLERANCE_RAD`),
+    else None (also for None)."""
+    ylo, yhi = head.yaw_limits_rad
+    return angles[1] if angles is not None and ylo - _REACH_TOLERANCE_RAD <= angles[0] <= yhi + _REACH_TOLERANCE_RAD \
+        else None
+
+
 def _angles_within_yaw(head: HeadGeometry, point_base_m: Sequence[float]) -> float | None:
     """The pitch [rad] to look at ``point_base_m`` (3,) [m, base frame] when its yaw is within the limits
     (to :data:`_REACH_TOLERANCE_RAD`), else None (also for a point the head cannot look at)."""
-    try:
-        yaw, pitch = gaze_angles(head, np.asarray(point_base_m, dtype=float))
-    except ValueError:
-        return None
-    ylo, yhi = head.yaw_limits_rad
-    return pitch if ylo - _REACH_TOLERANCE_RAD <= yaw <= yhi + _REACH_TOLERANCE_RAD else None
+    return _pitch_within_yaw(head, _head_angles(head, point_base_m))
 
 
 def within_reach(head: HeadGeometry, point_base_m: Sequence[float]) -> bool:
@@ -270,16 +281,24 @@ def blocking_cells(
 
 def unseen_voxels(grid: EntropyGrid, cells: Sequence[BlockingCell], known_free_p: float) -> np.ndarray:
     """Centres (M, 3) [m, grid frame] of the cells not seen free (probability >= ``known_free_p``) in the
-    ``unseen_near`` columns of ``cells``: what the planner's known-space gate still needs seen."""
-    if grid.probability is None:
-        return np.zeros((0, 3))
-    points = []
-    for cell in cells:
+    ``unseen_near`` columns of ``cells``, column by column in the order of ``cells``, then bottom up: what the
+    planner's known-space gate still needs seen."""
+    return _unseen_voxels(grid, cells, known_free_p)[0]
+
+
+def _unseen_voxels(grid: EntropyGrid, cells: Sequence[BlockingCell], known_free_p: float
+                   ) -> tuple[np.ndarray, list[int]]:
+    """:func:`unseen_voxels` and, per voxel, the index of its column in ``cells``."""
+    points: list[tuple[float, float, float]] = []
+    owners: list[int] = []
+    for i, cell in enumerate(cells if grid.probability is not None else ()):
         if cell.unseen_near:
             ix, iy = cell.column
             cx, cy = grid.column_centre_m(ix, iy)
-            points += [(cx, cy, float(z)) for z in grid.z_centres_m[grid.probability[iy, ix] >= known_free_p]]
-    return np.asarray(points, dtype=float).reshape(-1, 3)
+            heights = grid.z_centres_m[grid.probability[iy, ix] >= known_free_p]
+            points += [(cx, cy, float(z)) for z in heights]
+            owners += [i] * len(heights)
+    return np.asarray(points, dtype=float).reshape(-1, 3), owners
 
 
 def views_cover(config: RecoveryConfig, grid_from_base: np.ndarray, gaze_points_m: np.ndarray,
@@ -289,16 +308,23 @@ def views_cover(config: RecoveryConfig, grid_from_base: np.ndarray, gaze_points_
     angles clamped to the joint limits; occlusion is not modelled. (K,) int; 0 for a point the head cannot
     look at."""
     base_from_grid = np.linalg.inv(grid_from_base)
-    counts = np.zeros(len(gaze_points_m), dtype=int)
+    angles = [_head_angles(config.head, (base_from_grid @ np.array([*point, 1.0]))[:3])
+              for point in np.asarray(gaze_points_m, dtype=float).reshape(-1, 3)]
+    return _cover_counts(config, grid_from_base, angles, voxels_m)
+
+
+def _cover_counts(config: RecoveryConfig, grid_from_base: np.ndarray, angles: Sequence[tuple[float, float] | None],
+                  voxels_m: np.ndarray) -> np.ndarray:
+    """:func:`views_cover` for the neck ``angles`` of each gaze point (None: 0)."""
+    counts = np.zeros(len(angles), dtype=int)
     tan_h, tan_v = math.tan(config.hfov_rad / 2.0), math.tan(config.vfov_rad / 2.0)
-    for k, point in enumerate(np.asarray(gaze_points_m, dtype=float).reshape(-1, 3)):
-        try:
-            yaw, pitch = gaze_angles(config.head, (base_from_grid @ np.array([*point, 1.0]))[:3])
-        except ValueError:
+    voxels = np.asarray(voxels_m, dtype=float).reshape(-1, 3)
+    for k, pair in enumerate(angles):
+        if pair is None:
             continue
-        yaw, pitch, _ = clamp_angles(config.head, yaw, pitch)
+        yaw, pitch, _ = clamp_angles(config.head, *pair)
         camera = grid_from_base @ camera_poses(config.head, yaw, pitch)[0]
-        local = (np.asarray(voxels_m, dtype=float).reshape(-1, 3) - camera[:3, 3]) @ camera[:3, :3]
+        local = (voxels - camera[:3, 3]) @ camera[:3, :3]
         depth = local[:, 2]
         inside = ((depth > 1e-6) & (np.abs(local[:, 0]) <= tan_h * depth) & (np.abs(local[:, 1]) <= tan_v * depth)
                   & (np.linalg.norm(local, axis=1) <= config.max_range_m))
@@ -352,16 +378,22 @@ def recovery_action(
                                   reach(cell.point_m), looked, cell.unseen_near))
     cells_t = tuple(cells)
     if held:  # the look that holds the most of what the gate still needs, among the fresh ones in view
-        voxels = unseen_voxels(grid, cells, config.known_free_p)
-        fresh = [(i, point) for i, cell in enumerate(cells) if cell.unseen_near
-                 for point in voxels[np.hypot(*(voxels[:, :2] - cell.point_m[:2]).T) < 1e-6]
-                 if not (looked_xy.size and was_looked_at(point)) and (reach(point) or within_clamped_view(
-                     config.head, (base_from_grid @ np.array([*point, 1.0]))[:3], config.pitch_margin_rad))]
+        voxels, owners = _unseen_voxels(grid, cells, config.known_free_p)
+        plo, phi = config.head.pitch_limits_rad
+        fresh = []  # (cell index, gaze point, neck angles): in reach, or in view with the pitch clamped
+        for i, point in zip(owners, voxels):
+            if looked_xy.size and was_looked_at(point):
+                continue
+            angles = _head_angles(config.head, (base_from_grid @ np.array([*point, 1.0]))[:3])
+            pitch = _pitch_within_yaw(config.head, angles)
+            if pitch is not None and plo - _REACH_TOLERANCE_RAD <= pitch <= (
+                    phi + config.pitch_margin_rad + _REACH_TOLERANCE_RAD):
+                fresh.append((i, point, angles))
         if fresh:
-            counts = views_cover(config, grid_from_base, np.array([point for _, point in fresh]), voxels)
+            counts = _cover_counts(config, grid_from_base, [angles for _, _, angles in fresh], voxels)
             best = int(np.argmax(counts))  # the first of the most: the held path's order breaks ties
             if counts[best] > 0:
-                i, point = fresh[best]
+                i, point, _ = fresh[best]
                 return RecoveryAction("look", tuple(float(v) for v in point), None, cells_t, i,
                                       f"{counts[best]} of {len(voxels)} cells the gate needs seen in view")
     for i, cell in enumerate(cells):
