@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from gaze_nav.core.gaze import EntropyGrid, entropy_grid_from_cells
-from gaze_nav.core.kobian import HeadGeometry
+from gaze_nav.core.kobian import HeadGeometry, gaze_angles
 from gaze_nav.core.recovery import (
     Recovery,
     RecoveryConfig,
@@ -271,9 +271,10 @@ def test_with_a_held_path_the_unseen_cells_its_footprint_touches_rank_first_in_t
     assert cells[0].lateral_m == pytest.approx(0.15 / math.sqrt(2.0))
     assert cells[1].lateral_m == pytest.approx(math.hypot(0.3, 0.15))
     # what the gate needs seen: the 5 layers of each of the two columns; the look holding the most of them
-    voxels = unseen_voxels(g, cells, CONFIG.known_free_p)
+    voxels, owners = unseen_voxels(g, cells, CONFIG.known_free_p)
     np.testing.assert_allclose(voxels, [[x, 0.0, z] for x in (0.6, 0.9) for z in Z_CENTRES], atol=1e-9)
-    counts = views_cover(CONFIG, np.eye(4), voxels, voxels)
+    assert owners == [0] * 5 + [1] * 5
+    counts = views_cover(CONFIG, np.eye(4), [gaze_angles(CONFIG.head, v) for v in voxels], voxels)
     assert counts.tolist() == [5, 5, 5, 3, 2, 5, 6, 5, 4, 3]
     action = recovery_action(g, np.eye(4), goal, np.zeros((0, 2)), CONFIG, held)
     assert action.kind == "look" and action.point_m == pytest.approx((0.9, 0.0, 0.5))
@@ -296,13 +297,15 @@ def test_views_cover_counts_the_cells_inside_the_left_cameras_frustum() -> None:
     outside = [eye + [2.0, 2.0 * math.tan(math.radians(35.0)), 0.0],  # beyond 30 deg, 23.4 deg, max range; behind
                eye + [2.0, 0.0, 2.0 * math.tan(math.radians(27.0))], eye + [3.6, 0.0, 0.0], eye + [-1.0, 0.0, 0.0]]
     voxels = np.array(inside + outside)
-    assert views_cover(config, np.eye(4), np.array([eye + [2.0, 0.0, 0.0]]), voxels).tolist() == [3]
-    # the same scene with the robot turned 90 deg left and the points turned with it
+    ahead = gaze_angles(config.head, eye + [2.0, 0.0, 0.0])
+    assert ahead == pytest.approx((0.0, 0.0), abs=1e-12)
+    assert views_cover(config, np.eye(4), [ahead], voxels).tolist() == [3]
+    # the same scene with the robot turned 90 deg left and the points turned with it; no angles: nothing
     turned = planar_transform(0.0, 0.0, math.pi / 2.0)
-    assert views_cover(config, turned, transform_points(turned, voxels[:1]), transform_points(turned, voxels)
-                       ).tolist() == [3]
+    assert views_cover(config, turned, [ahead, None], transform_points(turned, voxels)).tolist() == [3, 0]
     # looking straight back is beyond the neck's yaw: clamped to 60 deg, the point ahead is out of view
-    assert views_cover(config, np.eye(4), np.array([[-2.0, 0.0, 1.25]]), voxels[:1]).tolist() == [0]
+    back = gaze_angles(config.head, np.array([-2.0, 0.0, 1.25]))
+    assert abs(back[0]) > math.radians(60.0) and views_cover(config, np.eye(4), [back], voxels[:1]).tolist() == [0]
 
 
 def test_a_column_looked_at_is_fresh_again_at_another_height() -> None:

@@ -180,8 +180,9 @@ def _pitch_within_yaw(head: HeadGeometry, angles: tuple[float, float] | None) ->
     """The pitch [rad] of neck ``angles`` when their yaw is within the limits (to :data:`_REACH_TOLERANCE_RAD`),
     else None (also for None)."""
     ylo, yhi = head.yaw_limits_rad
-    return angles[1] if angles is not None and ylo - _REACH_TOLERANCE_RAD <= angles[0] <= yhi + _REACH_TOLERANCE_RAD \
-        else None
+    if angles is None or not ylo - _REACH_TOLERANCE_RAD <= angles[0] <= yhi + _REACH_TOLERANCE_RAD:
+        return None
+    return angles[1]
 
 
 def _angles_within_yaw(head: HeadGeometry, point_base_m: Sequence[float]) -> float | None:
@@ -279,16 +280,11 @@ def blocking_cells(
     return cells
 
 
-def unseen_voxels(grid: EntropyGrid, cells: Sequence[BlockingCell], known_free_p: float) -> np.ndarray:
+def unseen_voxels(grid: EntropyGrid, cells: Sequence[BlockingCell], known_free_p: float
+                  ) -> tuple[np.ndarray, list[int]]:
     """Centres (M, 3) [m, grid frame] of the cells not seen free (probability >= ``known_free_p``) in the
-    ``unseen_near`` columns of ``cells``, column by column in the order of ``cells``, then bottom up: what the
-    planner's known-space gate still needs seen."""
-    return _unseen_voxels(grid, cells, known_free_p)[0]
-
-
-def _unseen_voxels(grid: EntropyGrid, cells: Sequence[BlockingCell], known_free_p: float
-                   ) -> tuple[np.ndarray, list[int]]:
-    """:func:`unseen_voxels` and, per voxel, the index of its column in ``cells``."""
+    ``unseen_near`` columns of ``cells``, column by column in the order of ``cells``, then bottom up (what the
+    planner's known-space gate still needs seen), and per cell the index of its column in ``cells``."""
     points: list[tuple[float, float, float]] = []
     owners: list[int] = []
     for i, cell in enumerate(cells if grid.probability is not None else ()):
@@ -301,21 +297,12 @@ def _unseen_voxels(grid: EntropyGrid, cells: Sequence[BlockingCell], known_free_
     return np.asarray(points, dtype=float).reshape(-1, 3), owners
 
 
-def views_cover(config: RecoveryConfig, grid_from_base: np.ndarray, gaze_points_m: np.ndarray,
+def views_cover(config: RecoveryConfig, grid_from_base: np.ndarray, angles: Sequence[tuple[float, float] | None],
                 voxels_m: np.ndarray) -> np.ndarray:
     """How many of ``voxels_m`` (M, 3) [m, grid frame] the left camera's frustum (``hfov_rad`` x ``vfov_rad``,
-    up to ``max_range_m``) holds when the neck looks at each of ``gaze_points_m`` (K, 3) [m, grid frame], its
-    angles clamped to the joint limits; occlusion is not modelled. (K,) int; 0 for a point the head cannot
-    look at."""
-    base_from_grid = np.linalg.inv(grid_from_base)
-    angles = [_head_angles(config.head, (base_from_grid @ np.array([*point, 1.0]))[:3])
-              for point in np.asarray(gaze_points_m, dtype=float).reshape(-1, 3)]
-    return _cover_counts(config, grid_from_base, angles, voxels_m)
-
-
-def _cover_counts(config: RecoveryConfig, grid_from_base: np.ndarray, angles: Sequence[tuple[float, float] | None],
-                  voxels_m: np.ndarray) -> np.ndarray:
-    """:func:`views_cover` for the neck ``angles`` of each gaze point (None: 0)."""
+    up to ``max_range_m``) holds with the robot at ``grid_from_base`` and each of the neck ``angles``
+    ``(yaw, pitch)`` [rad] (:func:`~gaze_nav.core.kobian.gaze_angles` of a gaze point; clamped to the joint
+    limits here; None: a point the head cannot look at, 0); occlusion is not modelled. (K,) int."""
     counts = np.zeros(len(angles), dtype=int)
     tan_h, tan_v = math.tan(config.hfov_rad / 2.0), math.tan(config.vfov_rad / 2.0)
     voxels = np.asarray(voxels_m, dtype=float).reshape(-1, 3)
@@ -378,7 +365,7 @@ def recovery_action(
                                   reach(cell.point_m), looked, cell.unseen_near))
     cells_t = tuple(cells)
     if held:  # the look that holds the most of what the gate still needs, among the fresh ones in view
-        voxels, owners = _unseen_voxels(grid, cells, config.known_free_p)
+        voxels, owners = unseen_voxels(grid, cells, config.known_free_p)
         plo, phi = config.head.pitch_limits_rad
         fresh = []  # (cell index, gaze point, neck angles): in reach, or in view with the pitch clamped
         for i, point in zip(owners, voxels):
@@ -390,7 +377,7 @@ def recovery_action(
                     phi + config.pitch_margin_rad + _REACH_TOLERANCE_RAD):
                 fresh.append((i, point, angles))
         if fresh:
-            counts = _cover_counts(config, grid_from_base, [angles for _, _, angles in fresh], voxels)
+            counts = views_cover(config, grid_from_base, [angles for _, _, angles in fresh], voxels)
             best = int(np.argmax(counts))  # the first of the most: the held path's order breaks ties
             if counts[best] > 0:
                 i, point, _ = fresh[best]
