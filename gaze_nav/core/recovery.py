@@ -191,19 +191,28 @@ def _angles_within_yaw(head: HeadGeometry, point_base_m: Sequence[float]) -> flo
     return _pitch_within_yaw(head, _head_angles(head, point_base_m))
 
 
-def within_reach(head: HeadGeometry, point_base_m: Sequence[float]) -> bool:
-    """True when the neck can look at ``point_base_m`` (3,) [m, base frame] within its joint limits."""
-    pitch = _angles_within_yaw(head, point_base_m)
+def _pitch_in_reach(head: HeadGeometry, pitch: float | None) -> bool:
+    """True for a pitch [rad] (None: the yaw is out of reach) within the joint limits."""
     plo, phi = head.pitch_limits_rad
     return pitch is not None and plo - _REACH_TOLERANCE_RAD <= pitch <= phi + _REACH_TOLERANCE_RAD
+
+
+def _pitch_in_clamped_view(head: HeadGeometry, pitch: float | None, pitch_margin_rad: float) -> bool:
+    """True for a pitch [rad] (None: the yaw is out of reach) above the upper limit by at most
+    ``pitch_margin_rad``."""
+    phi = head.pitch_limits_rad[1]
+    return pitch is not None and phi < pitch <= phi + pitch_margin_rad + _REACH_TOLERANCE_RAD
+
+
+def within_reach(head: HeadGeometry, point_base_m: Sequence[float]) -> bool:
+    """True when the neck can look at ``point_base_m`` (3,) [m, base frame] within its joint limits."""
+    return _pitch_in_reach(head, _angles_within_yaw(head, point_base_m))
 
 
 def within_clamped_view(head: HeadGeometry, point_base_m: Sequence[float], pitch_margin_rad: float) -> bool:
     """True when ``point_base_m`` (3,) [m, base frame] needs a yaw within the limits and a pitch above the
     upper limit by at most ``pitch_margin_rad``: with the pitch clamped it is still in the view."""
-    pitch = _angles_within_yaw(head, point_base_m)
-    phi = head.pitch_limits_rad[1]
-    return pitch is not None and phi < pitch <= phi + pitch_margin_rad + _REACH_TOLERANCE_RAD
+    return _pitch_in_clamped_view(head, _angles_within_yaw(head, point_base_m), pitch_margin_rad)
 
 
 def _polyline_position(px: np.ndarray, py: np.ndarray, path_xy_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -366,15 +375,14 @@ def recovery_action(
     cells_t = tuple(cells)
     if held:  # the look that holds the most of what the gate still needs, among the fresh ones in view
         voxels, owners = unseen_voxels(grid, cells, config.known_free_p)
-        plo, phi = config.head.pitch_limits_rad
         fresh = []  # (cell index, gaze point, neck angles): in reach, or in view with the pitch clamped
         for i, point in zip(owners, voxels):
             if looked_xy.size and was_looked_at(point):
                 continue
             angles = _head_angles(config.head, (base_from_grid @ np.array([*point, 1.0]))[:3])
             pitch = _pitch_within_yaw(config.head, angles)
-            if pitch is not None and plo - _REACH_TOLERANCE_RAD <= pitch <= (
-                    phi + config.pitch_margin_rad + _REACH_TOLERANCE_RAD):
+            if _pitch_in_reach(config.head, pitch) or _pitch_in_clamped_view(config.head, pitch,
+                                                                             config.pitch_margin_rad):
                 fresh.append((i, point, angles))
         if fresh:
             counts = views_cover(config, grid_from_base, [angles for _, _, angles in fresh], voxels)
