@@ -206,6 +206,25 @@ def test_forwarded_signal_requests_a_stop_instead_of_raising():
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
 
 
+def test_children_stop_clean_on_sigint_when_the_supervisor_runs_with_sigint_ignored():
+    """A bringup started in the background of a script (``cmd &``) inherits SIGINT ignored; its children must
+    not, or the stop's SIGINT would not reach them and every stop would escalate to SIGTERM."""
+    parent = subprocess.Popen(_python(f"""
+        import signal, time
+        from gaze_nav.tools.supervisor import Supervisor
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        sup = Supervisor(sigint_timeout_s=5.0, sigterm_timeout_s=5.0)
+        with sup:
+            child = sup.start("polite", {POLITE!r})
+            time.sleep(0.8)
+        result, = sup.stop()
+        print(",".join(result.signals_sent), result.returncode, sup.all_clean(), flush=True)
+    """), stdout=subprocess.PIPE, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    out, _ = parent.communicate(timeout=60)
+    assert parent.returncode == 0
+    assert out.split() == [b"SIGINT", b"0", b"True"]
+
+
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux only")
 def test_children_die_with_a_killed_supervisor():
     """The supervising process is SIGKILLed (no chance to stop anything): its child still goes."""

@@ -123,10 +123,18 @@ def forward_signals(
 
 
 def _child_setup(parent_pid: int, death_signal: int | None) -> Callable[[], None]:
-    """The ``preexec_fn``: own process group, and a death signal when the parent goes away."""
+    """The ``preexec_fn``: own process group, the stop signals back to their defaults, and a death signal when
+    the parent goes away.
+
+    An ignored signal stays ignored across ``exec``: a supervisor started in the background of a script
+    (``gaze-nav-bringup ... &``) has SIGINT ignored, and so would every child, which the stop's first step
+    would then not reach (and a Python child would not even install its KeyboardInterrupt handler).
+    """
 
     def setup() -> None:
         os.setpgid(0, 0)
+        for sig in STOP_SIGNALS:
+            signal.signal(sig, signal.SIG_DFL)
         if death_signal is not None and _LIBC is not None:
             _LIBC.prctl(PR_SET_PDEATHSIG, int(death_signal), 0, 0, 0)
             if os.getppid() != parent_pid:  # the parent died before prctl took effect
