@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 
 import numpy as np
 import pytest
@@ -368,3 +369,37 @@ def test_cli_rooms_in_parallel_jobs_give_the_same_runs_as_one_after_the_other(tm
     assert summaries[0] == summaries[1]
     with pytest.raises(SystemExit):
         main(["--jobs", "0"])
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux only")
+def test_the_workers_of_a_killed_experiment_do_not_go_on() -> None:
+    """``--jobs``: the experiment's process is SIGKILLed while its workers run; they stop too (killed, the
+    workers of a plain process pool would run the rooms still queued to them)."""
+    import os
+    import subprocess
+    import time
+    from pathlib import Path
+
+    from gaze_nav.tools.supervisor import process_alive
+
+    root = Path(__file__).resolve().parents[1]
+    code = (
+        "import os, time\n"
+        "from gaze_nav.tools.experiment import _worker_pool\n"
+        "pool = _worker_pool(2)\n"
+        "futures = [pool.submit(time.sleep, 60.0) for _ in range(2)]\n"
+        "while len(pool._processes) < 2: time.sleep(0.05)\n"
+        "print(*pool._processes, flush=True)\n"
+        "time.sleep(60.0)\n"
+    )
+    parent = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, cwd=root,
+                              env={**os.environ, "PYTHONPATH": str(root)})
+    workers = [int(pid) for pid in parent.stdout.readline().split()]
+    assert len(workers) == 2 and all(process_alive(pid) for pid in workers)
+    parent.kill()
+    parent.wait()
+    parent.stdout.close()
+    deadline = time.monotonic() + 10.0
+    while any(process_alive(pid) for pid in workers) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not any(process_alive(pid) for pid in workers)

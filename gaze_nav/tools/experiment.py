@@ -623,16 +623,8 @@ def _run_tasks(tasks: Sequence[tuple[Any, ...]], jobs: int,
     ``progress`` then gets a run's records when it ends); the results in task order."""
     if jobs <= 1:
         return [_run_and_reduce(*task, progress)[0] for task in tasks]
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-
-    context = multiprocessing.get_context("spawn")
-    domains = context.Queue()
-    base = int(os.environ.get("ROS_DOMAIN_ID", "0"))
-    for k in range(1, jobs + 1):
-        domains.put((base + k) % 100)
     results = []
-    with ProcessPoolExecutor(jobs, mp_context=context, initializer=_take_domain, initargs=(domains, jobs)) as pool:
+    with _worker_pool(jobs) as pool:
         futures = [pool.submit(_run_task, task) for task in tasks]
         for future in futures:
             result, records = future.result()
@@ -642,14 +634,33 @@ def _run_tasks(tasks: Sequence[tuple[Any, ...]], jobs: int,
     return results
 
 
+def _worker_pool(jobs: int) -> Any:
+    """``jobs`` spawned worker processes (a ``ProcessPoolExecutor``), each in its own ROS domain (this
+    process's ``ROS_DOMAIN_ID`` + 1 ... + jobs, modulo 100) and gone with this process if it is killed."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    context = multiprocessing.get_context("spawn")
+    domains = context.Queue()
+    base = int(os.environ.get("ROS_DOMAIN_ID", "0"))
+    for k in range(1, jobs + 1):
+        domains.put((base + k) % 100)
+    return ProcessPoolExecutor(jobs, mp_context=context, initializer=_take_domain,
+                               initargs=(domains, jobs, os.getpid()))
+
+
 _DOMAIN_STRIDE = 1  # a worker's step to its next domain when another graph occupies its own
 
 
-def _take_domain(domains: Any, stride: int) -> None:
-    """A worker process's initializer: its own ROS domain, so that parallel lockstep graphs never mix."""
+def _take_domain(domains: Any, stride: int, parent_pid: int) -> None:
+    """A worker process's initializer: its own ROS domain, so that parallel lockstep graphs never mix, and a
+    SIGTERM when the experiment's process dies (killed, its workers would go on running their rooms)."""
+    from gaze_nav.tools.supervisor import die_with_parent
+
     global _DOMAIN_STRIDE
     _DOMAIN_STRIDE = stride
     os.environ["ROS_DOMAIN_ID"] = str(domains.get())
+    die_with_parent(parent_pid)
 
 
 def _run_task(task: tuple[Any, ...]) -> tuple[RunResult, list[IterationRecord]]:

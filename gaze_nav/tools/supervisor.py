@@ -135,12 +135,22 @@ def _child_setup(parent_pid: int, death_signal: int | None) -> Callable[[], None
         os.setpgid(0, 0)
         for sig in STOP_SIGNALS:
             signal.signal(sig, signal.SIG_DFL)
-        if death_signal is not None and _LIBC is not None:
-            _LIBC.prctl(PR_SET_PDEATHSIG, int(death_signal), 0, 0, 0)
-            if os.getppid() != parent_pid:  # the parent died before prctl took effect
-                os.kill(os.getpid(), death_signal)
+        if death_signal is not None:
+            die_with_parent(parent_pid, death_signal)
 
     return setup
+
+
+def die_with_parent(parent_pid: int, death_signal: int = signal.SIGTERM) -> None:
+    """Have this process get ``death_signal`` when its parent, ``parent_pid``, dies (Linux
+    ``prctl(PR_SET_PDEATHSIG)``; elsewhere nothing): for a child's ``preexec_fn`` and for a worker pool's
+    initializer, so that a parent killed without stopping its children (``kill -9``) leaves none behind.
+    The signal is tied to the parent's *thread* that started this process."""
+    if _LIBC is None:
+        return
+    _LIBC.prctl(PR_SET_PDEATHSIG, int(death_signal), 0, 0, 0)
+    if os.getppid() != parent_pid:  # the parent died before prctl took effect
+        os.kill(os.getpid(), death_signal)
 
 
 @dataclass(frozen=True)
