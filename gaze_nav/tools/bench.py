@@ -68,7 +68,6 @@ import os
 import platform
 import pstats
 import shutil
-import signal
 import subprocess
 import sys
 import tempfile
@@ -84,6 +83,7 @@ import numpy as np
 import yaml
 
 from gaze_nav.tools.bench_inputs import Recording, RecordingSpec, cache_dir, record
+from gaze_nav.tools.supervisor import Supervisor
 
 FIGURES = ("integration_vs_octomap", "stereo_node_overhead", "executor_overhead", "plan_vs_frame", "loop_30hz",
            "mock_camera", "walk_ratio", "scale")
@@ -693,21 +693,11 @@ def _process_cpu_s(pid: int) -> float | None:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def _stop(processes: Sequence[subprocess.Popen]) -> None:
-    """SIGINT the children we started, one at a time, the newest first (DDS participants that tear down
-    together can deadlock: :mod:`gaze_nav.tools.supervisor`), terminating / killing one that does not exit."""
-    for proc in reversed(processes):
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout=8.0)
-        except subprocess.TimeoutExpired:
-            proc.terminate()
-            try:
-                proc.wait(timeout=3.0)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+def _supervisor() -> Supervisor:
+    """The supervisor of the children a figure starts: stopped one at a time, the newest first (DDS participants
+    that tear down together can deadlock), SIGINT then SIGTERM and SIGKILL, and gone with the bench if it is
+    killed (:mod:`gaze_nav.tools.supervisor`)."""
+    return Supervisor(sigint_timeout_s=8.0, sigterm_timeout_s=3.0, one_at_a_time=True)
 
 
 def _tail(path: Path, lines: int = 6) -> str:
@@ -752,6 +742,7 @@ def run_loop(bench: Bench, variant: str) -> dict[str, Any]:
                        else "one process: the clouds never leave it" if variant != "processes" else None)
         env = _child_env()
         dds = use_fastdds_profile(env, Path(tmp), off_because)
+        supervisor = _supervisor()
         processes: list[subprocess.Popen] = []
         logs: list[Path] = []
         context = Context()
@@ -763,7 +754,7 @@ def run_loop(bench: Bench, variant: str) -> dict[str, Any]:
                 log = Path(tmp) / f"{name}.log"
                 logs.append(log)
                 with open(log, "wb") as out:
-                    processes.append(subprocess.Popen(command, env=env, stdout=out, stderr=subprocess.STDOUT))
+                    processes.append(supervisor.start(name, command, env=env, stdout=out, stderr=subprocess.STDOUT))
             probe = _LoopProbe(context, recording)
             executor = SingleThreadedExecutor(context=context)
             executor.add_node(probe.node)
@@ -834,7 +825,7 @@ def run_loop(bench: Bench, variant: str) -> dict[str, Any]:
             running.clear()
             if spinner is not None:
                 spinner.join(timeout=2.0)
-            _stop(processes)
+            supervisor.stop()
             if probe is not None:
                 probe.node.destroy_node()
             if executor is not None:
@@ -1034,10 +1025,12 @@ def run_live(bench: Bench, variant: str) -> dict[str, Any]:
     spinner = threading.Thread(target=spin, name="bench-live-spin", daemon=True)
     spinner.start()
     reached_ns = None
+    supervisor = _supervisor()
     with tempfile.TemporaryDirectory(prefix="gaze_nav_live_") as tmp:
         log = Path(tmp) / "bringup.log"
         with open(log, "wb") as out:
-            proc = subprocess.Popen(command, env=_child_env(), stdout=out, stderr=subprocess.STDOUT)
+            proc = supervisor.start("gaze-nav-bringup", command, env=_child_env(), stdout=out,
+                                    stderr=subprocess.STDOUT)
         try:
             deadline = time.monotonic() + settings.live_timeout_s
             while time.monotonic() < deadline and proc.poll() is None:
@@ -1050,7 +1043,7 @@ def run_live(bench: Bench, variant: str) -> dict[str, Any]:
             diagnostics = {k: dict(v) for k, v in probe.diagnostics.items()}
             crashed = proc.poll()
         finally:
-            _stop([proc])
+            supervisor.stop()
             running.clear()
             spinner.join(timeout=2.0)
             probe.node.destroy_node()
