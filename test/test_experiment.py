@@ -403,3 +403,30 @@ def test_the_workers_of_a_killed_experiment_do_not_go_on() -> None:
     while any(process_alive(pid) for pid in workers) and time.monotonic() < deadline:
         time.sleep(0.05)
     assert not any(process_alive(pid) for pid in workers)
+
+
+def test_ctrl_c_stops_the_workers_at_once_and_starts_no_queued_run() -> None:
+    """``--jobs``: a SIGINT to the experiment's process (not to its workers) ends it within seconds, its
+    workers stopped, not after the runs it had started or queued (here four runs of 60 s on two workers)."""
+    import os
+    import subprocess
+    import time
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    code = (
+        "import os, signal, threading, time\n"
+        "from gaze_nav.tools.experiment import _run_tasks\n"
+        "signal.signal(signal.SIGINT, signal.default_int_handler)\n"
+        "threading.Timer(3.0, os.kill, (os.getpid(), signal.SIGINT)).start()\n"
+        "try:\n"
+        "    _run_tasks([60.0] * 4, 2, None, run=time.sleep)\n"
+        "except KeyboardInterrupt:\n"
+        "    print('interrupted', flush=True)\n"
+    )
+    started = time.monotonic()
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=50, cwd=root,
+                          env={**os.environ, "PYTHONPATH": str(root)})
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["interrupted"]
+    assert time.monotonic() - started < 40.0  # one of the 60 s runs would have kept it

@@ -616,21 +616,30 @@ def run_rooms(prepared: Sequence[tuple[int, Path, Any]], strategies: Sequence[st
     return results, info
 
 
-def _run_tasks(tasks: Sequence[tuple[Any, ...]], jobs: int,
-               progress: Callable[[str, int, IterationRecord], None] | None) -> list[RunResult]:
+def _run_tasks(tasks: Sequence[Any], jobs: int, progress: Callable[[str, int, IterationRecord], None] | None,
+               run: Callable[[Any], tuple[RunResult, list[IterationRecord]]] | None = None) -> list[RunResult]:
     """Run ``(settings, iterations, after_goal, route, out)`` tasks, in order or in ``jobs`` worker
     processes (each in its own ROS domain: this process's ``ROS_DOMAIN_ID`` + 1 ... + jobs, modulo 100;
-    ``progress`` then gets a run's records when it ends); the results in task order."""
+    ``progress`` then gets a run's records when it ends); the results in task order. ``run``: what a worker
+    does with a task (default :func:`_run_task`). On Ctrl-C no queued task starts and the workers are
+    stopped at once."""
     if jobs <= 1:
         return [_run_and_reduce(*task, progress)[0] for task in tasks]
     results = []
     with _worker_pool(jobs) as pool:
-        futures = [pool.submit(_run_task, task) for task in tasks]
-        for future in futures:
-            result, records = future.result()
-            results.append(result)
-            for record in records if progress is not None else ():
-                progress(result.strategy, result.seed, record)
+        futures = [pool.submit(run or _run_task, task) for task in tasks]
+        try:
+            for future in futures:
+                result, records = future.result()
+                results.append(result)
+                for record in records if progress is not None else ():
+                    progress(result.strategy, result.seed, record)
+        except KeyboardInterrupt:  # Ctrl-C: no queued run starts, the running ones end now (not at their end)
+            workers = list((getattr(pool, "_processes", None) or {}).values())  # shutdown forgets them
+            pool.shutdown(wait=False, cancel_futures=True)
+            for worker in workers:
+                worker.terminate()
+            raise
     return results
 
 
@@ -834,6 +843,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         bar.close()
         print(f"gaze-nav-experiment: error: {type(error).__name__}: {error}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        bar.close()
+        print("gaze-nav-experiment: interrupted: no summary written", file=sys.stderr)
+        return 130
     bar.close()
     wall = time.perf_counter() - started
     if prepared:
