@@ -4,7 +4,11 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import subprocess
 import sys
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -23,6 +27,9 @@ from gaze_nav.tools.experiment import (
     summarize,
 )
 from gaze_nav.tools.lockstep import IterationRecord
+
+#: The checkout (the subprocesses of the worker-pool tests import gaze_nav from it).
+ROOT = Path(__file__).resolve().parents[1]
 
 #: A 6 m room with one 0.40 m box at (2, 0): a robot (0.60 m square) passing it at y = 0 hits it.
 ROOM = parse_scenario({
@@ -375,14 +382,8 @@ def test_cli_rooms_in_parallel_jobs_give_the_same_runs_as_one_after_the_other(tm
 def test_the_workers_of_a_killed_experiment_do_not_go_on() -> None:
     """``--jobs``: the experiment's process is SIGKILLed while its workers run; they stop too (killed, the
     workers of a plain process pool would run the rooms still queued to them)."""
-    import os
-    import subprocess
-    import time
-    from pathlib import Path
-
     from gaze_nav.tools.supervisor import process_alive
 
-    root = Path(__file__).resolve().parents[1]
     code = (
         "import os, time\n"
         "from gaze_nav.tools.experiment import _worker_pool\n"
@@ -392,8 +393,8 @@ def test_the_workers_of_a_killed_experiment_do_not_go_on() -> None:
         "print(*pool._processes, flush=True)\n"
         "time.sleep(60.0)\n"
     )
-    parent = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, cwd=root,
-                              env={**os.environ, "PYTHONPATH": str(root)})
+    parent = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, cwd=ROOT,
+                              env={**os.environ, "PYTHONPATH": str(ROOT)})
     workers = [int(pid) for pid in parent.stdout.readline().split()]
     assert len(workers) == 2 and all(process_alive(pid) for pid in workers)
     parent.kill()
@@ -408,12 +409,6 @@ def test_the_workers_of_a_killed_experiment_do_not_go_on() -> None:
 def test_ctrl_c_stops_the_workers_at_once_and_starts_no_queued_run() -> None:
     """``--jobs``: a SIGINT to the experiment's process (not to its workers) ends it within seconds, its
     workers stopped, not after the runs it had started or queued (here four runs of 60 s on two workers)."""
-    import os
-    import subprocess
-    import time
-    from pathlib import Path
-
-    root = Path(__file__).resolve().parents[1]
     code = (
         "import os, signal, threading, time\n"
         "from gaze_nav.tools.experiment import _run_tasks\n"
@@ -425,8 +420,8 @@ def test_ctrl_c_stops_the_workers_at_once_and_starts_no_queued_run() -> None:
         "    print('interrupted', flush=True)\n"
     )
     started = time.monotonic()
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=50, cwd=root,
-                          env={**os.environ, "PYTHONPATH": str(root)})
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=50, cwd=ROOT,
+                          env={**os.environ, "PYTHONPATH": str(ROOT)})
     assert done.returncode == 0, done.stderr
     assert done.stdout.split() == ["interrupted"]
     assert time.monotonic() - started < 40.0  # one of the 60 s runs would have kept it
