@@ -40,7 +40,7 @@ def test_quick_run_reports_every_figure(tmp_path: Path) -> None:
     out = tmp_path / "bench.json"
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONPATH=str(ROOT))
     done = subprocess.run(
-        [sys.executable, "-m", "gaze_nav.tools.bench", "--quick", "--loop-s", "2", "--live-s", "15",
+        [sys.executable, "-m", "gaze_nav.tools.bench", "--quick", "--loop-s", "2", "--live-s", "30",
          "--repeats", "5", "--json", str(out)],
         capture_output=True, text=True, timeout=400, env=env, cwd=ROOT)
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]

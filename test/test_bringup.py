@@ -334,6 +334,20 @@ def test_overrides_and_environment(tmp_path):
     status.count("maps")
     status.set_entropy(0.25)
     assert status.line(3.0, "5/5") == "[   3.0 s] maps 1 | paths 0 | gaze targets 0 | path entropy 0.250 | nodes 5/5"
+    # the recovery's targets, from gaze_node's diagnostics (other nodes' entries and other keys ignored)
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    def entry(node: str, **values: str) -> DiagnosticStatus:
+        return DiagnosticStatus(name=f"{node}: x", hardware_id=node,
+                                values=[KeyValue(key=k.replace("_", "."), value=v) for k, v in values.items()])
+
+    status.count("gaze targets")
+    status.count("gaze targets")
+    status.take_diagnostics(DiagnosticArray(status=[entry("planner_node", targets_recovery="7"),
+                                                    entry("gaze_node", decisions="2", targets_recovery="1")]))
+    assert status.line(4.0, "5/5") == ("[   4.0 s] maps 1 | paths 0 | gaze targets 2 | path entropy 0.250 | nodes 5/5"
+                                       " | of them recovery 1")
+    assert STATUS_LINE.match(status.line(4.0, "5/5"))
 
 
 def test_record_rates_and_tf_option(monkeypatch, capsys):

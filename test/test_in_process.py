@@ -26,7 +26,8 @@ def _last_status(output: str) -> dict[str, float]:
     assert lines, f"no status line in the output:\n{output[-3000:]}"
     elapsed = float(re.match(r"\[\s*([\d.]+) s\]", lines[-1]).group(1))
     counts = {key: float(value) for key, value in re.findall(r"(maps|paths|gaze targets) (\d+)", lines[-1])}
-    return {"elapsed_s": elapsed, **counts}
+    recovery = re.search(r"of them recovery (\d+)", lines[-1])
+    return {"elapsed_s": elapsed, **counts, "recovery": float(recovery.group(1)) if recovery else 0.0}
 
 
 def test_in_process_walk_runs_a_minute_without_a_callback_error() -> None:
@@ -44,5 +45,7 @@ def test_in_process_walk_runs_a_minute_without_a_callback_error() -> None:
     # one map per second of camera time (the mock's clock follows the wall clock), minus start-up
     assert 0.7 * status["elapsed_s"] <= status["maps"] <= status["elapsed_s"] + 2, status
     assert status["paths"] >= status["maps"] - 2, status
-    # gaze on iterations 3, 7, 11, ...: one target per four maps
-    assert abs(status["gaze targets"] - (status["maps"] - 3) // 4 - 1) <= 2, status
+    # gaze on iterations 3, 7, 11, ...: one target per four maps (the strategy's, or the recovery's on an iteration
+    # without a walkable path), and the recovery's looks on the other such iterations (the held path at the start)
+    scheduled = (status["maps"] - 3) // 4 + 1
+    assert scheduled - 2 <= status["gaze targets"] <= scheduled + status["recovery"] + 2, status

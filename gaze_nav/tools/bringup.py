@@ -232,13 +232,14 @@ def child_environment(base: Mapping[str, str] | None = None) -> dict[str, str]:
 # ------------------------------------------------------------------------------------- bringup node
 def _make_bringup_node(cfg: BringupConfig, **kwargs: Any) -> Any:
     """The bringup's node: the latched ``/goal_pose`` and the status counters (see :class:`Status`)."""
+    from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PointStamped, PoseStamped
     from nav_msgs.msg import OccupancyGrid
     from nav_msgs.msg import Path as PathMsg
     from rclpy.node import Node
     from std_msgs.msg import Float32
 
-    from gaze_nav.ros.qos import LATCHED_QOS, RELIABLE_QOS
+    from gaze_nav.ros.qos import DEFAULT_QOS, LATCHED_QOS, RELIABLE_QOS
 
     node = Node(BRINGUP_NODE, **kwargs)
     goal = PoseStamped()
@@ -254,11 +255,15 @@ def _make_bringup_node(cfg: BringupConfig, **kwargs: Any) -> Any:
     node.create_subscription(PointStamped, "/gaze/target", lambda _m: status.count("gaze targets"),
                              RELIABLE_QOS)
     node.create_subscription(Float32, "/gaze/path_entropy", lambda m: status.set_entropy(m.data), RELIABLE_QOS)
+    node.create_subscription(DiagnosticArray, "/diagnostics", status.take_diagnostics, DEFAULT_QOS)
     return node
 
 
 class Status:
-    """Counters shown on the status line (updated from callbacks, read from the main loop)."""
+    """Counters shown on the status line (updated from callbacks, read from the main loop). Of the gaze targets,
+    those of the recovery (gaze_node's ``targets.recovery`` on ``/diagnostics``: the looks on iterations without
+    a path, or with a held one) are shown apart: the strategy's own come on its schedule (iterations 3, 7, ...).
+    """
 
     KEYS = ("maps", "paths", "gaze targets")
 
@@ -266,6 +271,7 @@ class Status:
         self._lock = threading.Lock()
         self.counts = dict.fromkeys(self.KEYS, 0)
         self.path_entropy: float | None = None
+        self.recovery_targets = 0
 
     def count(self, key: str) -> None:
         with self._lock:
@@ -275,12 +281,25 @@ class Status:
         with self._lock:
             self.path_entropy = float(value)
 
+    def take_diagnostics(self, msg: Any) -> None:
+        """gaze_node's count of recovery targets, from a ``DiagnosticArray``."""
+        for entry in msg.status:
+            if entry.hardware_id != "gaze_node":
+                continue
+            for item in entry.values:
+                if item.key == "targets.recovery" and item.value.isdigit():
+                    with self._lock:
+                        self.recovery_targets = int(item.value)
+
     def line(self, elapsed_s: float, running: str) -> str:
-        """E.g. ``[  12.0 s] maps 7 | paths 6 | gaze targets 2 | path entropy 0.231 | nodes 5/5``."""
+        """E.g. ``[  12.0 s] maps 7 | paths 6 | gaze targets 4 | path entropy 0.231 | nodes 5/5 | of them recovery
+        2`` (the last field only once the recovery has looked; the fields before it keep their order)."""
         with self._lock:
             parts = [f"{key} {value}" for key, value in self.counts.items()]
             entropy = "-" if self.path_entropy is None else f"{self.path_entropy:.3f}"
-        return f"[{elapsed_s:6.1f} s] " + " | ".join([*parts, f"path entropy {entropy}", f"nodes {running}"])
+            recovery = [f"of them recovery {self.recovery_targets}"] if self.recovery_targets else []
+        return f"[{elapsed_s:6.1f} s] " + " | ".join([*parts, f"path entropy {entropy}", f"nodes {running}",
+                                                      *recovery])
 
 
 # ------------------------------------------------------------------------------------------- running
