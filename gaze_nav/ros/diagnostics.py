@@ -20,6 +20,12 @@ from gaze_nav.ros.qos import DEFAULT_QOS
 _LEVELS = {"OK": DiagnosticStatus.OK, "WARN": DiagnosticStatus.WARN, "ERROR": DiagnosticStatus.ERROR}
 
 
+def diagnostic_values(msg: DiagnosticArray) -> dict[str, dict[str, str]]:
+    """Each status of a ``DiagnosticArray`` as ``{status name: {key: value}}`` (a :class:`Health`'s name is
+    ``"<node name>: <stage>"``)."""
+    return {status.name: {kv.key: kv.value for kv in status.values} for status in msg.status}
+
+
 class Health:
     """Counters and timings of one node stage, reported every ``period_s`` on ``/diagnostics``.
 

@@ -632,8 +632,9 @@ class _LoopProbe:
         self.paths.append((stamp_to_ns(msg.header.stamp), time.monotonic()))
 
     def _on_diagnostics(self, msg: Any) -> None:
-        for status in msg.status:
-            self.diagnostics[status.name] = {kv.key: kv.value for kv in status.values}
+        from gaze_nav.ros.diagnostics import diagnostic_values
+
+        self.diagnostics.update(diagnostic_values(msg))
 
     def publish_goal(self) -> None:
         """The scenario's walk goal on ``/goal_pose`` (latched), in odom."""
@@ -988,8 +989,9 @@ class _LiveProbe:
         self.odom.append((stamp_to_ns(msg.header.stamp), p.x, p.y))
 
     def _on_diagnostics(self, msg: Any) -> None:
-        for status in msg.status:
-            self.diagnostics[status.name] = {kv.key: kv.value for kv in status.values}
+        from gaze_nav.ros.diagnostics import diagnostic_values
+
+        self.diagnostics.update(diagnostic_values(msg))
 
 
 def run_live(bench: Bench, variant: str) -> dict[str, Any]:

@@ -283,13 +283,13 @@ class Status:
 
     def take_diagnostics(self, msg: Any) -> None:
         """gaze_node's count of recovery targets, from a ``DiagnosticArray``."""
-        for entry in msg.status:
-            if entry.hardware_id != "gaze_node":
-                continue
-            for item in entry.values:
-                if item.key == "targets.recovery" and item.value.isdigit():
-                    with self._lock:
-                        self.recovery_targets = int(item.value)
+        from gaze_nav.ros.diagnostics import diagnostic_values
+
+        for name, values in diagnostic_values(msg).items():
+            count = values.get("targets.recovery", "")
+            if name.split(":")[0] == "gaze_node" and count.isdigit():
+                with self._lock:
+                    self.recovery_targets = int(count)
 
     def line(self, elapsed_s: float, running: str) -> str:
         """E.g. ``[  12.0 s] maps 7 | paths 6 | gaze targets 4 | path entropy 0.231 | nodes 5/5 | of them recovery

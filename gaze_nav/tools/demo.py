@@ -83,8 +83,9 @@ class DemoMonitor:
                 self.reached_since = None
 
     def _on_diagnostics(self, msg: Any) -> None:
-        for status in msg.status:
-            values = {kv.key: kv.value for kv in status.values}
+        from gaze_nav.ros.diagnostics import diagnostic_values
+
+        for values in diagnostic_values(msg).values():
             if "collided" in values:
                 with self._lock:
                     self.ground_truth.update({k: values[k] for k in ("collided", "reached_goal") if k in values})
