@@ -133,3 +133,19 @@ def test_loop_children_get_the_fastdds_profile_unless_the_caller_names_one(monke
     env = bench._child_env()
     use_fastdds_profile(env, tmp_path)
     assert env[FASTDDS_PROFILE_ENV] == "/elsewhere.xml"
+
+
+def test_the_machine_line_names_the_clock_and_the_python_calibration(monkeypatch: pytest.MonkeyPatch) -> None:
+    # the calibration is CPU time of a fixed loop: a longer loop takes longer
+    assert 0.0 < bench.python_loop_ms(10_000, rounds=1) < bench.python_loop_ms(1_000_000, rounds=1)
+    machine = bench.machine_info()
+    assert machine["python_loop_ms"] > 0.0 and machine["cores"] >= 1
+    report = {"quick": False, "machine": {**machine, "cpu": "Some CPU", "cpu_mhz": 1996.2, "python_loop_ms": 113.2,
+                                          "load_average_1m": 0.5},
+              "figures_requested": [], "figures": {}}
+    header = bench.format_table(report).splitlines()[0]
+    assert header.startswith("gaze-nav-bench: Some CPU at 2.0 GHz, ")
+    assert ", a Python loop of 1,000,000 additions in 113 ms, " in header
+    report["machine"].update(cpu_mhz=None, python_loop_ms=None)  # no clock in /proc/cpuinfo, an older report
+    header = bench.format_table(report).splitlines()[0]
+    assert " GHz" not in header and "Python loop" not in header and header.startswith("gaze-nav-bench: Some CPU, ")

@@ -1179,20 +1179,39 @@ FIGURE_FUNCTIONS: dict[str, Callable[[Bench], dict[str, Any]]] = {
 
 
 # ----------------------------------------------------------------------------------------- output
+#: Additions of the pure-Python calibration loop (:func:`python_loop_ms`).
+CALIBRATION_ADDITIONS = 1_000_000
+
+
+def python_loop_ms(additions: int = CALIBRATION_ADDITIONS, rounds: int = 3) -> float:
+    """CPU time [ms] of a pure-Python loop of ``additions`` integer additions, the least of ``rounds``: how fast
+    this machine runs the interpreter, to compare a run's figures with another machine's."""
+    best = math.inf
+    for _ in range(rounds):
+        start, total = time.thread_time(), 0
+        for i in range(additions):
+            total += i
+        best = min(best, time.thread_time() - start)
+    return 1e3 * best
+
+
 def machine_info() -> dict[str, Any]:
-    """CPU, cores, load and library versions of this run."""
+    """CPU (model, clock), cores, load, the pure-Python calibration and library versions of this run."""
     import cv2
 
-    cpu = platform.processor() or platform.machine()
+    cpu, mhz = platform.processor() or platform.machine(), None
     with contextlib.suppress(OSError):
         for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
+            key, _, value = line.partition(":")
+            if key.strip() == "model name" and cpu == (platform.processor() or platform.machine()):
+                cpu = value.strip()
+            elif key.strip() == "cpu MHz" and mhz is None:
+                with contextlib.suppress(ValueError):
+                    mhz = float(value)
     load = os.getloadavg() if hasattr(os, "getloadavg") else None
-    return {"cpu": cpu, "cores": os.cpu_count(), "load_average_1m": load[0] if load else None,
-            "os": f"{platform.system()} {platform.release()}", "python": platform.python_version(),
-            "numpy": np.__version__, "opencv": cv2.__version__}
+    return {"cpu": cpu, "cpu_mhz": mhz, "cores": os.cpu_count(), "load_average_1m": load[0] if load else None,
+            "python_loop_ms": python_loop_ms(), "os": f"{platform.system()} {platform.release()}",
+            "python": platform.python_version(), "numpy": np.__version__, "opencv": cv2.__version__}
 
 
 def _fmt(stat: dict[str, Any]) -> str:
@@ -1265,8 +1284,11 @@ def format_table(report: dict[str, Any]) -> str:
     lines = [" | ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows]
     lines.insert(1, "-+-".join("-" * w for w in widths))
     m = report["machine"]
-    header = (f"gaze-nav-bench{' --quick' if report['quick'] else ''}: {m['cpu']}, {m['cores']} cores, "
-              f"load {m['load_average_1m']:.2f}, Python {m['python']}, numpy {m['numpy']}, "
+    clock = f" at {m['cpu_mhz'] / 1e3:.1f} GHz" if m.get("cpu_mhz") else ""
+    loop = (f", a Python loop of {CALIBRATION_ADDITIONS:,} additions in {m['python_loop_ms']:.0f} ms"
+            if m.get("python_loop_ms") is not None else "")
+    header = (f"gaze-nav-bench{' --quick' if report['quick'] else ''}: {m['cpu']}{clock}, {m['cores']} cores, "
+              f"load {m['load_average_1m']:.2f}{loop}, Python {m['python']}, numpy {m['numpy']}, "
               f"OpenCV {m['opencv']}"
               if m.get("load_average_1m") is not None else "gaze-nav-bench")
     out = [header, *lines]
