@@ -288,7 +288,8 @@ def test_a_never_seen_chair_in_front_of_the_robot_is_not_walked_into():
     planner = make_planner(max_planning_time_s=10.0, known_radius_m=0.3)
     stop = planner.plan(costmap, robot, goal)
     assert stop.status is PlanStatus.NO_PATH and len(stop.poses) == 0
-    assert "pose 1 " in stop.reason and "stopping to look" in stop.reason
+    assert "pose 1 (0.15 m from the robot, within known_radius_m = 0.3 m)" in stop.reason  # no frame's coordinates
+    assert "stopping to look" in stop.reason
     # the path it holds is the paper's (the gaze recovery looks along it)
     assert np.array_equal(stop.held_poses, blind.poses) and np.array_equal(stop.held_times_s, blind.times_s)
     assert blind.held_poses is None

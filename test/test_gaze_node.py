@@ -305,6 +305,8 @@ def test_a_goal_from_a_volatile_publisher_arrives_once_and_a_late_node_gets_the_
     volatile.publish(rviz_goal)
     assert ros.spin_until(lambda: node.health.snapshot()["goals"] == 2)
     np.testing.assert_allclose(node._goal_odom_m, [3.0, 2.0, 0.0])
+    # the latched subscription cannot match that publisher: counted, not warned about (its goals came in)
+    assert ros.spin_until(lambda: node.goal.volatile_publishers == 1)
 
     bringup_goal.pose.position.x = 2.5  # a new latched goal reaches both subscriptions: passed on once
     latched.publish(bringup_goal)

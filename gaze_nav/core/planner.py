@@ -616,9 +616,9 @@ class Planner:
         first = unseen_ahead(result.poses[:, :2], start[:2], costmap, self.config.known_radius_m, result.poses[:, 2])
         if not result.status.ok or first is None:
             return result
-        x, y = result.poses[first, :2]
-        why = (f"the path's pose {first} ({x:.2f}, {y:.2f}) m, within known_radius_m = {self.config.known_radius_m} m, "
-               f"could touch space not seen free yet")
+        away = math.hypot(result.poses[first, 0] - start[0], result.poses[first, 1] - start[1])  # frame-free
+        why = (f"the path's pose {first} ({away:.2f} m from the robot, within known_radius_m = "
+               f"{self.config.known_radius_m} m) could touch space not seen free yet")
         found = f"found: {result.status.value}{'; ' + result.reason if result.reason else ''}"
         turn = self._turn_first(costmap, result, start)
         if turn is not None:  # turning on the spot moves no footprint cell and faces the cameras the path's way

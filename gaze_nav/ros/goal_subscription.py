@@ -6,7 +6,11 @@ volatile). One subscription cannot take both: a transient-local subscription doe
 publisher, and a volatile one gets no latched history. So :class:`GoalSubscription` makes two, one
 transient local and one volatile (both reliable), and passes each goal on once: a latched publisher
 reaches both, and the second copy of the same message (byte-identical, serialized) arriving within
-``duplicate_window_s`` of the first on the other subscription is dropped.
+``duplicate_window_s`` of the first on the other subscription is dropped. A volatile publisher does not match
+the transient-local subscription: rclpy would log "offering incompatible QoS ... No messages will be received"
+for it, which is not so here (the volatile subscription takes its goals), so that case is only counted
+(``volatile_publishers``); any other incompatibility (a best-effort publisher: neither subscription gets its
+goals) is logged as rclpy does.
 
 Use::
 
@@ -23,7 +27,15 @@ from collections.abc import Callable
 from typing import Any
 
 from geometry_msgs.msg import PoseStamped
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSPolicyKind,
+    QoSProfile,
+    ReliabilityPolicy,
+    qos_policy_name_from_kind,
+)
 from rclpy.serialization import serialize_message
 
 from gaze_nav.ros.qos import LATCHED_QOS
@@ -51,6 +63,8 @@ class GoalSubscription:
         subscriptions: the (transient local, volatile) subscriptions.
         received: goals passed on.
         duplicates: copies dropped.
+        volatile_publishers: volatile publishers the transient-local subscription met (the volatile one takes
+            their goals).
     """
 
     def __init__(self, node: Any, callback: Callable[[PoseStamped], Any], topic: str = "/goal_pose",
@@ -64,10 +78,23 @@ class GoalSubscription:
             deque(maxlen=32), deque(maxlen=32))
         self.received = 0
         self.duplicates = 0
+        self.volatile_publishers = 0
+        self._logger, self._topic = node.get_logger(), topic
+        latched_events = SubscriptionEventCallbacks(incompatible_qos=self._on_latched_incompatible)
         self.subscriptions = tuple(
             node.create_subscription(PoseStamped, topic, lambda msg, i=index: self._on_message(i, msg), qos,
-                                     callback_group=callback_group)
-            for index, qos in enumerate((LATCHED_QOS, VOLATILE_GOAL_QOS)))
+                                     callback_group=callback_group, event_callbacks=events)
+            for index, (qos, events) in enumerate(((LATCHED_QOS, latched_events), (VOLATILE_GOAL_QOS, None))))
+
+    def _on_latched_incompatible(self, event: Any) -> None:
+        """A publisher the transient-local subscription cannot match: a volatile one is the volatile
+        subscription's (counted); anything else is what rclpy would warn about."""
+        if event.last_policy_kind == QoSPolicyKind.DURABILITY:
+            self.volatile_publishers += 1
+            return
+        self._logger.warning(f"New publisher discovered on topic '{self._topic}', offering incompatible QoS. No "
+                             f"messages will be received from it. Last incompatible policy: "
+                             f"{qos_policy_name_from_kind(event.last_policy_kind)}")
 
     def _on_message(self, index: int, msg: PoseStamped) -> None:
         key, now = serialize_message(msg), self._clock()
