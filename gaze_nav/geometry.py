@@ -84,7 +84,8 @@ def optical_yaw_of(rotation: np.ndarray) -> float:
 def quat_to_matrix(qx: float, qy: float, qz: float, qw: float) -> np.ndarray:
     """Rotation matrix of a quaternion (normalised first). Raises ``ValueError`` for a zero or non-finite one."""
     q = np.array([qx, qy, qz, qw], dtype=float)
-    norm = float(np.linalg.norm(q))
+    with np.errstate(over="ignore", invalid="ignore"):  # a huge or NaN component: rejected below, no warning
+        norm = float(np.linalg.norm(q))
     if not math.isfinite(norm) or norm < 1e-12:
         raise ValueError(f"invalid quaternion {tuple(q)}: zero or non-finite norm")
     x, y, z, w = q / norm

@@ -355,3 +355,15 @@ def test_quaternions_of_many_matrices_are_those_of_each_bit_for_bit():
     assert (trace > 0).any() and ((trace <= 0) & (m[:, 0, 0] > m[:, 1, 1]) & (m[:, 0, 0] > m[:, 2, 2])).any()
     assert ((trace <= 0) & (m[:, 1, 1] > m[:, 2, 2]) & ~((m[:, 0, 0] > m[:, 1, 1]) & (m[:, 0, 0] > m[:, 2, 2]))).any()
     assert ((trace <= 0) & (m[:, 2, 2] >= m[:, 1, 1]) & (m[:, 2, 2] >= m[:, 0, 0])).any()
+
+
+def test_a_quaternion_too_large_or_nan_is_rejected_without_a_numpy_warning() -> None:
+    import warnings
+
+    from gaze_nav.geometry import quat_to_matrix
+
+    for q in ((1e200, 0.0, 0.0, 1e200), (math.nan, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0, 0.0)):
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # an overflow RuntimeWarning would fail here instead of the ValueError
+            with pytest.raises(ValueError, match="invalid quaternion"):
+                quat_to_matrix(*q)

@@ -484,3 +484,22 @@ def test_a_zero_period_closes_every_scan():
     assert _closing(clock, [5, 5, 7, 3, 9]) == [0, 1, 2, 3, 4]
     with pytest.raises(ValueError):
         IterationClock(-1)
+
+
+def test_huge_points_are_dropped_like_inf_without_a_numpy_warning(wall_grid):
+    import warnings
+
+    from gaze_nav.core.body import KOBIAN_BODY_BOXES, BodyModel
+
+    grid, pose, points = wall_grid
+    reference = EgocentricOccupancyGrid()
+    reference.integrate(points, pose)
+    huge = np.vstack([points, [[3e38, 0.0, 1.0], [1e30, -1e30, 1e30]]]).astype(np.float32)  # finite, squares overflow
+    body = BodyModel.from_flat(KOBIAN_BODY_BOXES)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # an overflow RuntimeWarning would fail here
+        kept, removed = body.remove_from(huge, pose, 0.05)
+        result = grid.integrate(kept, pose)
+    assert removed == 0 and len(kept) == len(huge)
+    assert result.points_in == len(points) + 2 and result.points_used == len(points)
+    np.testing.assert_array_equal(grid.views().logodds, reference.views().logodds)

@@ -73,7 +73,8 @@ class BodyModel:
         points = np.asarray(points_base).reshape(-1, 3)
         mask = np.zeros(len(points), dtype=bool)
         reach = self.reach_m(margin_m)
-        near = np.flatnonzero(points[:, 0] * points[:, 0] + points[:, 1] * points[:, 1] <= reach * reach)
+        with np.errstate(over="ignore", invalid="ignore"):  # huge or NaN points: inf / NaN, not near, no warning
+            near = np.flatnonzero(points[:, 0] * points[:, 0] + points[:, 1] * points[:, 1] <= reach * reach)
         if near.size:
             mask[near] = self._inside_boxes(points[near].astype(float), margin_m)
         return mask
@@ -109,7 +110,8 @@ class BodyModel:
         if not np.issubdtype(points.dtype, np.floating):
             points = points.astype(float)
         rotation = t_base_sensor[:3, :3].astype(points.dtype)
-        in_base = points @ rotation.T + t_base_sensor[:3, 3].astype(points.dtype)
+        with np.errstate(over="ignore", invalid="ignore"):  # non-finite rows stay non-finite, no warning
+            in_base = points @ rotation.T + t_base_sensor[:3, 3].astype(points.dtype)
         inside = self.inside(in_base, margin_m)
         removed = int(inside.sum())
         return (points[~inside] if removed else points), removed

@@ -499,9 +499,10 @@ class EgocentricOccupancyGrid:
             np.copyto(xyz, block.T)
             range_sq = scratch.array("range_sq", (n,), dtype)  # (x^2 + y^2) + z^2
             square = scratch.array("square", (n,), dtype)
-            np.multiply(xyz[0], xyz[0], out=range_sq)
-            range_sq += np.multiply(xyz[1], xyz[1], out=square)
-            range_sq += np.multiply(xyz[2], xyz[2], out=square)
+            with np.errstate(over="ignore", invalid="ignore"):  # huge points overflow to inf: dropped below
+                np.multiply(xyz[0], xyz[0], out=range_sq)
+                range_sq += np.multiply(xyz[1], xyz[1], out=square)
+                range_sq += np.multiply(xyz[2], xyz[2], out=square)
             finite = np.isfinite(range_sq, out=scratch.array("mask", (n,), bool))  # NaN/inf -> NaN/inf
             if not finite.all():
                 xyz, range_sq = xyz[:, finite], range_sq[finite]

@@ -436,7 +436,8 @@ class StereoProcessor:
         disparity[~valid] = cfg.min_disparity - 1
 
         ray_x, ray_y = self._rays(left_model)
-        depth = np.float32(fb) / (disparity[valid] - np.float32(delta_cx))
+        with np.errstate(over="ignore"):  # an absurd calibration (f B beyond float32): inf depths, dropped later
+            depth = np.float32(fb) / (disparity[valid] - np.float32(delta_cx))
         points = np.empty((depth.size, 3), dtype=np.float32)
         points[:, 0] = ray_x[valid] * depth
         points[:, 1] = ray_y[valid] * depth

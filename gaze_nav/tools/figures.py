@@ -760,8 +760,9 @@ def draw_neck(motion: dict[str, Any], path: Path, max_speed_dps: float | None = 
     top.set_ylabel("angle [deg]")
     bottom.set_ylabel("velocity [deg/s]")
     bottom.set_xlabel("time [s]")
-    top.legend(fontsize=7, ncol=2)
-    bottom.legend(fontsize=7, ncol=3)
+    for axes, columns in ((top, 2), (bottom, 3)):
+        if axes.get_legend_handles_labels()[0]:  # nothing recorded: no legend (and no matplotlib warning)
+            axes.legend(fontsize=7, ncol=columns)
     numbers = ", ".join(f"{label} {motion[key]:.1f}" for key, label in (
         ("max_command_dps", "max |v| [deg/s]"), ("max_command_dps2", "max |a| [deg/s^2]"),
         ("max_velocity_jump_dps", "max jump [deg/s]")) if motion[key] is not None)
