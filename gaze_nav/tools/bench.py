@@ -1199,17 +1199,18 @@ def machine_info() -> dict[str, Any]:
     """CPU (model, clock), cores, load, the pure-Python calibration and library versions of this run."""
     import cv2
 
-    cpu, mhz = platform.processor() or platform.machine(), None
+    model, mhz = None, None  # the first core's
     with contextlib.suppress(OSError):
         for line in Path("/proc/cpuinfo").read_text().splitlines():
-            key, _, value = line.partition(":")
-            if key.strip() == "model name" and cpu == (platform.processor() or platform.machine()):
-                cpu = value.strip()
-            elif key.strip() == "cpu MHz" and mhz is None:
+            key, _, value = (part.strip() for part in line.partition(":"))
+            if key == "model name" and model is None:
+                model = value
+            elif key == "cpu MHz" and mhz is None:
                 with contextlib.suppress(ValueError):
                     mhz = float(value)
     load = os.getloadavg() if hasattr(os, "getloadavg") else None
-    return {"cpu": cpu, "cpu_mhz": mhz, "cores": os.cpu_count(), "load_average_1m": load[0] if load else None,
+    return {"cpu": model or platform.processor() or platform.machine(), "cpu_mhz": mhz, "cores": os.cpu_count(),
+            "load_average_1m": load[0] if load else None,
             "python_loop_ms": python_loop_ms(), "os": f"{platform.system()} {platform.release()}",
             "python": platform.python_version(), "numpy": np.__version__, "opencv": cv2.__version__}
 
