@@ -135,7 +135,7 @@ def test_loop_children_get_the_fastdds_profile_unless_the_caller_names_one(monke
     assert env[FASTDDS_PROFILE_ENV] == "/elsewhere.xml"
 
 
-def test_the_machine_line_names_the_clock_and_the_python_calibration(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_the_machine_line_names_the_clock_and_the_python_calibration() -> None:
     # the calibration is CPU time of a fixed loop: a longer loop takes longer
     assert 0.0 < bench.python_loop_ms(10_000, rounds=1) < bench.python_loop_ms(1_000_000, rounds=1)
     machine = bench.machine_info()
